@@ -1,0 +1,53 @@
+# Parcel3D factory: the user's entry points. See README.md.
+PYTHON_BOOTSTRAP ?= python3.11
+VENV    := .venv
+PY      := $(VENV)/bin/python
+STAMP   := $(VENV)/.installed
+MANIFEST ?= manifest.json
+OUT     ?= out/demo
+SHARD   ?=
+NUM_SHARDS ?= 1
+SET     ?=
+SET_ARGS := $(foreach kv,$(SET),--set $(kv))
+
+.PHONY: help venv demo test test-fast bench catalog variants sample-pack clean
+
+help:
+	@echo "make demo    - set up .venv and run the main job on the shipped sample pack (out/demo)"
+	@echo "make test    - set up .venv and run the whole test suite"
+	@echo "make bench   - benchmarks (prints figures; no pass/fail)"
+	@echo "make catalog - catalog the manifest's GSO roots into OUT/catalog.json"
+	@echo "make clean   - remove out/ (keeps .venv)"
+
+# The venv is rebuilt only when requirements.txt changes; otherwise this is a no-op.
+$(STAMP): requirements.txt
+	@command -v $(PYTHON_BOOTSTRAP) >/dev/null || { echo "error: $(PYTHON_BOOTSTRAP) not found (bpy 5.0.1 needs Python 3.11); set PYTHON_BOOTSTRAP=/path/to/python3.11" >&2; exit 1; }
+	@test -x $(PY) || $(PYTHON_BOOTSTRAP) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	@touch $@
+
+venv: $(STAMP)
+
+sample-pack: $(STAMP)
+	$(PY) -m farm samplepack --out out/sample_pack
+
+catalog: sample-pack
+	$(PY) -m farm catalog --manifest $(MANIFEST) $(SET_ARGS) --out $(OUT)/catalog.json
+
+variants: catalog
+	$(PY) -m farm variants --manifest $(MANIFEST) $(SET_ARGS) --catalog $(OUT)/catalog.json --out $(OUT)/assets/scaled
+
+demo: variants
+	@echo "demo release so far: $(OUT)/catalog.json, $(OUT)/assets/scaled"
+
+test: $(STAMP)
+	$(PY) -m pytest -q tests
+
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m "not blender" tests
+
+bench: sample-pack
+	$(PY) -m farm bench catalog --models 1030
+
+clean:
+	rm -rf out

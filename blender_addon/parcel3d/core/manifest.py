@@ -1,0 +1,159 @@
+"""The release recipe (``manifest.json``): defaults, strict validation, ``--set`` overrides.
+
+Every parameter of the pipeline lives here (or in a preset the manifest names), never in code
+paths: the defaults below are the paper's, and a manifest only states what it changes.
+Unknown keys and wrong types are errors that name the key and the file.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from .errors import ConfigError
+
+DEFAULTS: dict[str, Any] = {
+    "name": "parcel3d",
+    "seed": 0,
+    "assets": {"gso": [], "hdri": []},
+    "catalog": {
+        "cuboid": {
+            "samples": 10_000,
+            "longest_edge": 10.0,
+            "picked_chamfer_max": 0.1,
+            "picked_nc_min": 0.9,
+            "removed_chamfer_max": 0.5,
+            "removed_nc_min": 0.8,
+        },
+        "splits": {"train": 0.7, "validation": 0.15, "test": 0.15},
+    },
+    "variants": {"per_model": 10, "scale_low": 0.5, "scale_mode": 1.0, "scale_high": 2.0},
+    "scenes": {"per_group": 200, "damaged_fraction": 0.5},
+    "render": {"width": 1080, "height": 720, "samples": 128},
+}
+
+#: Keys whose values are paths (resolved against the manifest's folder).
+PATH_LIST_KEYS = ("assets.gso", "assets.hdri")
+
+
+def _type_ok(default: Any, value: Any) -> bool:
+    if isinstance(default, bool):
+        return isinstance(value, bool)
+    if isinstance(default, int):
+        return isinstance(value, int) and not isinstance(value, bool)
+    if isinstance(default, float):
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if isinstance(default, list):
+        return isinstance(value, list) and all(isinstance(v, str) for v in value)
+    return isinstance(value, type(default))
+
+
+def _type_name(default: Any) -> str:
+    return {bool: "true/false", int: "an integer", float: "a number", list: "a list of strings",
+            str: "a string", dict: "an object"}[type(default)]
+
+
+def _merge(base: dict, update: dict, where: str, source: str | None) -> None:
+    for key, value in update.items():
+        path = f"{where}.{key}" if where else key
+        if key not in base:
+            known = ", ".join(sorted(base))
+            raise ConfigError(source, f"unknown key {path!r} (known here: {known})")
+        default = base[key]
+        if isinstance(default, dict):
+            if not isinstance(value, dict):
+                raise ConfigError(source, f"{path!r} must be an object")
+            _merge(default, value, path, source)
+        else:
+            if not _type_ok(default, value):
+                raise ConfigError(source, f"{path!r} must be {_type_name(default)}, got {json.dumps(value)}")
+            base[key] = float(value) if isinstance(default, float) else value
+
+
+def get(manifest: dict, dotted: str) -> Any:
+    node = manifest
+    for part in dotted.split("."):
+        node = node[part]
+    return node
+
+
+def parse_override(item: str) -> tuple[str, Any]:
+    """``key.path=value``: value as JSON when it parses, else as a plain string."""
+    if "=" not in item:
+        raise ConfigError(None, f"--set {item!r}: expected key=value")
+    key, raw = item.split("=", 1)
+    key = key.strip()
+    try:
+        value = json.loads(raw)
+    except json.JSONDecodeError:
+        value = raw
+    return key, value
+
+
+def _nest(key: str, value: Any) -> dict:
+    out: dict = {}
+    node = out
+    parts = key.split(".")
+    for p in parts[:-1]:
+        node = node.setdefault(p, {})
+    node[parts[-1]] = value
+    return out
+
+
+def _check_values(m: dict, source: str | None) -> None:
+    cub = m["catalog"]["cuboid"]
+    if cub["samples"] < 100:
+        raise ConfigError(source, "'catalog.cuboid.samples' must be >= 100")
+    if cub["longest_edge"] <= 0:
+        raise ConfigError(source, "'catalog.cuboid.longest_edge' must be > 0")
+    splits = m["catalog"]["splits"]
+    if any(v < 0 for v in splits.values()) or sum(splits.values()) <= 0:
+        raise ConfigError(source, "'catalog.splits' must be non-negative fractions with a positive sum")
+    v = m["variants"]
+    if not 0 < v["scale_low"] <= v["scale_mode"] <= v["scale_high"]:
+        raise ConfigError(source, "'variants' needs 0 < scale_low <= scale_mode <= scale_high")
+    if v["per_model"] < 0:
+        raise ConfigError(source, "'variants.per_model' must be >= 0")
+    if not 0.0 <= m["scenes"]["damaged_fraction"] <= 1.0:
+        raise ConfigError(source, "'scenes.damaged_fraction' must be within [0, 1]")
+    for key in ("width", "height", "samples"):
+        if m["render"][key] < 1:
+            raise ConfigError(source, f"'render.{key}' must be >= 1")
+
+
+def load_manifest(path: os.PathLike | str | None = None, overrides: list[str] = ()) -> dict:
+    """Defaults <- manifest file <- ``--set`` overrides, validated.
+
+    Path lists from the file resolve against the file's folder; from ``--set``, against the
+    working directory. The result carries ``_source`` (the file, or None).
+    """
+    manifest = copy.deepcopy(DEFAULTS)
+    source = None if path is None else os.fspath(path)
+    if path is not None:
+        try:
+            data = json.loads(Path(path).read_text(encoding="utf-8"))
+        except OSError as exc:
+            raise ConfigError(source, f"cannot read manifest: {exc.strerror or exc}") from None
+        except json.JSONDecodeError as exc:
+            raise ConfigError(source, f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
+        if not isinstance(data, dict):
+            raise ConfigError(source, "manifest must be a JSON object")
+        data.pop("$comment", None)
+        _merge(manifest, data, "", source)
+        base = Path(path).resolve().parent
+        for key in PATH_LIST_KEYS:
+            section, leaf = key.split(".")
+            manifest[section][leaf] = [str((base / p).resolve()) for p in manifest[section][leaf]]
+    for item in overrides:
+        key, value = parse_override(item)
+        if key in PATH_LIST_KEYS:
+            value = [value] if isinstance(value, str) else value
+            if isinstance(value, list):
+                value = [str(Path(p).resolve()) if isinstance(p, str) else p for p in value]
+        _merge(manifest, _nest(key, value), "", f"--set {key}")
+    _check_values(manifest, source)
+    manifest["_source"] = source
+    return manifest

@@ -1,0 +1,226 @@
+"""Wavefront OBJ reading and writing with strict, one-line errors.
+
+Only what datasets need: positions, UVs, normals, polygon faces (fan-triangulated),
+``mtllib`` / ``usemtl``. Truncated lines, dangling indices and non-finite numbers are errors
+that name the file and line instead of silently producing a different mesh.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import MeshError
+
+_HEADER_COUNT = re.compile(r"#\s*(Vertices|Faces)\s*:\s*(\d+)\s*$", re.IGNORECASE)
+
+
+@dataclass
+class ObjMesh:
+    """A triangulated OBJ.
+
+    Attributes
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int, 0-based indices into ``vertices``
+    uvs : (k, 2) float, may be empty
+    face_uvs : (m, 3) int into ``uvs``, or None when the faces have no UVs
+    normals : (j, 3) float, may be empty
+    face_normals_idx : (m, 3) int into ``normals``, or None
+    face_material : (m,) int into ``material_names``
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    uvs: np.ndarray
+    face_uvs: np.ndarray | None
+    normals: np.ndarray
+    face_normals_idx: np.ndarray | None
+    face_material: np.ndarray
+    material_names: list[str] = field(default_factory=list)
+    mtllibs: list[str] = field(default_factory=list)
+
+
+def _floats(tokens: list[str], want: int, path, lineno: int, what: str) -> list[float]:
+    if len(tokens) < want:
+        raise MeshError(path, f"line {lineno}: {what} has {len(tokens)} of {want} numbers (truncated file?)")
+    try:
+        return [float(t) for t in tokens[:want]]
+    except ValueError:
+        raise MeshError(path, f"line {lineno}: {what} has a non-number in {' '.join(tokens)!r}") from None
+
+
+def parse_obj(text: str, path: os.PathLike | str | None = None) -> ObjMesh:
+    """Parse OBJ text. Raises :class:`MeshError` (one line: file, line, problem)."""
+    spath = None if path is None else os.fspath(path)
+    verts: list[list[float]] = []
+    uvs: list[list[float]] = []
+    normals: list[list[float]] = []
+    f_v: list[tuple[int, int, int]] = []
+    f_t: list[tuple[int, int, int]] = []
+    f_n: list[tuple[int, int, int]] = []
+    f_mat: list[int] = []
+    mat_names: list[str] = []
+    mat_index: dict[str, int] = {}
+    mtllibs: list[str] = []
+    current_mat = -1
+    has_t = has_n = None  # decided by the first face; mixed files drop that attribute
+
+    def resolve(tok: str, count: int, lineno: int, what: str) -> int:
+        try:
+            i = int(tok)
+        except ValueError:
+            raise MeshError(spath, f"line {lineno}: bad {what} index {tok!r}") from None
+        j = i - 1 if i > 0 else count + i
+        if i == 0 or not 0 <= j < count:
+            raise MeshError(spath, f"line {lineno}: {what} index {i} out of range (only {count} defined; truncated file?)")
+        return j
+
+    declared: dict[str, int] = {}  # "# Vertices: N" / "# Faces: N" headers (GSO's encoder writes them)
+    face_lines = 0
+    for lineno, raw in enumerate(text.splitlines(), 1):
+        line = raw.strip()
+        if not line:
+            continue
+        if line[0] == "#":
+            m = _HEADER_COUNT.match(line)
+            if m:
+                declared[m.group(1).lower()] = int(m.group(2))
+            continue
+        tokens = line.split()
+        tag = tokens[0]
+        if tag == "v":
+            verts.append(_floats(tokens[1:], 3, spath, lineno, "vertex"))
+        elif tag == "vt":
+            uvs.append(_floats(tokens[1:], 2, spath, lineno, "texture coordinate"))
+        elif tag == "vn":
+            normals.append(_floats(tokens[1:], 3, spath, lineno, "normal"))
+        elif tag == "f":
+            corners = tokens[1:]
+            if len(corners) < 3:
+                raise MeshError(spath, f"line {lineno}: face has {len(corners)} corners (truncated file?)")
+            vi, ti, ni = [], [], []
+            for c in corners:
+                parts = c.split("/")
+                if len(parts) > 3 or parts[0] == "":
+                    raise MeshError(spath, f"line {lineno}: malformed face corner {c!r}")
+                vi.append(resolve(parts[0], len(verts), lineno, "vertex"))
+                ti.append(resolve(parts[1], len(uvs), lineno, "texture coordinate") if len(parts) > 1 and parts[1] else -1)
+                ni.append(resolve(parts[2], len(normals), lineno, "normal") if len(parts) > 2 and parts[2] else -1)
+            if len({t >= 0 for t in ti}) > 1 or len({n >= 0 for n in ni}) > 1:
+                raise MeshError(spath, f"line {lineno}: face mixes corners with and without texture/normal indices (truncated file?)")
+            face_lines += 1
+            this_t, this_n = ti[0] >= 0, ni[0] >= 0
+            has_t = this_t if has_t is None else (has_t and this_t)
+            has_n = this_n if has_n is None else (has_n and this_n)
+            for k in range(1, len(corners) - 1):  # fan triangulation
+                f_v.append((vi[0], vi[k], vi[k + 1]))
+                f_t.append((ti[0], ti[k], ti[k + 1]))
+                f_n.append((ni[0], ni[k], ni[k + 1]))
+                f_mat.append(current_mat)
+        elif tag == "usemtl":
+            name = line[len("usemtl"):].strip()
+            if name not in mat_index:
+                mat_index[name] = len(mat_names)
+                mat_names.append(name)
+            current_mat = mat_index[name]
+        elif tag == "mtllib":
+            mtllibs.append(line[len("mtllib"):].strip())
+        # o, g, s, l, p and vendor extensions carry nothing we need
+
+    for what, found in (("vertices", len(verts)), ("faces", face_lines)):
+        if what in declared and declared[what] != found:
+            raise MeshError(spath, f"header declares {declared[what]} {what} but the file has {found} (truncated file?)")
+    vertices = np.asarray(verts, dtype=np.float64).reshape(-1, 3)
+    faces = np.asarray(f_v, dtype=np.int64).reshape(-1, 3)
+    return ObjMesh(
+        vertices=vertices,
+        faces=faces,
+        uvs=np.asarray(uvs, dtype=np.float64).reshape(-1, 2),
+        face_uvs=np.asarray(f_t, dtype=np.int64).reshape(-1, 3) if has_t else None,
+        normals=np.asarray(normals, dtype=np.float64).reshape(-1, 3),
+        face_normals_idx=np.asarray(f_n, dtype=np.int64).reshape(-1, 3) if has_n else None,
+        face_material=np.asarray(f_mat, dtype=np.int64),
+        material_names=mat_names,
+        mtllibs=mtllibs,
+    )
+
+
+def read_obj(path: os.PathLike | str) -> ObjMesh:
+    """Read an OBJ file; see :func:`parse_obj`."""
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read()
+    except OSError as exc:
+        raise MeshError(path, f"cannot read: {exc.strerror or exc}") from None
+    if not raw.strip():
+        raise MeshError(path, "file is empty")
+    return parse_obj(raw.decode("utf-8", errors="replace"), path)
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.6f}" if math.isfinite(x) else "nan"
+
+
+def write_obj(path: os.PathLike | str, vertices: np.ndarray, faces: np.ndarray, *,
+              uvs: np.ndarray | None = None, face_uvs: np.ndarray | None = None,
+              normals: np.ndarray | None = None, face_normals_idx: np.ndarray | None = None,
+              mtllib: str | None = None, material: str | None = None, header: str = "") -> None:
+    """Write a triangle OBJ atomically (temp file in the same folder, then rename).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int, 0-based
+    uvs : (k, 2) float, optional; ``face_uvs`` (m, 3) int indexes it
+    normals : (j, 3) float, optional; ``face_normals_idx`` (m, 3) int indexes it
+    """
+    lines = [f"# {h}" for h in header.splitlines()]
+    if mtllib:
+        lines.append(f"mtllib {mtllib}")
+    lines += [f"v {_fmt(a)} {_fmt(b)} {_fmt(c)}" for a, b, c in np.asarray(vertices, float)]
+    if uvs is not None and face_uvs is not None:
+        lines += [f"vt {_fmt(a)} {_fmt(b)}" for a, b in np.asarray(uvs, float)]
+    if normals is not None and face_normals_idx is not None:
+        lines += [f"vn {_fmt(a)} {_fmt(b)} {_fmt(c)}" for a, b, c in np.asarray(normals, float)]
+    if material:
+        lines.append(f"usemtl {material}")
+    f = np.asarray(faces, np.int64) + 1
+    t = None if uvs is None or face_uvs is None else np.asarray(face_uvs, np.int64) + 1
+    n = None if normals is None or face_normals_idx is None else np.asarray(face_normals_idx, np.int64) + 1
+    for i in range(len(f)):
+        if t is not None and n is not None:
+            lines.append("f " + " ".join(f"{f[i, k]}/{t[i, k]}/{n[i, k]}" for k in range(3)))
+        elif t is not None:
+            lines.append("f " + " ".join(f"{f[i, k]}/{t[i, k]}" for k in range(3)))
+        elif n is not None:
+            lines.append("f " + " ".join(f"{f[i, k]}//{n[i, k]}" for k in range(3)))
+        else:
+            lines.append(f"f {f[i, 0]} {f[i, 1]} {f[i, 2]}")
+    write_text_atomic(path, "\n".join(lines) + "\n")
+
+
+def write_text_atomic(path: os.PathLike | str, text: str) -> None:
+    write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def write_bytes_atomic(path: os.PathLike | str, data: bytes) -> None:
+    """Write via a temp file in the same folder and rename, so readers never see half a file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        raise

@@ -1,0 +1,132 @@
+"""Command line of the Parcel3D farm. Run ``python -m farm <command> --help`` for details."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from parcel3d.core.errors import Parcel3DError
+from parcel3d.core.manifest import load_manifest
+
+from .paths import DEFAULT_MANIFEST
+from .progress import default_workers
+
+EPILOG = """\
+stages (each idempotent and resumable):
+  samplepack  build the project's own sample pack (GSO layout) into a folder
+  catalog     score every GSO model against its cuboid; classes, groups, splits -> catalog.json
+  variants    ten anisotropically scaled copies of every picked model
+  bench       benchmarks that print figures (make bench)
+
+examples:
+  python -m farm samplepack --out out/sample_pack
+  python -m farm catalog --gso ~/datasets/gso --out out/release/catalog.json
+  python -m farm variants --catalog out/release/catalog.json --out out/release/assets/scaled
+"""
+
+
+def _manifest_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--manifest", type=Path, default=DEFAULT_MANIFEST if DEFAULT_MANIFEST.is_file() else None,
+                   help="release recipe (default: the repository's manifest.json)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a manifest key, e.g. --set seed=7 --set 'assets.gso=[\"/data/gso\"]' (repeatable)")
+
+
+def _workers_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--workers", type=int, default=default_workers(),
+                   help="parallel worker processes (default: all %(default)s cores)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m farm", description="Parcel3D dataset factory.",
+                                     epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", metavar="command")
+
+    p = sub.add_parser("samplepack", help="build the project's sample pack (GSO layout)")
+    p.add_argument("--out", type=Path, default=Path("out/sample_pack"), help="target folder (default: %(default)s)")
+    p.add_argument("--force", action="store_true", help="rebuild even if an identical pack is there")
+
+    p = sub.add_parser("catalog", help="classify GSO models by cuboid similarity; groups and splits",
+                       description="Score every model (folder or .zip) under the GSO roots against its oriented "
+                                   "bounding box (Chamfer-L2 and normal consistency after gt-10 scaling), classify "
+                                   "it picked / removed / distractor, group picked models by brand and category "
+                                   "and assign hash-stable splits. Broken models are reported and skipped.")
+    p.add_argument("--gso", action="append", default=[], metavar="DIR",
+                   help="GSO root: a folder of model folders and/or zips, or one model (repeatable; "
+                        "default: the manifest's assets.gso)")
+    p.add_argument("--out", type=Path, required=True, help="catalog JSON to write")
+    p.add_argument("--verbose", "-v", action="store_true", help="also print every model's scores")
+    p.add_argument("--strict", action="store_true", help="exit 1 if any model was skipped")
+    p.add_argument("--variants", type=Path, metavar="DIR", help="also build scaled variants into DIR")
+    _manifest_args(p)
+    _workers_arg(p)
+
+    p = sub.add_parser("variants", help="scaled variants of every picked model",
+                       description="Write variants.per_model copies of every picked model, scaled per box axis by "
+                                   "factors ~ triangular(scale_low, scale_mode, scale_high), seeded by "
+                                   "(seed, model, index). Finished models are skipped.")
+    p.add_argument("--catalog", type=Path, required=True, help="catalog.json from 'catalog'")
+    p.add_argument("--out", type=Path, required=True, help="folder for <model>/model_NN.obj")
+    _manifest_args(p)
+    _workers_arg(p)
+
+    p = sub.add_parser("bench", help="benchmarks (figures, not pass/fail)")
+    p.add_argument("what", choices=["catalog"], help="which benchmark")
+    p.add_argument("--models", type=int, default=1030, help="synthetic catalog size (default: %(default)s)")
+    p.add_argument("--out", type=Path, default=Path("out/bench"), help="scratch folder (default: %(default)s)")
+    _workers_arg(p)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not args.command:
+        parser.print_help()
+        return 2
+    try:
+        return _dispatch(args)
+    except Parcel3DError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("interrupted; finished items are kept and the next run resumes", file=sys.stderr)
+        return 130
+
+
+def _dispatch(args) -> int:
+    if args.command == "samplepack":
+        from .samplepack import build_sample_pack
+
+        build_sample_pack(args.out, force=args.force)
+        return 0
+    if args.command == "bench":
+        from .bench import bench_catalog
+
+        bench_catalog(args.models, args.out, args.workers)
+        return 0
+    manifest = load_manifest(args.manifest, args.overrides)
+    if args.command == "catalog":
+        from .catalog_cmd import run_catalog
+
+        roots = args.gso or manifest["assets"]["gso"]
+        if not roots:
+            print("error: no GSO roots: pass --gso DIR or set assets.gso in the manifest", file=sys.stderr)
+            return 2
+        doc = run_catalog(roots, args.out, manifest, args.workers, args.verbose)
+        if args.variants:
+            from .variants_cmd import run_variants
+
+            _, _, errors = run_variants(args.out, args.variants, manifest, args.workers)
+            if errors:
+                return 1
+        if not doc["models"] or (args.strict and doc["skipped"]):
+            return 1
+        return 0
+    if args.command == "variants":
+        from .variants_cmd import run_variants
+
+        _, _, errors = run_variants(args.catalog, args.out, manifest, args.workers)
+        return 1 if errors else 0
+    raise AssertionError(args.command)

@@ -1,0 +1,65 @@
+"""Shared fixtures: the sample pack, its catalog, ../shared, and a clean Blender session."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+import farm  # noqa: E402,F401  (puts blender_addon/ on sys.path)
+
+SHARED = REPO.parent / "shared"
+os.environ.setdefault("PARCEL3D_NO_PROGRESS", "1")
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "blender: needs the bpy module (Blender as a Python module)")
+
+
+@pytest.fixture(scope="session")
+def shared_dir() -> Path:
+    if not SHARED.is_dir():
+        pytest.skip(f"{SHARED} is absent (real GSO/reference material lives there)")
+    return SHARED
+
+
+@pytest.fixture(scope="session")
+def sample_pack(tmp_path_factory) -> Path:
+    from farm.samplepack import build_sample_pack
+
+    return build_sample_pack(tmp_path_factory.mktemp("pack") / "sample_pack", quiet=True)
+
+
+@pytest.fixture(scope="session")
+def demo_manifest() -> dict:
+    from parcel3d.core.manifest import load_manifest
+
+    return load_manifest(REPO / "manifest.json")
+
+
+@pytest.fixture(scope="session")
+def sample_catalog(sample_pack, demo_manifest, tmp_path_factory) -> tuple[Path, dict]:
+    from farm.catalog_cmd import run_catalog
+
+    out = tmp_path_factory.mktemp("catalog") / "catalog.json"
+    doc = run_catalog([str(sample_pack)], out, demo_manifest, workers=2)
+    return out, doc
+
+
+@pytest.fixture
+def blender():
+    """A bpy session reset to an empty factory file, with the add-on registered, around each test."""
+    bpy = pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")
+    import parcel3d
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    parcel3d.register()
+    try:
+        yield bpy
+    finally:
+        parcel3d.unregister()
+        bpy.ops.wm.read_factory_settings(use_empty=True)

@@ -1,0 +1,111 @@
+"""The add-on's Assets operators in a real bpy session: same results as the farm."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.blender
+
+
+def _select_only(bpy, ob):
+    for o in bpy.context.view_layer.objects:
+        o.select_set(False)
+    ob.select_set(True)
+    bpy.context.view_layer.objects.active = ob
+
+
+def test_register_unregister_leaves_nothing(blender):
+    bpy = blender
+    assert hasattr(bpy.types, "PARCEL3D_PT_assets") and hasattr(bpy.types.Scene, "parcel3d")
+    import parcel3d
+
+    parcel3d.unregister()
+    try:
+        assert not hasattr(bpy.types, "PARCEL3D_PT_assets") and not hasattr(bpy.types.Scene, "parcel3d")
+        assert not hasattr(bpy.ops.parcel3d, "import_gso") or "parcel3d.import_gso" not in dir(bpy.ops.parcel3d)
+    finally:
+        parcel3d.register()
+
+
+def test_import_gso_folder_with_zips_and_texture(blender, sample_pack):
+    bpy = blender
+    assert bpy.ops.parcel3d.import_gso(directory=str(sample_pack)) == {"FINISHED"}
+    names = {ob.name for ob in bpy.data.objects}
+    assert "Bounce_Rubber_Ball" in names and "Trailrunner_Shoebox_42" in names and len(names) == 22
+    ob = bpy.data.objects["Polar_Fizz_Cola_12_Pack"]
+    image_nodes = [n for n in ob.active_material.node_tree.nodes if n.type == "TEX_IMAGE"]
+    assert image_nodes and image_nodes[0].image.size[0] == 512
+    assert ob.data.uv_layers.active is not None
+    assert bpy.context.view_layer.objects.active is not None
+
+
+def test_import_reports_errors_and_cancels_when_nothing_imports(blender, tmp_path):
+    bpy = blender
+    (tmp_path / "Broken/meshes").mkdir(parents=True)
+    (tmp_path / "Broken/meshes/model.obj").write_text("v 0 0 0\nv 1 0 0\nf 1 2 3\n")
+    with pytest.raises(RuntimeError, match="vertex index 3 out of range"):
+        bpy.ops.parcel3d.import_gso(directory=str(tmp_path))
+    assert len(bpy.data.objects) == 0
+
+
+def test_missing_texture_is_a_warning(blender, shared_dir):
+    bpy = blender
+    src = shared_dir / "gso_sample" / "Vans_Cereal_Honey_Nut_Crunch_11_oz_box"
+    assert bpy.ops.parcel3d.import_gso(directory=str(src)) == {"FINISHED"}
+    ob = bpy.data.objects["Vans_Cereal_Honey_Nut_Crunch_11_oz_box"]
+    assert not [n for n in ob.active_material.node_tree.nodes if n.type == "TEX_IMAGE"]
+    assert bpy.ops.parcel3d.classify_selected() == {"FINISHED"} and ob["parcel3d_class"] == "picked"
+
+
+def test_classify_matches_the_catalog(blender, sample_pack, sample_catalog, demo_manifest):
+    bpy = blender
+    bpy.context.scene.parcel3d.seed = demo_manifest["seed"]
+    assert bpy.ops.parcel3d.classify_selected.poll() is False  # nothing selected yet
+    bpy.ops.parcel3d.import_gso(directory=str(sample_pack))
+    for ob in bpy.data.objects:
+        ob.select_set(True)
+    assert bpy.ops.parcel3d.classify_selected() == {"FINISHED"}
+    _, doc = sample_catalog
+    for m in doc["models"]:
+        ob = bpy.data.objects[m["name"]]
+        assert ob["parcel3d_class"] == m["class"]
+        # Blender stores float32 coordinates, which shifts the area-weighted samples slightly:
+        # the scores agree to within sampling noise, the classes exactly
+        assert ob["parcel3d_chamfer"] == pytest.approx(m["chamfer"], rel=0.05, abs=2e-3)
+        assert ob["parcel3d_normal_consistency"] == pytest.approx(m["normal_consistency"], abs=5e-3)
+
+
+def test_make_variants_uses_the_farms_factors(blender, sample_pack, sample_catalog, demo_manifest, tmp_path):
+    from farm.variants_cmd import run_variants
+    from parcel3d.core.objio import read_obj
+
+    bpy = blender
+    bpy.context.scene.parcel3d.seed = demo_manifest["seed"]
+    name = "Brightwave_Router_AX3000"
+    bpy.ops.parcel3d.import_gso(directory=str(sample_pack / name))
+    ob = bpy.data.objects[name]
+    _select_only(bpy, ob)
+    assert bpy.ops.parcel3d.make_variants() == {"FINISHED"}
+    variants = sorted(bpy.data.collections["Parcel3D variants"].objects, key=lambda o: o.name)
+    assert len(variants) == 10
+    catalog_path, _ = sample_catalog
+    out = tmp_path / "scaled"
+    run_variants(catalog_path, out, demo_manifest, workers=1)
+    record = json.loads((out / name / "variants.json").read_text())
+    for gui, farm_v in zip(variants, record["variants"]):
+        assert list(gui["parcel3d_factors"]) == pytest.approx(farm_v["factors"], abs=1e-9)
+        farm_mesh = read_obj(out / name / farm_v["file"])
+        co = np.empty(len(gui.data.vertices) * 3)
+        gui.data.vertices.foreach_get("co", co)
+        # the GUI copy is shifted along +X for display; its shape equals the farm's file
+        offset = np.array(gui.matrix_world.translation)
+        assert co.reshape(-1, 3) == pytest.approx(farm_mesh.vertices, abs=2e-6)
+        assert offset[1:] == pytest.approx([0, 0]) and offset[0] > 0
+
+
+def test_panel_is_in_the_parcel3d_tab(blender):
+    bpy = blender
+    panel = bpy.types.PARCEL3D_PT_assets
+    assert panel.bl_category == "Parcel3D" and panel.bl_space_type == "VIEW_3D" and panel.bl_region_type == "UI"

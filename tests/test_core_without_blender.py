@@ -1,0 +1,51 @@
+"""core/ must import and run where Blender is absent: prove it in a process where bpy fails."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+CORE = REPO / "blender_addon" / "parcel3d" / "core"
+
+BLOCKER = r"""
+import sys, importlib.abc
+class Block(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split('.')[0] in ('bpy', 'mathutils', 'bmesh', '_bpy'):
+            raise ImportError(f'{name} is blocked in this test')
+sys.meta_path.insert(0, Block())
+try:
+    import bpy
+except ImportError:
+    pass
+else:
+    raise SystemExit('blocker failed')
+sys.path.insert(0, sys.argv[1])
+import pkgutil, importlib
+import parcel3d.core as core
+names = [m.name for m in pkgutil.iter_modules(core.__path__)]
+for n in names:
+    importlib.import_module('parcel3d.core.' + n)
+import trimesh
+from parcel3d.core.cuboid import score_cuboid, classify
+s = score_cuboid(trimesh.creation.box((0.3, 0.2, 0.1)))
+assert classify(s.chamfer, s.normal_consistency) == 'picked'
+leaked = [m for m in sys.modules if m.split('.')[0] in ('bpy', 'mathutils', 'bmesh')]
+assert not leaked, leaked
+print('core ok:', len(names), 'modules')
+"""
+
+
+def test_core_runs_where_bpy_cannot_be_imported():
+    proc = subprocess.run([sys.executable, "-c", BLOCKER, str(REPO / "blender_addon")], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    count = int(proc.stdout.split()[2])
+    assert count == len([p for p in CORE.glob("*.py") if p.name != "__init__.py"])
+
+
+def test_no_blender_import_statements_in_core():
+    import re
+
+    pattern = re.compile(r"^\s*(import|from)\s+(bpy|mathutils|bmesh)\b", re.M)
+    offenders = [p.name for p in CORE.rglob("*.py") if pattern.search(p.read_text())]
+    assert offenders == []

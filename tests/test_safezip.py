@@ -1,0 +1,61 @@
+import os
+import stat
+import zipfile
+
+import pytest
+
+from parcel3d.core.errors import ArchiveError
+from parcel3d.core.safezip import ZipLimits, extract_zip
+
+
+def make_zip(path, entries, mode=None):
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name, data in entries:
+            info = zipfile.ZipInfo(name)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            if mode is not None:
+                info.external_attr = mode << 16
+            zf.writestr(info, data)
+    return path
+
+
+def test_good_zip_extracts(tmp_path):
+    z = make_zip(tmp_path / "m.zip", [("meshes/model.obj", "v 0 0 0\n"), ("metadata.pbtxt", 'name: "m"')])
+    out = extract_zip(z, tmp_path / "out")
+    assert (out / "meshes/model.obj").read_text() == "v 0 0 0\n"
+
+
+@pytest.mark.parametrize("name", ["../evil.txt", "meshes/../../evil.txt", "/etc/evil", "C:/evil.txt", "..\\evil.txt"])
+def test_path_escape_rejected_and_nothing_written(tmp_path, name):
+    z = make_zip(tmp_path / "bad.zip", [("ok.txt", "fine"), (name, "evil")])
+    with pytest.raises(ArchiveError) as err:
+        extract_zip(z, tmp_path / "out" / "target")
+    assert str(z) in str(err.value)
+    assert not (tmp_path / "out" / "target").exists()
+    assert not (tmp_path / "evil.txt").exists() and not (tmp_path / "out" / "evil.txt").exists()
+    leftovers = list((tmp_path / "out").glob(".*")) if (tmp_path / "out").exists() else []
+    assert leftovers == []
+
+
+def test_symlink_entry_rejected(tmp_path):
+    z = make_zip(tmp_path / "link.zip", [("meshes/model.obj", "/etc/passwd")], mode=stat.S_IFLNK | 0o777)
+    with pytest.raises(ArchiveError, match="symbolic link"):
+        extract_zip(z, tmp_path / "out")
+
+
+def test_size_and_ratio_limits(tmp_path):
+    z = make_zip(tmp_path / "bomb.zip", [("big.bin", b"\0" * 2_000_000)])
+    with pytest.raises(ArchiveError, match="compression ratio"):
+        extract_zip(z, tmp_path / "a")
+    with pytest.raises(ArchiveError, match="over the limit"):
+        extract_zip(z, tmp_path / "b", ZipLimits(max_entry_bytes=1000, max_ratio=1e9))
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_not_a_zip(tmp_path):
+    bad = tmp_path / "junk.zip"
+    bad.write_bytes(b"this is not a zip")
+    with pytest.raises(ArchiveError, match="not a readable zip") as err:
+        extract_zip(bad, tmp_path / "out")
+    assert str(bad) in str(err.value)
+    assert os.listdir(tmp_path) == ["junk.zip"]
