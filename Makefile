@@ -10,7 +10,7 @@ NUM_SHARDS ?= 1
 SET     ?=
 SET_ARGS := $(foreach kv,$(SET),--set $(kv))
 
-.PHONY: help venv demo test test-fast bench catalog variants sample-pack clean
+.PHONY: help venv demo test test-fast bench catalog variants plan render sample-pack clean
 
 help:
 	@echo "make demo    - set up .venv and run the main job on the shipped sample pack (out/demo)"
@@ -37,8 +37,19 @@ catalog: sample-pack
 variants: catalog
 	$(PY) -m farm variants --manifest $(MANIFEST) $(SET_ARGS) --catalog $(OUT)/catalog.json --out $(OUT)/assets/scaled
 
-demo: variants
-	@echo "demo release so far: $(OUT)/catalog.json, $(OUT)/assets/scaled"
+plan: sample-pack
+	$(PY) -m farm plan --manifest $(MANIFEST) $(SET_ARGS) --out $(OUT)
+
+# One shard of the release, headless (CI / cluster arrays). SHARD may come from the scheduler.
+render: plan
+	$(PY) -m farm render --out $(OUT) $(if $(SHARD),--shard $(SHARD)) --num-shards $(NUM_SHARDS)
+
+demo: plan
+	$(PY) -m farm render --out $(OUT)
+	$(PY) -m farm merge --out $(OUT)
+	$(PY) -m farm validate --out $(OUT)
+	$(PY) -m farm preview --out $(OUT)
+	@echo "demo release: $(OUT)  (preview: $(OUT)/preview.jpg)"
 
 test: $(STAMP)
 	$(PY) -m pytest -q tests
@@ -48,6 +59,7 @@ test-fast: $(STAMP)
 
 bench: sample-pack
 	$(PY) -m farm bench catalog --models 1030
+	$(PY) -m farm bench render
 
 clean:
 	rm -rf out

@@ -17,12 +17,18 @@ stages (each idempotent and resumable):
   samplepack  build the project's own sample pack (GSO layout) into a folder
   catalog     score every GSO model against its cuboid; classes, groups, splits -> catalog.json
   variants    ten anisotropically scaled copies of every picked model
+  plan        missing asset stages, then every scene spec -> OUT/specs/scenes.jsonl
+  render      render a shard of the specs (one persistent Blender session)
+  merge       per-scene annotations -> Parcel3D_<split>.json (Omni3D)
+  validate    geometric and file checks of every record; non-zero exit on problems
+  preview     contact sheet of rendered scenes with their projected 3D boxes
   bench       benchmarks that print figures (make bench)
 
 examples:
   python -m farm samplepack --out out/sample_pack
   python -m farm catalog --gso ~/datasets/gso --out out/release/catalog.json
   python -m farm variants --catalog out/release/catalog.json --out out/release/assets/scaled
+  python -m farm plan --out out/demo && python -m farm render --out out/demo --shard 0 --num-shards 4
 """
 
 
@@ -71,15 +77,53 @@ def build_parser() -> argparse.ArgumentParser:
     _manifest_args(p)
     _workers_arg(p)
 
+    p = sub.add_parser("plan", help="asset stages that are missing, then every scene spec",
+                       description="Run catalog and variants where missing, then sample scenes.per_group scenes per "
+                                   "group with the scene preset (scenes.preset) into OUT/specs/scenes.jsonl. "
+                                   "Scene i depends only on (seed, i) and the assets.")
+    p.add_argument("--out", type=Path, required=True, help="release folder")
+    _manifest_args(p)
+    _workers_arg(p)
+
+    p = sub.add_parser("render", help="render a shard of the planned scenes",
+                       description="Render the specs of one shard (scene line i belongs to shard i %% N) in one "
+                                   "persistent Blender session; finished scenes are skipped, failures reported.")
+    p.add_argument("--out", type=Path, required=True, help="release folder (with specs/ from 'plan')")
+    p.add_argument("--specs", type=Path, help="spec file (default: OUT/specs/scenes.jsonl)")
+    p.add_argument("--shard", type=int, default=None,
+                   help="shard index (default: $SLURM_ARRAY_TASK_ID, $JOB_COMPLETION_INDEX, else 0)")
+    p.add_argument("--num-shards", type=int, default=1)
+
+    for name, text in (("merge", "per-scene annotations -> Parcel3D_<split>.json"),
+                       ("validate", "check every record of a release"),
+                       ("preview", "contact sheet of scenes with projected 3D boxes")):
+        p = sub.add_parser(name, help=text)
+        p.add_argument("--out", type=Path, required=True, help="release folder")
+
     p = sub.add_parser("bench", help="benchmarks (figures, not pass/fail)")
-    p.add_argument("what", choices=["catalog"], help="which benchmark")
+    p.add_argument("what", choices=["catalog", "render"], help="which benchmark")
     p.add_argument("--models", type=int, default=1030, help="synthetic catalog size (default: %(default)s)")
     p.add_argument("--out", type=Path, default=Path("out/bench"), help="scratch folder (default: %(default)s)")
     _workers_arg(p)
     return parser
 
 
+def shard_from_env() -> int:
+    """SHARD from a cluster scheduler: Slurm arrays, then Kubernetes indexed jobs; else 0."""
+    import os
+
+    for var in ("SLURM_ARRAY_TASK_ID", "JOB_COMPLETION_INDEX"):
+        if os.environ.get(var, "").strip().isdigit():
+            return int(os.environ[var])
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["worker"]:  # the bare worker, also what farm/blender_worker.py runs
+        from .worker import main as worker_main
+
+        return worker_main(argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
     if not args.command:
@@ -102,10 +146,31 @@ def _dispatch(args) -> int:
         build_sample_pack(args.out, force=args.force)
         return 0
     if args.command == "bench":
-        from .bench import bench_catalog
+        from . import bench
 
-        bench_catalog(args.models, args.out, args.workers)
+        if args.what == "catalog":
+            bench.bench_catalog(args.models, args.out, args.workers)
+        else:
+            bench.bench_render(args.out)
         return 0
+    if args.command in ("merge", "validate", "preview"):
+        from . import release_cmds
+
+        if args.command == "merge":
+            return 0 if release_cmds.run_merge(args.out) else 1
+        if args.command == "validate":
+            return release_cmds.run_validate(args.out)
+        release_cmds.run_preview(args.out)
+        return 0
+    if args.command == "render":
+        from .worker import main as worker_main
+
+        shard = args.shard if args.shard is not None else shard_from_env()
+        if not 0 <= shard < args.num_shards:
+            print(f"error: shard {shard} is not in [0, {args.num_shards})", file=sys.stderr)
+            return 2
+        argv = ["--out", str(args.out), "--shard", str(shard), "--num-shards", str(args.num_shards)]
+        return worker_main(argv + (["--specs", str(args.specs)] if args.specs else []))
     manifest = load_manifest(args.manifest, args.overrides)
     if args.command == "catalog":
         from .catalog_cmd import run_catalog
@@ -123,6 +188,11 @@ def _dispatch(args) -> int:
                 return 1
         if not doc["models"] or (args.strict and doc["skipped"]):
             return 1
+        return 0
+    if args.command == "plan":
+        from .plan_cmd import run_plan
+
+        run_plan(manifest, args.out, args.workers)
         return 0
     if args.command == "variants":
         from .variants_cmd import run_variants

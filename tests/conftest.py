@@ -63,3 +63,57 @@ def blender():
     finally:
         parcel3d.unregister()
         bpy.ops.wm.read_factory_settings(use_empty=True)
+
+
+@pytest.fixture(scope="session")
+def sample_variants(sample_catalog, demo_manifest, tmp_path_factory) -> Path:
+    from farm.variants_cmd import run_variants
+
+    out = tmp_path_factory.mktemp("variants") / "scaled"
+    run_variants(sample_catalog[0], out, demo_manifest, workers=2)
+    return out
+
+
+def tiny_manifest(demo_manifest: dict, **render) -> dict:
+    import copy
+
+    m = copy.deepcopy(demo_manifest)
+    m["render"].update({"width": 160, "height": 120, "samples": 2, **render})
+    m["scenes"]["per_group"] = 2
+    return m
+
+
+def rehash(spec: dict) -> dict:
+    from parcel3d.core.spec import spec_hash
+
+    spec["hash"] = spec_hash(spec)
+    return spec
+
+
+@pytest.fixture(scope="session")
+def specs(sample_catalog, sample_variants, demo_manifest):
+    """One tiny scene spec per group (160x120, 4 samples)."""
+    from farm.plan_cmd import plan_specs
+
+    m = tiny_manifest(demo_manifest, samples=4)
+    m["scenes"]["per_group"] = 1
+    return plan_specs(sample_catalog[1], sample_variants, m)
+
+
+@pytest.fixture(scope="session")
+def release(specs, tmp_path_factory):
+    """Three scenes rendered by the worker (the third without distractors) and merged."""
+    import copy
+
+    pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")
+    from farm.plan_cmd import write_specs
+    from farm.release_cmds import run_merge
+    from farm.worker import run_worker
+
+    out = tmp_path_factory.mktemp("release")
+    chosen = [specs[0], specs[1], rehash({**copy.deepcopy(specs[2]), "distractors": []})]
+    write_specs(chosen, out / "specs" / "scenes.jsonl")
+    summary = run_worker(out / "specs" / "scenes.jsonl", out)
+    assert summary["failed"] == [] and summary["rendered"] == 3
+    run_merge(out)
+    return out, chosen

@@ -31,8 +31,9 @@ DEFAULTS: dict[str, Any] = {
         "splits": {"train": 0.7, "validation": 0.15, "test": 0.15},
     },
     "variants": {"per_model": 10, "scale_low": 0.5, "scale_mode": 1.0, "scale_high": 2.0},
-    "scenes": {"per_group": 200, "damaged_fraction": 0.5},
-    "render": {"width": 1080, "height": 720, "samples": 128},
+    "scenes": {"per_group": 200, "damaged_fraction": 0.5, "preset": "paper"},
+    "render": {"width": 1080, "height": 720, "samples": 128, "adaptive_threshold": 0.0, "denoise": False,
+               "threads": 0},
 }
 
 #: Keys whose values are paths (resolved against the manifest's folder).
@@ -47,13 +48,24 @@ def _type_ok(default: Any, value: Any) -> bool:
     if isinstance(default, float):
         return isinstance(value, (int, float)) and not isinstance(value, bool)
     if isinstance(default, list):
-        return isinstance(value, list) and all(isinstance(v, str) for v in value)
+        if not isinstance(value, list):
+            return False
+        if default and isinstance(default[0], (int, float)):  # a numeric range like [low, high]
+            return len(value) == len(default) and all(_type_ok(1.0, v) for v in value)
+        return all(isinstance(v, str) for v in value)
     return isinstance(value, type(default))
 
 
 def _type_name(default: Any) -> str:
+    if isinstance(default, list) and default and isinstance(default[0], (int, float)):
+        return f"a list of {len(default)} numbers"
     return {bool: "true/false", int: "an integer", float: "a number", list: "a list of strings",
             str: "a string", dict: "an object"}[type(default)]
+
+
+def merge_checked(base: dict, update: dict, source: str | None) -> None:
+    """Update ``base`` in place with ``update``; every key and type must already exist in ``base``."""
+    _merge(base, update, "", source)
 
 
 def _merge(base: dict, update: dict, where: str, source: str | None) -> None:
@@ -70,7 +82,11 @@ def _merge(base: dict, update: dict, where: str, source: str | None) -> None:
         else:
             if not _type_ok(default, value):
                 raise ConfigError(source, f"{path!r} must be {_type_name(default)}, got {json.dumps(value)}")
-            base[key] = float(value) if isinstance(default, float) else value
+            if isinstance(default, float):
+                value = float(value)
+            elif isinstance(default, list) and default and isinstance(default[0], (int, float)):
+                value = [float(v) for v in value]
+            base[key] = value
 
 
 def get(manifest: dict, dotted: str) -> Any:
@@ -119,6 +135,8 @@ def _check_values(m: dict, source: str | None) -> None:
         raise ConfigError(source, "'variants.per_model' must be >= 0")
     if not 0.0 <= m["scenes"]["damaged_fraction"] <= 1.0:
         raise ConfigError(source, "'scenes.damaged_fraction' must be within [0, 1]")
+    if m["render"]["adaptive_threshold"] < 0 or m["render"]["threads"] < 0:
+        raise ConfigError(source, "'render.adaptive_threshold' and 'render.threads' must be >= 0")
     for key in ("width", "height", "samples"):
         if m["render"][key] < 1:
             raise ConfigError(source, f"'render.{key}' must be >= 1")

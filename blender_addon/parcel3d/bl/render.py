@@ -1,0 +1,93 @@
+"""Render a scene spec with Cycles and write every per-scene output (via core.scene_outputs)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import time
+from pathlib import Path
+
+import bpy
+import numpy as np
+
+from ..core import exr
+from ..core.scene_outputs import finalize_rgb, finish_scene, scene_dir_rel, write_complete_marker
+from .scene import FULL_LAYER, TARGET_LAYER, build_scene
+
+
+def _save_passes(folder: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Write rgb.png from the render result; return (full ids, target-alone ids, depth), top row first."""
+    scene = bpy.context.scene
+    result = bpy.data.images["Render Result"]
+    settings = scene.render.image_settings
+    settings.media_type = "IMAGE"
+    settings.file_format = "PNG"
+    settings.color_mode = "RGB"
+    settings.color_depth = "8"
+    settings.compression = 15
+    result.save_render(str(folder / "rgb.png"), scene=scene)
+    settings.media_type = "MULTI_LAYER_IMAGE"
+    settings.file_format = "OPEN_EXR_MULTILAYER"
+    settings.color_depth = "32"
+    settings.exr_codec = "ZIP"
+    passes = folder / ".passes.exr"
+    result.save_render(str(passes), scene=scene)
+    try:
+        ch = exr.read_channels(passes)
+    finally:
+        passes.unlink(missing_ok=True)
+    full = np.rint(ch[f"{FULL_LAYER}.Object Index.X"]).astype(np.int32)
+    alone = np.rint(ch[f"{TARGET_LAYER}.Object Index.X"]).astype(np.int32)
+    return full, alone, ch[f"{FULL_LAYER}.Depth.Z"].astype(np.float32)
+
+
+def render_spec(spec: dict, release_root: Path) -> tuple[dict, dict]:
+    """Render ``spec`` into ``release_root/scenes/<split>/<scene_id>/``; return (record, timings).
+
+    Output goes to a hidden temp folder renamed into place at the end, so a killed render never
+    leaves a folder that looks finished. When the measured visibility is below the spec's
+    limit, the distractor hiding most of the target is removed and the scene rendered again
+    (recorded in the annotation), up to ``occlusion.render_resamples`` times.
+    """
+    final = Path(release_root) / scene_dir_rel(spec)
+    tmp = final.with_name(f".{final.name}.partial-{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    timings = {"build": 0.0, "render": 0.0, "write": 0.0, "annotate": 0.0}
+    excluded: list[int] = []
+    resamples: list[dict] = []
+    target_id = spec["target"]["instance_id"]
+    try:
+        while True:
+            t0 = time.perf_counter()
+            build_scene(spec, exclude_distractors=tuple(excluded))
+            t1 = time.perf_counter()
+            bpy.ops.render.render(write_still=False)
+            t2 = time.perf_counter()
+            full, alone, depth = _save_passes(tmp)
+            t3 = time.perf_counter()
+            timings["build"] += t1 - t0
+            timings["render"] += t2 - t1
+            timings["write"] += t3 - t2
+            unoccluded = int((alone == target_id).sum())
+            visibility = (full == target_id).sum() / unoccluded if unoccluded else 0.0
+            remaining = [d["instance_id"] for d in spec["distractors"] if d["instance_id"] not in excluded]
+            if visibility >= 1.0 - spec["occlusion"]["max"] or not remaining \
+                    or len(resamples) >= spec["occlusion"]["render_resamples"]:
+                break
+            hidden = {i: int(((alone == target_id) & (full == i)).sum()) for i in remaining}
+            worst = max(sorted(hidden), key=lambda i: hidden[i])
+            excluded.append(worst)
+            resamples.append({"visibility": round(float(visibility), 6), "removed_instance": worst})
+        t4 = time.perf_counter()
+        finalize_rgb(tmp / "rgb.png", spec["effects"]["noise_sigma"], spec["seed"])
+        record = finish_scene(spec, tmp, full, alone, depth, resamples)
+        timings["annotate"] = time.perf_counter() - t4
+        write_complete_marker(tmp, {k: round(v, 4) for k, v in timings.items()})
+        if final.exists():
+            shutil.rmtree(final)
+        os.replace(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return record, timings

@@ -1,0 +1,202 @@
+"""Build a Blender scene from a scene spec: objects, materials, world, camera, render settings.
+
+Everything comes from the spec; nothing here draws random numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import bpy
+import numpy as np
+from mathutils import Matrix
+
+from ..core.errors import Parcel3DError
+from ..core.objio import read_obj
+from .gso_import import textured_material
+from .mesh import new_mesh
+
+FULL_LAYER, TARGET_LAYER = "Full", "Target"
+DISTRACTORS, FLOOR = "Distractors", "Floor"
+
+
+def reset() -> None:
+    """Empty factory scene and no orphan data: each scene starts from the same state."""
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.data.orphans_purge(do_local_ids=True, do_linked_ids=True, do_recursive=True)
+
+
+def _texture(path: str | None) -> Path | None:
+    if path is None:
+        return None
+    p = Path(path)
+    return p if p.is_file() else None
+
+
+def add_mesh_object(name: str, mesh_path: str, texture: str | None, matrix, pass_index: int,
+                    collection: bpy.types.Collection) -> bpy.types.Object:
+    obj = read_obj(mesh_path)
+    me = new_mesh(name, obj.vertices, obj.faces, obj.uvs, obj.face_uvs)
+    me.materials.append(textured_material(name, _texture(texture)))
+    for poly in me.polygons:
+        poly.use_smooth = False
+    ob = bpy.data.objects.new(name, me)
+    ob.matrix_world = Matrix(matrix)
+    ob.pass_index = pass_index
+    collection.objects.link(ob)
+    return ob
+
+
+def _world(spec_env: dict) -> None:
+    world = bpy.data.worlds.new("Parcel3D world")
+    bpy.context.scene.world = world
+    nt = world.node_tree
+    bg = next(n for n in nt.nodes if n.type == "BACKGROUND")
+    bg.inputs["Strength"].default_value = float(spec_env["strength"])
+    coord = nt.nodes.new("ShaderNodeTexCoord")
+    mapping = nt.nodes.new("ShaderNodeMapping")
+    mapping.inputs["Rotation"].default_value = (0.0, 0.0, math.radians(spec_env["rotation_deg"]))
+    nt.links.new(coord.outputs["Generated"], mapping.inputs["Vector"])
+    if spec_env["kind"] == "map":
+        path = Path(spec_env["path"])
+        try:
+            image = bpy.data.images.load(str(path), check_existing=True)
+            image.pixels[0]  # force the load now so a broken file fails here, naming itself
+        except (RuntimeError, IndexError) as exc:
+            raise Parcel3DError(path, f"cannot load environment map: {exc}") from None
+        env = nt.nodes.new("ShaderNodeTexEnvironment")
+        env.image = image
+        nt.links.new(mapping.outputs["Vector"], env.inputs["Vector"])
+        nt.links.new(env.outputs["Color"], bg.inputs["Color"])
+        return
+    # Procedural studio sky: a vertical gradient plus a sun for shadows.
+    sep = nt.nodes.new("ShaderNodeSeparateXYZ")
+    ramp = nt.nodes.new("ShaderNodeValToRGB")
+    nt.links.new(mapping.outputs["Vector"], sep.inputs["Vector"])
+    nt.links.new(sep.outputs["Z"], ramp.inputs["Fac"])
+    ramp.color_ramp.elements[0].position = 0.45
+    ramp.color_ramp.elements[0].color = (0.28, 0.26, 0.24, 1.0)
+    ramp.color_ramp.elements[1].position = 0.75
+    ramp.color_ramp.elements[1].color = (0.62, 0.72, 0.85, 1.0)
+    nt.links.new(ramp.outputs["Color"], bg.inputs["Color"])
+    sun_data = bpy.data.lights.new("Sun", "SUN")
+    sun_data.energy = 3.0 * float(spec_env["strength"])
+    sun_data.angle = math.radians(3.0)
+    sun = bpy.data.objects.new("Sun", sun_data)
+    el, az = math.radians(spec_env["sun_elevation_deg"]), math.radians(spec_env["sun_azimuth_deg"])
+    sun.rotation_euler = (math.pi / 2 - el, 0.0, az + math.pi / 2)
+    bpy.context.scene.collection.objects.link(sun)
+
+
+def _camera(spec: dict) -> bpy.types.Object:
+    cam_spec, fx = spec["camera"], spec["effects"]
+    data = bpy.data.cameras.new("Camera")
+    data.lens = float(cam_spec["focal_mm"])
+    data.sensor_width = float(cam_spec["sensor_mm"])
+    data.sensor_fit = "HORIZONTAL"
+    data.clip_start, data.clip_end = 0.01, 1000.0
+    if fx["dof"]:
+        data.dof.use_dof = True
+        data.dof.focus_distance = float(fx["dof"]["focus_m"])
+        data.dof.aperture_fstop = float(fx["dof"]["fstop"])
+    cam = bpy.data.objects.new("Camera", data)
+    cam.matrix_world = Matrix(cam_spec["matrix"])
+    bpy.context.scene.collection.objects.link(cam)
+    bpy.context.scene.camera = cam
+    if fx["motion"]:
+        # The shutter opens at frame 1 and closes at frame 2: the camera slides by ``motion``.
+        scene = bpy.context.scene
+        start = np.array(cam_spec["matrix"])[:3, 3]
+        prefs = bpy.context.preferences.edit
+        previous, prefs.keyframe_new_interpolation_type = prefs.keyframe_new_interpolation_type, "LINEAR"
+        try:
+            for frame, pos in ((0, start - np.asarray(fx["motion"])), (2, start + np.asarray(fx["motion"]))):
+                cam.location = pos.tolist()
+                cam.keyframe_insert("location", frame=frame)
+        finally:
+            prefs.keyframe_new_interpolation_type = previous
+        scene.frame_set(1)
+        scene.render.use_motion_blur = True
+        scene.render.motion_blur_shutter = 1.0
+    return cam
+
+
+def _floor(collection: bpy.types.Collection) -> None:
+    size = 50.0
+    v = np.array([[-size, -size, 0], [size, -size, 0], [size, size, 0], [-size, size, 0]], float)
+    me = new_mesh("Floor", v, np.array([[0, 1, 2], [0, 2, 3]]))
+    ob = bpy.data.objects.new("Floor", me)
+    ob.is_shadow_catcher = True
+    ob.pass_index = 0
+    collection.objects.link(ob)
+
+
+def _render_settings(spec: dict) -> None:
+    scene = bpy.context.scene
+    r = spec["render"]
+    scene.render.engine = "CYCLES"
+    scene.cycles.device = "CPU"
+    scene.cycles.samples = int(r["samples"])
+    scene.cycles.seed = int(r["seed"])
+    scene.cycles.use_animated_seed = False
+    scene.cycles.use_adaptive_sampling = r["adaptive_threshold"] > 0
+    if r["adaptive_threshold"] > 0:
+        scene.cycles.adaptive_threshold = float(r["adaptive_threshold"])
+    scene.cycles.use_denoising = bool(r["denoise"])
+    if r["denoise"]:
+        scene.cycles.denoiser = "OPENIMAGEDENOISE"
+    scene.render.threads_mode = "FIXED" if r["threads"] else "AUTO"
+    if r["threads"]:
+        scene.render.threads = int(r["threads"])
+    scene.render.resolution_x, scene.render.resolution_y = int(r["width"]), int(r["height"])
+    scene.render.resolution_percentage = 100
+    scene.render.film_transparent = False
+    # No dates, render times or host names in the files: same spec, same bytes.
+    for attr in dir(scene.render):
+        if attr.startswith("use_stamp"):
+            setattr(scene.render, attr, False)
+    scene.view_settings.view_transform = "Standard"
+    scene.view_settings.look = "None"
+    scene.view_settings.exposure = float(spec["effects"]["exposure"])
+    scene.view_settings.gamma = 1.0
+    scene.display_settings.display_device = "sRGB"
+    scene.sequencer_colorspace_settings.name = "sRGB"
+
+
+def _view_layers() -> None:
+    scene = bpy.context.scene
+    full = scene.view_layers[0]
+    full.name = FULL_LAYER
+    target = scene.view_layers.new(TARGET_LAYER)
+    for layer in (full, target):
+        layer.use_pass_z = True
+        layer.use_pass_object_index = True
+    # The target alone, one sample: its unoccluded silhouette for the visibility fraction.
+    target.samples = 1
+    for name in (DISTRACTORS, FLOOR):
+        if name in target.layer_collection.children:
+            target.layer_collection.children[name].exclude = True
+
+
+def build_scene(spec: dict, *, exclude_distractors: tuple[int, ...] = ()) -> dict:
+    """Build ``spec`` into the (freshly reset) current Blender session; returns the objects."""
+    reset()
+    scene = bpy.context.scene
+    root = scene.collection
+    distractors = bpy.data.collections.new(DISTRACTORS)
+    root.children.link(distractors)
+    floor = bpy.data.collections.new(FLOOR)
+    root.children.link(floor)
+    t = spec["target"]
+    target = add_mesh_object("Target", t["mesh"], t["texture"], t["matrix"], t["instance_id"], root)
+    others = [add_mesh_object(f"Distractor_{d['instance_id']}", d["mesh"], d["texture"], d["matrix"], d["instance_id"],
+                              distractors)
+              for d in spec["distractors"] if d["instance_id"] not in exclude_distractors]
+    if spec["effects"]["floor"]:
+        _floor(floor)
+    _world(spec["environment"])
+    camera = _camera(spec)
+    _render_settings(spec)
+    _view_layers()
+    return {"target": target, "distractors": others, "camera": camera}

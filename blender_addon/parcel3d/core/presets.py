@@ -1,0 +1,59 @@
+"""Shipped JSON presets (read-only) and user presets, strictly validated against the defaults.
+
+A preset file states only what it changes from the paper preset of its kind; unknown keys and
+wrong types are errors naming the key and the file (the manifest's rules, shared code).
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+from pathlib import Path
+
+from .errors import ConfigError
+from .manifest import merge_checked
+
+PRESETS_DIR = Path(__file__).resolve().parent.parent / "presets"
+KINDS = ("scenes",)
+
+
+def _read(path: Path) -> dict:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(path, f"cannot read preset: {exc.strerror or exc}") from None
+    except json.JSONDecodeError as exc:
+        raise ConfigError(path, f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(path, "a preset must be a JSON object")
+    data.pop("$comment", None)
+    return data
+
+
+def shipped(kind: str) -> list[str]:
+    return sorted(p.stem for p in (PRESETS_DIR / kind).glob("*.json"))
+
+
+def preset_path(kind: str, name_or_path: str) -> Path:
+    candidate = Path(name_or_path)
+    if candidate.suffix == ".json" or os.sep in name_or_path:
+        return candidate
+    path = PRESETS_DIR / kind / f"{name_or_path}.json"
+    if not path.is_file():
+        raise ConfigError(None, f"unknown {kind} preset {name_or_path!r} (shipped: {', '.join(shipped(kind))})")
+    return path
+
+
+def load_preset(kind: str, name_or_path: str) -> dict:
+    """The paper preset of ``kind`` updated by the named (or given) preset file."""
+    if kind not in KINDS:
+        raise ConfigError(None, f"unknown preset kind {kind!r}")
+    base = _read(PRESETS_DIR / kind / "paper.json")
+    path = preset_path(kind, name_or_path)
+    if path.resolve() != (PRESETS_DIR / kind / "paper.json").resolve():
+        merged = copy.deepcopy(base)
+        merge_checked(merged, _read(path), str(path))
+        base = merged
+    base["_name"] = path.stem
+    return base

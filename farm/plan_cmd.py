@@ -1,0 +1,82 @@
+"""``python -m farm plan``: asset stages that are missing, then every scene spec of the release."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from parcel3d.core import grouping
+from parcel3d.core.errors import ConfigError
+from parcel3d.core.objio import write_text_atomic
+from parcel3d.core.presets import load_preset
+from parcel3d.core.scene_sampling import distractor_assets, sample_scene, target_assets
+
+from .progress import bar
+
+ENV_SUFFIXES = (".hdr", ".exr")
+
+
+def env_maps(paths: list[str]) -> list[str]:
+    """Environment map files from manifest entries (files or folders), sorted."""
+    out = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            out += sorted(str(f) for f in p.iterdir() if f.suffix.lower() in ENV_SUFFIXES)
+        elif p.is_file():
+            out.append(str(p))
+        else:
+            raise ConfigError(p, "environment map path does not exist")
+    return out
+
+
+def plan_specs(catalog: dict, variants_dir: Path, manifest: dict) -> list[dict]:
+    """All scene specs: ``scenes.per_group`` per group of picked models, indices in group order."""
+    preset = load_preset("scenes", manifest["scenes"]["preset"])
+    seed = int(manifest["seed"])
+    targets = target_assets(catalog, variants_dir)
+    distractors = distractor_assets(catalog)
+    maps = env_maps(manifest["assets"]["hdri"])
+    fractions = manifest["catalog"]["splits"]
+    maps_by_split = {s: [m for m in maps if grouping.split_for(seed, "env:" + Path(m).name, fractions) == s]
+                     for s in grouping.SPLITS}
+    groups = sorted({a.group for a in targets})
+    per_group = int(manifest["scenes"]["per_group"])
+    specs = []
+    with bar(len(groups) * per_group, "plan", unit="scene") as progress:
+        for g_index, group in enumerate(groups):
+            pool = [a for a in targets if a.group == group]
+            split = pool[0].split
+            for k in range(per_group):
+                index = g_index * per_group + k
+                specs.append(sample_scene(index=index, seed=seed, split=split, targets=pool, distractors=distractors,
+                                          envmaps=maps_by_split[split] or maps, preset=preset,
+                                          render=manifest["render"]))
+                progress.update(1)
+    return specs
+
+
+def write_specs(specs: list[dict], path: Path) -> None:
+    write_text_atomic(path, "".join(json.dumps(s, sort_keys=True) + "\n" for s in specs))
+
+
+def run_plan(manifest: dict, out: Path, workers: int) -> Path:
+    """Catalog and variants when missing, then ``OUT/specs/scenes.jsonl``."""
+    from .catalog_cmd import run_catalog
+    from .variants_cmd import run_variants
+
+    catalog_path = out / "catalog.json"
+    if not catalog_path.is_file():
+        run_catalog(manifest["assets"]["gso"], catalog_path, manifest, workers)
+    variants_dir = out / "assets" / "scaled"
+    run_variants(catalog_path, variants_dir, manifest, workers)
+    catalog = json.loads(catalog_path.read_text(encoding="utf-8"))
+    specs = plan_specs(catalog, variants_dir, manifest)
+    if manifest["scenes"]["damaged_fraction"] > 0:
+        print(f"note: scenes.damaged_fraction={manifest['scenes']['damaged_fraction']:g} asked, but no damaged "
+              "assets exist yet; all scenes are intact", file=sys.stderr)
+    path = out / "specs" / "scenes.jsonl"
+    write_specs(specs, path)
+    splits = {s: sum(x["split"] == s for x in specs) for s in grouping.SPLITS}
+    print(f"plan: {len(specs)} scenes ({', '.join(f'{k} {v}' for k, v in splits.items())}) -> {path}")
+    return path

@@ -1,0 +1,57 @@
+"""``merge``, ``validate`` and ``preview`` over a release folder."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from parcel3d import __version__
+from parcel3d.core import grouping
+from parcel3d.core.objio import write_text_atomic
+from parcel3d.core.omni3d import merge
+from parcel3d.core.preview import annotated_scene, contact_sheet
+from parcel3d.core.validate import validate_release
+
+
+def scene_records(release: Path) -> list[tuple[Path, dict]]:
+    """(folder, annotations.json) of every finished scene, in scene-index order."""
+    out = []
+    for marker in sorted((release / "scenes").glob("*/*/_complete.json")):
+        rec = json.loads((marker.parent / "annotations.json").read_text(encoding="utf-8"))
+        out.append((marker.parent, rec))
+    return sorted(out, key=lambda fr: fr[1]["image"]["id"])
+
+
+def run_merge(release: Path) -> dict[str, int]:
+    records = scene_records(release)
+    counts = {}
+    for split in grouping.SPLITS:
+        chosen = [r for _, r in records if r["spec"]["split"] == split]
+        if not chosen:
+            continue
+        path = release / f"Parcel3D_{split}.json"
+        write_text_atomic(path, json.dumps(merge(chosen, split, __version__), sort_keys=True) + "\n")
+        counts[split] = len(chosen)
+    print("merge: " + ", ".join(f"{k} {v} images -> Parcel3D_{k}.json" for k, v in counts.items()))
+    return counts
+
+
+def run_validate(release: Path) -> int:
+    checked, problems = validate_release(release)
+    for p in problems:
+        print(f"  {p}")
+    print(f"validate: {checked} records checked, {len(problems)} problems")
+    return 1 if problems or not checked else 0
+
+
+def run_preview(release: Path, count: int = 6) -> Path:
+    records = scene_records(release)[:count]
+    if not records:
+        raise SystemExit(f"error: {release}: no finished scenes to preview")
+    images = [annotated_scene(folder, rec) for folder, rec in records]
+    labels = [f"{rec['spec']['scene_id']}  {rec['spec']['target']['model']}" for _, rec in records]
+    sheet = contact_sheet(images, columns=3, labels=labels)
+    path = release / "preview.jpg"
+    sheet.save(path, quality=90)
+    print(f"preview: {path}")
+    return path

@@ -1,0 +1,128 @@
+"""Scene specs: deterministic, valid, paper rules respected, no interpenetration."""
+
+import copy
+import json
+
+import manifold3d
+import numpy as np
+import pytest
+from conftest import tiny_manifest
+
+from farm.plan_cmd import plan_specs
+from parcel3d.core.camera import intrinsics, project, world_to_omni
+from parcel3d.core.cuboid_frame import corners_object
+from parcel3d.core.errors import ConfigError
+from parcel3d.core.objio import read_obj
+from parcel3d.core.presets import load_preset
+from parcel3d.core.scene_sampling import distractor_assets, sample_scene, target_assets
+from parcel3d.core.spec import spec_hash, validate_spec
+
+
+@pytest.fixture(scope="module")
+def specs(sample_catalog, sample_variants, demo_manifest):
+    m = tiny_manifest(demo_manifest)
+    m["scenes"]["per_group"] = 5
+    return plan_specs(sample_catalog[1], sample_variants, m)
+
+
+def test_specs_valid_hashed_and_deterministic(specs, sample_catalog, sample_variants, demo_manifest):
+    assert len(specs) == 6 * 5
+    for s in specs:
+        validate_spec(s)
+        assert s["hash"] == spec_hash(s)
+    m = tiny_manifest(demo_manifest)
+    m["scenes"]["per_group"] = 5
+    again = plan_specs(sample_catalog[1], sample_variants, m)
+    assert [json.dumps(a, sort_keys=True) for a in again] == [json.dumps(a, sort_keys=True) for a in specs]
+
+
+def test_scene_depends_only_on_seed_and_index(sample_catalog, sample_variants, demo_manifest):
+    cat = sample_catalog[1]
+    targets = [a for a in target_assets(cat, sample_variants) if a.split == "train"]
+    kw = dict(seed=5, split="train", targets=targets, distractors=distractor_assets(cat), envmaps=[],
+              preset=load_preset("scenes", "paper"), render=tiny_manifest(demo_manifest)["render"])
+    a = sample_scene(index=7, **kw)
+    sample_scene(index=3, **kw)  # planning other scenes in between changes nothing
+    assert sample_scene(index=7, **kw) == a
+    assert sample_scene(index=8, **kw)["hash"] != a["hash"]
+
+
+def test_paper_rules(specs, sample_catalog):
+    classes = {m["name"]: m for m in sample_catalog[1]["models"]}
+    preset = load_preset("scenes", "paper")
+    for s in specs:
+        c = s["camera"]
+        assert 20 <= c["elevation_deg"] <= 60 and 25 <= c["focal_mm"] <= 55 and c["sensor_mm"] == 36
+        assert 0 <= len(s["distractors"]) <= 3
+        for d in s["distractors"]:
+            assert classes[d["model"]]["class"] == "distractor" and classes[d["model"]]["split"] == s["split"]
+        assert classes[s["target"]["model"]]["split"] == s["split"]
+        assert s["occlusion"]["precheck_visibility"] >= 1 - preset["occlusion"]["max"]
+        # the whole 3D box projects into the frame
+        R, t = world_to_omni(np.asarray(c["matrix"]))
+        box = s["target"]["box"]
+        corners = corners_object(box["dimensions"]) @ np.asarray(box["R_world"]).T + box["center_world"]
+        uv = project(intrinsics(c["focal_mm"], 160, 120), corners @ R.T + t)
+        assert (uv >= 0).all() and (uv[:, 0] <= 160).all() and (uv[:, 1] <= 120).all()
+    assert any(s["distractors"] for s in specs)
+
+
+def _manifold(path, matrix):
+    obj = read_obj(path)
+    v = obj.vertices @ np.asarray(matrix)[:3, :3].T + np.asarray(matrix)[:3, 3]
+    return manifold3d.Manifold(manifold3d.Mesh(vert_properties=v.astype(np.float32), tri_verts=obj.faces.astype(np.uint32)))
+
+
+def test_no_interpenetration_by_manifold_intersection(specs):
+    checked = 0
+    for s in specs:
+        solids = [_manifold(s["target"]["mesh"], s["target"]["matrix"])]
+        solids += [_manifold(d["mesh"], d["matrix"]) for d in s["distractors"]]
+        for i in range(len(solids)):
+            for j in range(i + 1, len(solids)):
+                assert (solids[i] ^ solids[j]).volume() < 1e-9
+                checked += 1
+    assert checked > 0
+
+
+def test_target_box_matches_its_mesh(specs):
+    for s in specs[:6]:
+        obj = read_obj(s["target"]["mesh"])
+        m = np.asarray(s["target"]["matrix"])
+        world = obj.vertices @ m[:3, :3].T + m[:3, 3]
+        box = s["target"]["box"]
+        local = (world - box["center_world"]) @ np.asarray(box["R_world"])
+        W, H, L = box["dimensions"]
+        assert np.ptp(local, axis=0) == pytest.approx([L, H, W], rel=1e-3)
+        assert world[:, 2].min() == pytest.approx(0.0, abs=1e-6)  # resting on the ground
+
+
+def test_validation_names_the_key(specs):
+    bad = copy.deepcopy(specs[0])
+    del bad["camera"]["focal_mm"]
+    with pytest.raises(ConfigError, match="camera.focal_mm is missing"):
+        validate_spec(bad, "scenes.jsonl:1")
+    bad = copy.deepcopy(specs[0])
+    bad["render"]["samples"] = "many"
+    with pytest.raises(ConfigError, match="render.samples"):
+        validate_spec(bad)
+    bad = copy.deepcopy(specs[0])
+    bad["target"]["matrix"][0][0] = float("nan")
+    with pytest.raises(ConfigError, match="target.matrix must be a 4x4 matrix of finite numbers"):
+        validate_spec(bad)
+    bad = copy.deepcopy(specs[0])
+    bad["render"]["smaples"] = 3
+    with pytest.raises(ConfigError, match="unknown key 'render.smaples'"):
+        validate_spec(bad)
+
+
+def test_grounded_preset_and_unknown_preset_key(tmp_path):
+    grounded = load_preset("scenes", "grounded")
+    assert grounded["effects"]["floor"] is True and grounded["camera"]["focal_mm"] == [25.0, 55.0]
+    path = tmp_path / "mine.json"
+    path.write_text('{"effects": {"flor": true}}')
+    with pytest.raises(ConfigError) as err:
+        load_preset("scenes", str(path))
+    assert "effects.flor" in str(err.value) and str(path) in str(err.value)
+    with pytest.raises(ConfigError, match="unknown scenes preset 'nope'"):
+        load_preset("scenes", "nope")
