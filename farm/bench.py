@@ -9,8 +9,11 @@ import time
 import zipfile
 from pathlib import Path
 
+import numpy as np
+
 from parcel3d.core.manifest import load_manifest
 
+from .paths import DEFAULT_MANIFEST
 from .samplepack import build_sample_pack
 
 
@@ -72,3 +75,74 @@ def bench_catalog(models: int, out: Path, workers: int) -> None:
     print(f"wall time          {wall:.1f} s  ({len(doc['models']) / wall:.1f} models/s)   goal: <= 60 s for 1,030 models")
     print(f"per model          {1000 * wall * workers / max(1, len(doc['models'])):.1f} ms of worker time")
     print(f"peak RSS           {rss_self:.0f} MiB main process, {rss_child:.0f} MiB largest worker")
+
+
+def _psnr(a: np.ndarray, b: np.ndarray) -> float:
+    mse = np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2)
+    return float("inf") if mse == 0 else 10 * np.log10(255.0 ** 2 / mse)
+
+
+def _bench_spec(out: Path, width: int, height: int, samples: int, threshold: float, denoise: bool) -> dict:
+    """The first demo scene (with distractors, if any has them) at the given render settings."""
+    import json as _json
+
+    from .plan_cmd import run_plan
+
+    overrides = ["scenes.per_group=2", "scenes.preset=grounded"]
+    if SHARED_HDRI.is_file():  # a real environment makes the benchmark scene realistic
+        overrides.append(f'assets.hdri=["{SHARED_HDRI}"]')
+    manifest = load_manifest(DEFAULT_MANIFEST, overrides)
+    specs_path = out / "plan" / "specs" / "scenes.jsonl"
+    if not specs_path.is_file():
+        run_plan(manifest, out / "plan", 2)
+    specs = [_json.loads(l) for l in specs_path.read_text().splitlines()]
+    spec = next((s for s in specs if s["distractors"]), specs[0])
+    scale_spec = dict(spec)
+    scale_spec["render"] = {**spec["render"], "width": width, "height": height, "samples": samples,
+                            "adaptive_threshold": threshold, "denoise": denoise}
+    from parcel3d.core.spec import spec_hash
+
+    scale_spec["hash"] = spec_hash(scale_spec)
+    return scale_spec
+
+
+SHARED_HDRI = DEFAULT_MANIFEST.parent.parent / "shared" / "hdri" / "venice_sunset_1k.hdr"
+
+
+def bench_render(out: Path, samples: int = 128, fast_samples: int = 32, fast_threshold: float = 0.05,
+                 ref_samples: int = 1024, psnr_scale: float = 1 / 3) -> None:
+    """Per-image wall time split at 1080x720, and PSNR of the fast setting against a reference."""
+    from PIL import Image
+
+    from parcel3d.bl.render import render_spec
+
+    os.environ.setdefault("PARCEL3D_NO_PROGRESS", "1")
+    out = Path(out) / "render"
+    rows = []
+    for label, n, thr, dn in (("paper: 128 samples", samples, 0.0, False),
+                              (f"fast: adaptive {fast_threshold:g}, <= {fast_samples} samples, OIDN", fast_samples,
+                               fast_threshold, True)):
+        spec = _bench_spec(out, 1080, 720, n, thr, dn)
+        t0 = time.perf_counter()
+        _, timings = render_spec(spec, out / label.split(":")[0])
+        wall = time.perf_counter() - t0
+        rows.append((label, wall, timings))
+        print(f"  {label}: {wall:.1f} s", flush=True)
+    w, h = round(1080 * psnr_scale), round(720 * psnr_scale)
+    images = {}
+    for label, n, thr, dn in (("reference", ref_samples, 0.0, False), ("fast", fast_samples, fast_threshold, True),
+                              ("paper", samples, 0.0, False)):
+        spec = _bench_spec(out, w, h, n, thr, dn)
+        rec, _ = render_spec(spec, out / f"psnr_{label}")
+        images[label] = np.asarray(Image.open(out / f"psnr_{label}" / rec["image"]["file_path"]))
+    print()
+    env = SHARED_HDRI.name if SHARED_HDRI.is_file() else "procedural sky (no ../shared/hdri)"
+    print("== bench: render (1080x720, Cycles CPU, %d cores; grounded preset, %s) ==" % (os.cpu_count() or 1, env))
+    print(f"{'setting':<42} {'wall s':>7} {'build':>7} {'render':>7} {'write':>7} {'annotate':>8} {'not Cycles':>11}")
+    for label, wall, t in rows:
+        other = wall - t["render"]
+        print(f"{label:<42} {wall:7.1f} {t['build']:7.2f} {t['render']:7.1f} {t['write']:7.2f} {t['annotate']:8.2f} "
+              f"{100 * other / wall:10.1f}%")
+    print("goal: everything that is not Cycles' own render time <= 5% of the image's wall time")
+    print(f"PSNR at {w}x{h} against {ref_samples} samples: fast {_psnr(images['fast'], images['reference']):.2f} dB, "
+          f"paper 128 samples {_psnr(images['paper'], images['reference']):.2f} dB")

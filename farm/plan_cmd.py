@@ -8,9 +8,11 @@ from pathlib import Path
 
 from parcel3d.core import grouping
 from parcel3d.core.errors import ConfigError
+from parcel3d.core.gso import sha256_file
 from parcel3d.core.objio import write_text_atomic
 from parcel3d.core.presets import load_preset
 from parcel3d.core.scene_sampling import distractor_assets, sample_scene, target_assets
+from parcel3d.core.spec import spec_hash
 
 from .progress import bar
 
@@ -60,6 +62,15 @@ def write_specs(specs: list[dict], path: Path) -> None:
     write_text_atomic(path, "".join(json.dumps(s, sort_keys=True) + "\n" for s in specs))
 
 
+def _variants_digest(variants_dir: Path) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    for record in sorted(Path(variants_dir).glob("*/variants.json")):
+        h.update(record.read_bytes())
+    return h.hexdigest()
+
+
 def run_plan(manifest: dict, out: Path, workers: int) -> Path:
     """Catalog and variants when missing, then ``OUT/specs/scenes.jsonl``."""
     from .catalog_cmd import run_catalog
@@ -70,13 +81,21 @@ def run_plan(manifest: dict, out: Path, workers: int) -> Path:
         run_catalog(manifest["assets"]["gso"], catalog_path, manifest, workers)
     variants_dir = out / "assets" / "scaled"
     run_variants(catalog_path, variants_dir, manifest, workers)
+    path = out / "specs" / "scenes.jsonl"
+    stamp_path = out / "specs" / "plan_stamp.json"
+    stamp = {"manifest": spec_hash({k: v for k, v in manifest.items() if k != "_source"}),
+             "preset": spec_hash(load_preset("scenes", manifest["scenes"]["preset"])),
+             "catalog_sha256": sha256_file(catalog_path), "variants_sha256": _variants_digest(variants_dir)}
+    if path.is_file() and stamp_path.is_file() and json.loads(stamp_path.read_text()) == stamp:
+        print(f"plan: up to date ({path})")
+        return path
     catalog = json.loads(catalog_path.read_text(encoding="utf-8"))
     specs = plan_specs(catalog, variants_dir, manifest)
     if manifest["scenes"]["damaged_fraction"] > 0:
         print(f"note: scenes.damaged_fraction={manifest['scenes']['damaged_fraction']:g} asked, but no damaged "
               "assets exist yet; all scenes are intact", file=sys.stderr)
-    path = out / "specs" / "scenes.jsonl"
     write_specs(specs, path)
+    write_text_atomic(stamp_path, json.dumps(stamp, indent=1) + "\n")
     splits = {s: sum(x["split"] == s for x in specs) for s in grouping.SPLITS}
     print(f"plan: {len(specs)} scenes ({', '.join(f'{k} {v}' for k, v in splits.items())}) -> {path}")
     return path

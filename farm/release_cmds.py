@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 
 from parcel3d import __version__
 from parcel3d.core import grouping
-from parcel3d.core.objio import write_text_atomic
+from parcel3d.core.objio import write_bytes_atomic, write_text_atomic
 from parcel3d.core.omni3d import merge
 from parcel3d.core.preview import annotated_scene, contact_sheet
 from parcel3d.core.validate import validate_release
@@ -52,6 +53,8 @@ def run_preview(release: Path, count: int = 6) -> Path:
     labels = [f"{rec['spec']['scene_id']}  {rec['spec']['target']['model']}" for _, rec in records]
     sheet = contact_sheet(images, columns=3, labels=labels)
     path = release / "preview.jpg"
-    sheet.save(path, quality=90)
+    buf = io.BytesIO()
+    sheet.save(buf, format="JPEG", quality=90)
+    write_bytes_atomic(path, buf.getvalue())
     print(f"preview: {path}")
     return path

@@ -150,7 +150,7 @@ def finish_scene(spec: dict, folder: Path, full_ids: np.ndarray, target_ids: np.
     unoccluded = int((target_ids == spec["target"]["instance_id"]).sum())
     ref = gt_depth(spec, local, faces)
     both = visible & np.isfinite(depth) & np.isfinite(ref)
-    depth_error = float(np.mean(np.abs(depth[both] - ref[both]))) if both.any() else float("nan")
+    depth_error = float(np.mean(np.abs(depth[both] - ref[both]))) if both.any() else -1.0  # -1: not measurable
     K, _, _ = camera_of(spec)
     R_cam, center_cam, dims = object_pose(spec)
     rel = scene_dir_rel(spec)

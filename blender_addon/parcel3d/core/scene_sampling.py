@@ -189,7 +189,7 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
     cam = look_at(eye, look, UP)
     K = intrinsics(focal, width, height, cam_p["sensor_mm"])
 
-    pool = [d for d in distractors if d.split == split] or []
+    pool = [d for d in distractors if d.split == split]
     count = int(rng.integers(preset["distractors"]["min"], preset["distractors"]["max"] + 1)) if pool else 0
     chosen = [pool[int(i)] for i in rng.choice(len(pool), size=min(count, len(pool)), replace=False)] if count else []
 

@@ -1,0 +1,44 @@
+"""plan / shard plumbing of the farm (no rendering)."""
+
+import json
+import subprocess
+import sys
+
+from conftest import REPO
+
+from farm.cli import shard_from_env
+from farm.worker import read_specs
+
+
+def test_plan_command_is_deterministic_and_skips_when_up_to_date(sample_pack, tmp_path):
+    args = [sys.executable, "-m", "farm", "plan", "--out", str(tmp_path / "rel"), "--workers", "2",
+            "--set", f'assets.gso=["{sample_pack}"]', "--set", "scenes.per_group=1",
+            "--set", "render.width=64", "--set", "render.height=48"]
+    first = subprocess.run(args, cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert first.returncode == 0, first.stderr
+    specs = (tmp_path / "rel/specs/scenes.jsonl").read_text().splitlines()
+    assert len(specs) == 6 and all(json.loads(s)["render"]["width"] == 64 for s in specs)
+    again = subprocess.run(args, cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert "plan: up to date" in again.stdout
+    other = subprocess.run(args[:-2] + ["--set", "render.height=50"], cwd=REPO, capture_output=True, text=True,
+                           timeout=300)
+    assert "plan: 6 scenes" in other.stdout
+    assert (tmp_path / "rel/specs/scenes.jsonl").read_text().splitlines() != specs
+
+
+def test_shards_partition_the_plan(tmp_path):
+    path = tmp_path / "s.jsonl"
+    path.write_text("".join(f'{{"i": {i}}}\n' for i in range(10)))
+    shards = [read_specs(path, k, 3) for k in range(3)]
+    lines = sorted(n for s in shards for n, _ in s)
+    assert lines == list(range(1, 11)) and [n for n, _ in shards[1]] == [2, 5, 8]
+
+
+def test_shard_from_scheduler_environment(monkeypatch):
+    monkeypatch.delenv("SLURM_ARRAY_TASK_ID", raising=False)
+    monkeypatch.delenv("JOB_COMPLETION_INDEX", raising=False)
+    assert shard_from_env() == 0
+    monkeypatch.setenv("JOB_COMPLETION_INDEX", "4")
+    assert shard_from_env() == 4
+    monkeypatch.setenv("SLURM_ARRAY_TASK_ID", "2")
+    assert shard_from_env() == 2
