@@ -46,10 +46,7 @@ render: plan
 
 demo: plan
 	$(PY) -m farm render --out $(OUT)
-	$(PY) -m farm merge --out $(OUT)
-	$(PY) -m farm validate --out $(OUT)
-	$(PY) -m farm preview --out $(OUT)
-	@echo "demo release: $(OUT)  (preview: $(OUT)/preview.jpg)"
+	$(PY) -m farm release --out $(OUT)
 
 test: $(STAMP)
 	$(PY) -m pytest -q tests
@@ -60,6 +57,7 @@ test-fast: $(STAMP)
 bench: sample-pack
 	$(PY) -m farm bench catalog --models 1030
 	$(PY) -m farm bench render
+	$(PY) -m farm bench farm
 
 clean:
 	rm -rf out

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -22,6 +23,8 @@ stages (each idempotent and resumable):
   merge       per-scene annotations -> Parcel3D_<split>.json (Omni3D)
   validate    geometric and file checks of every record; non-zero exit on problems
   preview     contact sheet of rendered scenes with their projected 3D boxes
+  release     merge + validate + SHA256SUMS, DATASHEET.md, preview.jpg, stats/ plots
+  stats       distribution plots (elevation, azimuth, focal, dimensions, visibility, ...)
   bench       benchmarks that print figures (make bench)
 
 examples:
@@ -82,6 +85,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "group with the scene preset (scenes.preset) into OUT/specs/scenes.jsonl. "
                                    "Scene i depends only on (seed, i) and the assets.")
     p.add_argument("--out", type=Path, required=True, help="release folder")
+    p.add_argument("--num-shards", type=int, default=1,
+                   help="also write specs/shard-KKKKK-of-NNNNN.jsonl, scene i in shard i %% N (default: 1)")
     _manifest_args(p)
     _workers_arg(p)
 
@@ -93,25 +98,63 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shard", type=int, default=None,
                    help="shard index (default: $SLURM_ARRAY_TASK_ID, $JOB_COMPLETION_INDEX, else 0)")
     p.add_argument("--num-shards", type=int, default=1)
+    p.add_argument("--workers", type=int, default=default_workers(),
+                   help="persistent Blender worker processes; cores are split between them (default: %(default)s)")
+    p.add_argument("--backend", choices=["local", "ray"], default="local", help="local processes or Ray actors")
+    p.add_argument("--address", help="Ray cluster address (default: start a local Ray instance)")
+    p.add_argument("--retries", type=int, default=2, help="retries of a scene whose worker died (default: 2)")
+    p.add_argument("--blender", metavar="PATH", help="run workers in this Blender binary instead of the bpy wheel")
 
     for name, text in (("merge", "per-scene annotations -> Parcel3D_<split>.json"),
                        ("validate", "check every record of a release"),
+                       ("release", "merge, validate, SHA256SUMS, DATASHEET.md, preview.jpg, stats/"),
+                       ("stats", "distribution plots of a release into OUT/stats/"),
                        ("preview", "contact sheet of scenes with projected 3D boxes")):
         p = sub.add_parser(name, help=text)
         p.add_argument("--out", type=Path, required=True, help="release folder")
 
     p = sub.add_parser("bench", help="benchmarks (figures, not pass/fail)")
-    p.add_argument("what", choices=["catalog", "render"], help="which benchmark")
+    p.add_argument("what", choices=["catalog", "render", "farm"], help="which benchmark")
     p.add_argument("--models", type=int, default=1030, help="synthetic catalog size (default: %(default)s)")
     p.add_argument("--out", type=Path, default=Path("out/bench"), help="scratch folder (default: %(default)s)")
     _workers_arg(p)
     return parser
 
 
+def _render(args) -> int:
+    from .worker import read_specs
+
+    shard = args.shard if args.shard is not None else shard_from_env()
+    if not 0 <= shard < args.num_shards:
+        print(f"error: shard {shard} is not in [0, {args.num_shards})", file=sys.stderr)
+        return 2
+    specs = args.specs or args.out / "specs" / "scenes.jsonl"
+    if not specs.is_file():
+        print(f"error: {specs}: no such spec file (run 'python -m farm plan' first)", file=sys.stderr)
+        return 2
+    try:
+        args.out.joinpath("logs").mkdir(parents=True, exist_ok=True)
+        probe = args.out / "logs" / f".write-test-{os.getpid()}"
+        probe.write_bytes(b"ok")
+        probe.unlink()
+    except OSError as exc:
+        print(f"error: {args.out}: output folder is not writable: {exc.strerror or exc}", file=sys.stderr)
+        return 1
+    todo = [(f"{specs}:{n}", line) for n, line in read_specs(specs, shard, args.num_shards)]
+    desc = f"render shard {shard}/{args.num_shards}"
+    if args.backend == "ray":
+        from .ray_backend import run_ray
+
+        summary = run_ray(todo, args.out, args.workers, args.address, args.retries, desc)
+    else:
+        from .pool import run_local
+
+        summary = run_local(todo, args.out, args.workers, args.retries, desc, args.blender)
+    return 1 if summary["failed"] else 0
+
+
 def shard_from_env() -> int:
     """SHARD from a cluster scheduler: Slurm arrays, then Kubernetes indexed jobs; else 0."""
-    import os
-
     for var in ("SLURM_ARRAY_TASK_ID", "JOB_COMPLETION_INDEX"):
         if os.environ.get(var, "").strip().isdigit():
             return int(os.environ[var])
@@ -150,27 +193,27 @@ def _dispatch(args) -> int:
 
         if args.what == "catalog":
             bench.bench_catalog(args.models, args.out, args.workers)
+        elif args.what == "farm":
+            bench.bench_farm(args.out)
         else:
             bench.bench_render(args.out)
         return 0
-    if args.command in ("merge", "validate", "preview"):
+    if args.command in ("merge", "validate", "preview", "release", "stats"):
         from . import release_cmds
 
         if args.command == "merge":
             return 0 if release_cmds.run_merge(args.out) else 1
         if args.command == "validate":
             return release_cmds.run_validate(args.out)
+        if args.command == "release":
+            return release_cmds.run_release(args.out)
+        if args.command == "stats":
+            release_cmds.run_stats(args.out)
+            return 0
         release_cmds.run_preview(args.out)
         return 0
     if args.command == "render":
-        from .worker import main as worker_main
-
-        shard = args.shard if args.shard is not None else shard_from_env()
-        if not 0 <= shard < args.num_shards:
-            print(f"error: shard {shard} is not in [0, {args.num_shards})", file=sys.stderr)
-            return 2
-        argv = ["--out", str(args.out), "--shard", str(shard), "--num-shards", str(args.num_shards)]
-        return worker_main(argv + (["--specs", str(args.specs)] if args.specs else []))
+        return _render(args)
     manifest = load_manifest(args.manifest, args.overrides)
     if args.command == "catalog":
         from .catalog_cmd import run_catalog
@@ -192,7 +235,7 @@ def _dispatch(args) -> int:
     if args.command == "plan":
         from .plan_cmd import run_plan
 
-        run_plan(manifest, args.out, args.workers)
+        run_plan(manifest, args.out, args.workers, max(1, args.num_shards))
         return 0
     if args.command == "variants":
         from .variants_cmd import run_variants

@@ -71,7 +71,19 @@ def _variants_digest(variants_dir: Path) -> str:
     return h.hexdigest()
 
 
-def run_plan(manifest: dict, out: Path, workers: int) -> Path:
+def write_shards(specs: list[dict], folder: Path, num_shards: int) -> list[Path]:
+    """``shard-KKKKK-of-NNNNN.jsonl``: scene i goes to shard i % N (the rule ``render --shard`` uses)."""
+    for old in folder.glob("shard-*-of-*.jsonl"):
+        old.unlink()
+    paths = []
+    for k in range(num_shards):
+        path = folder / f"shard-{k:05d}-of-{num_shards:05d}.jsonl"
+        write_specs(specs[k::num_shards], path)
+        paths.append(path)
+    return paths
+
+
+def run_plan(manifest: dict, out: Path, workers: int, num_shards: int = 1) -> Path:
     """Catalog and variants when missing, then ``OUT/specs/scenes.jsonl``."""
     from .catalog_cmd import run_catalog
     from .variants_cmd import run_variants
@@ -83,7 +95,7 @@ def run_plan(manifest: dict, out: Path, workers: int) -> Path:
     run_variants(catalog_path, variants_dir, manifest, workers)
     path = out / "specs" / "scenes.jsonl"
     stamp_path = out / "specs" / "plan_stamp.json"
-    stamp = {"manifest": spec_hash({k: v for k, v in manifest.items() if k != "_source"}),
+    stamp = {"manifest": spec_hash({k: v for k, v in manifest.items() if k != "_source"}), "num_shards": num_shards,
              "preset": spec_hash(load_preset("scenes", manifest["scenes"]["preset"])),
              "catalog_sha256": sha256_file(catalog_path), "variants_sha256": _variants_digest(variants_dir)}
     if path.is_file() and stamp_path.is_file() and json.loads(stamp_path.read_text()) == stamp:
@@ -95,6 +107,10 @@ def run_plan(manifest: dict, out: Path, workers: int) -> Path:
         print(f"note: scenes.damaged_fraction={manifest['scenes']['damaged_fraction']:g} asked, but no damaged "
               "assets exist yet; all scenes are intact", file=sys.stderr)
     write_specs(specs, path)
+    write_shards(specs, path.parent, num_shards)
+    resolved = {k: v for k, v in manifest.items() if k != "_source"}
+    resolved["scene_preset"] = load_preset("scenes", manifest["scenes"]["preset"])
+    write_text_atomic(out / "specs" / "manifest.json", json.dumps(resolved, indent=1, sort_keys=True) + "\n")
     write_text_atomic(stamp_path, json.dumps(stamp, indent=1) + "\n")
     splits = {s: sum(x["split"] == s for x in specs) for s in grouping.SPLITS}
     print(f"plan: {len(specs)} scenes ({', '.join(f'{k} {v}' for k, v in splits.items())}) -> {path}")

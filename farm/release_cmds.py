@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
+import sys
 from pathlib import Path
 
 from parcel3d import __version__
@@ -58,3 +60,62 @@ def run_preview(release: Path, count: int = 6) -> Path:
     write_bytes_atomic(path, buf.getvalue())
     print(f"preview: {path}")
     return path
+
+
+def verify_checksums(release: Path) -> list[str]:
+    """Every file a scene's ``_complete.json`` lists must exist with that sha256."""
+    problems = []
+    for marker in sorted((release / "scenes").glob("*/*/_complete.json")):
+        folder = marker.parent
+        for rel, digest in json.loads(marker.read_text())["sha256"].items():
+            path = folder / rel
+            if not path.is_file():
+                problems.append(f"{path}: missing")
+            elif hashlib.sha256(path.read_bytes()).hexdigest() != digest:
+                problems.append(f"{path}: checksum differs from _complete.json")
+    return problems
+
+
+def write_sha256sums(release: Path) -> Path:
+    """``SHA256SUMS`` over the release's files (sha256sum format), without logs and temp files."""
+    lines = []
+    for path in sorted(release.rglob("*")):
+        rel = path.relative_to(release)
+        if not path.is_file() or rel.parts[0] in ("logs", "extracted") or rel.name == "SHA256SUMS" \
+                or any(part.startswith(".") for part in rel.parts):
+            continue
+        lines.append(f"{hashlib.sha256(path.read_bytes()).hexdigest()}  {rel.as_posix()}")
+    out = release / "SHA256SUMS"
+    write_text_atomic(out, "\n".join(lines) + "\n")
+    return out
+
+
+def run_stats(release: Path) -> list[Path]:
+    from .stats import write_stats
+
+    paths = write_stats(release, [rec for _, rec in scene_records(release)])
+    print(f"stats: {len(paths)} plots in {release / 'stats'}")
+    return paths
+
+
+def run_release(release: Path) -> int:
+    """merge -> validate (+ checksums) -> preview, stats, DATASHEET.md, SHA256SUMS."""
+    from .datasheet import write_datasheet
+
+    release = Path(release)
+    if not run_merge(release):
+        print(f"error: {release}: no finished scenes", file=sys.stderr)
+        return 1
+    problems = verify_checksums(release)
+    for p in problems:
+        print(f"  {p}")
+    code = run_validate(release)
+    if problems or code:
+        print("release: NOT written: fix the problems above (or re-render those scenes) first", file=sys.stderr)
+        return 1
+    preview = run_preview(release)
+    run_stats(release)
+    sheet = write_datasheet(release, [rec for _, rec in scene_records(release)])
+    sums = write_sha256sums(release)
+    print(f"release: {release}\n  preview:   {preview}\n  datasheet: {sheet}\n  checksums: {sums}")
+    return 0

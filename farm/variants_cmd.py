@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import functools
-import json
 from pathlib import Path
 
 from parcel3d.core.catalog import picked
 from parcel3d.core.errors import ConfigError
+from parcel3d.core.jsonfile import read_json_object
 from parcel3d.core.variants import VariantParams, build_model_variants
 
 from .progress import parallel_map
@@ -19,13 +19,8 @@ def _one(entry: dict, *, out: str, seed: int, params: VariantParams):
 
 
 def load_catalog(path: Path) -> dict:
-    try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(path, f"cannot read catalog: {exc.strerror or exc}") from None
-    except json.JSONDecodeError as exc:
-        raise ConfigError(path, f"not valid JSON: {exc.msg} at line {exc.lineno}") from None
-    if not isinstance(doc, dict) or not isinstance(doc.get("models"), list):
+    doc = read_json_object(path, "catalog")
+    if not isinstance(doc.get("models"), list):
         raise ConfigError(path, "not a catalog (no 'models' list)")
     return doc
 

@@ -3,12 +3,14 @@
 Runs under the ``bpy`` wheel (``python -m farm worker``) and inside a real Blender
 (``blender -b --factory-startup --python-exit-code 1 --python farm/blender_worker.py -- ...``).
 Finished scenes (``_complete.json`` present, same spec hash) are skipped; a failing spec is
-reported on one line and the others go on.
+reported on one line and the others go on. ``--serve`` turns it into a pool member that takes
+spec lines on stdin and answers on a pipe (see :mod:`farm.pool`).
 """
 
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -28,9 +30,8 @@ def read_specs(path: Path, shard: int = 0, num_shards: int = 1) -> list[tuple[in
 
 
 def is_complete(release: Path, spec: dict) -> bool:
-    folder = release / scene_dir_rel(spec)
-    marker = folder / "_complete.json"
-    if not marker.is_file():
+    folder = Path(release) / scene_dir_rel(spec)
+    if not (folder / "_complete.json").is_file():
         return False
     try:
         record = json.loads((folder / "annotations.json").read_text(encoding="utf-8"))
@@ -39,38 +40,84 @@ def is_complete(release: Path, spec: dict) -> bool:
     return record.get("spec", {}).get("hash") == spec.get("hash")
 
 
-def run_worker(specs_path: Path, release: Path, shard: int = 0, num_shards: int = 1) -> dict:
-    """Render this shard's specs; returns a summary {rendered, skipped, failed: [...], timings}."""
+def rss_mib() -> float:
+    """Current resident set size of this process."""
+    try:
+        with open("/proc/self/statm") as fh:
+            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except OSError:
+        import resource
+
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def render_line(release: Path, where: str, line: str) -> dict:
+    """Render one spec line (unless finished). Never raises for a bad scene: the result says."""
     from parcel3d.bl.render import render_spec
 
-    release = Path(release)
-    todo = read_specs(specs_path, shard, num_shards)
-    summary = {"rendered": 0, "skipped": 0, "failed": [], "timings": []}
-    start = time.perf_counter()
-    with bar(len(todo), f"render shard {shard}/{num_shards}", unit="scene") as progress:
-        for lineno, line in todo:
-            where = f"{specs_path}:{lineno}"
-            try:
-                spec = parse_spec_line(line, where)
-                if is_complete(release, spec):
-                    summary["skipped"] += 1
-                else:
-                    _, timings = render_spec(spec, release)
-                    summary["rendered"] += 1
-                    summary["timings"].append(timings)
-            except Parcel3DError as exc:
-                summary["failed"].append(str(exc) if str(exc).startswith(where) else f"{where}: {exc}")
-            except Exception as exc:  # one bad scene never stops the shard
-                summary["failed"].append(f"{where}: {error_line(where, exc)}")
-            progress.update(1)
-            done = summary["rendered"]
-            if done:
-                progress.set_postfix_str(f"{60 * done / (time.perf_counter() - start):.1f} img/min")
+    result = {"where": where, "status": "failed", "error": None, "timings": None, "scene": None}
+    try:
+        spec = parse_spec_line(line, where)
+        result["scene"] = scene_dir_rel(spec)
+        if is_complete(release, spec):
+            result["status"] = "skipped"
+        else:
+            _, result["timings"] = render_spec(spec, Path(release))
+            result["status"] = "rendered"
+    except Parcel3DError as exc:
+        result["error"] = str(exc) if str(exc).startswith(where) else f"{where}: {exc}"
+    except Exception as exc:  # one bad scene never stops the worker
+        result["error"] = f"{where}: {error_line(result['scene'] or where, exc)}"
+    result["rss_mib"] = round(rss_mib(), 1)
+    return result
+
+
+def summarise(results: list[dict], elapsed: float) -> dict:
+    out = {"rendered": 0, "skipped": 0, "failed": [], "timings": [], "elapsed_s": round(elapsed, 3)}
+    for r in results:
+        if r["status"] == "failed":
+            out["failed"].append(r["error"])
+        else:
+            out[r["status"]] += 1
+            if r["timings"]:
+                out["timings"].append(r["timings"])
+    return out
+
+
+def print_summary(summary: dict) -> None:
     print(f"render: {summary['rendered']} rendered, {summary['skipped']} already done, "
           f"{len(summary['failed'])} failed")
     for f in summary["failed"]:
         print(f"  {f}")
+
+
+def run_worker(specs_path: Path, release: Path, shard: int = 0, num_shards: int = 1) -> dict:
+    """Render this shard's specs in this process; returns the summary."""
+    todo = read_specs(specs_path, shard, num_shards)
+    results = []
+    start = time.perf_counter()
+    with bar(len(todo), f"render shard {shard}/{num_shards}", unit="scene") as progress:
+        for lineno, line in todo:
+            results.append(render_line(Path(release), f"{specs_path}:{lineno}", line))
+            progress.update(1)
+            done = sum(r["status"] == "rendered" for r in results)
+            if done:
+                progress.set_postfix_str(f"{60 * done / (time.perf_counter() - start):.1f} img/min")
+    summary = summarise(results, time.perf_counter() - start)
+    print_summary(summary)
     return summary
+
+
+def serve(release: Path, reply_fd: int) -> int:
+    """Pool member: one JSON request per stdin line, one JSON answer per line on ``reply_fd``."""
+    with os.fdopen(reply_fd, "w", buffering=1) as reply:
+        reply.write(json.dumps({"ready": True, "pid": os.getpid(), "rss_mib": round(rss_mib(), 1)}) + "\n")
+        for raw in sys.stdin:
+            if not raw.strip():
+                continue
+            request = json.loads(raw)
+            reply.write(json.dumps(render_line(release, request["where"], request["line"])) + "\n")
+    return 0
 
 
 def main(argv: list[str]) -> int:
@@ -81,7 +128,10 @@ def main(argv: list[str]) -> int:
     p.add_argument("--out", type=Path, required=True, help="release folder")
     p.add_argument("--shard", type=int, default=0)
     p.add_argument("--num-shards", type=int, default=1)
+    p.add_argument("--serve", type=int, metavar="FD", help="pool mode: answer on this file descriptor")
     args = p.parse_args(argv)
+    if args.serve is not None:
+        return serve(args.out, args.serve)
     specs = args.specs or args.out / "specs" / "scenes.jsonl"
     if not specs.is_file():
         print(f"error: {specs}: no such spec file (run 'python -m farm plan' first)", file=sys.stderr)

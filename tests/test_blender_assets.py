@@ -1,7 +1,6 @@
 """The add-on's Assets operators in a real bpy session: same results as the farm."""
 
 import json
-import shutil
 
 import numpy as np
 import pytest

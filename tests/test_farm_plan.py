@@ -20,6 +20,10 @@ def test_plan_command_is_deterministic_and_skips_when_up_to_date(sample_pack, tm
     assert len(specs) == 6 and all(json.loads(s)["render"]["width"] == 64 for s in specs)
     again = subprocess.run(args, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert "plan: up to date" in again.stdout
+    three = subprocess.run(args + ["--num-shards", "3"], cwd=REPO, capture_output=True, text=True, timeout=300)
+    shards = sorted((tmp_path / "rel/specs").glob("shard-*-of-00003.jsonl"))
+    assert three.returncode == 0 and [p.name for p in shards][0] == "shard-00000-of-00003.jsonl"
+    assert [l for p in shards for l in p.read_text().splitlines()] == specs[0::3] + specs[1::3] + specs[2::3]
     other = subprocess.run(args[:-2] + ["--set", "render.height=50"], cwd=REPO, capture_output=True, text=True,
                            timeout=300)
     assert "plan: 6 scenes" in other.stdout

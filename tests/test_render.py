@@ -4,7 +4,6 @@ import copy
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,7 +13,6 @@ from PIL import Image, ImageDraw
 
 from parcel3d.core import exr, rle
 from parcel3d.core.objio import read_obj
-from parcel3d.core.spec import spec_hash
 
 pytestmark = pytest.mark.blender
 bpy = pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")

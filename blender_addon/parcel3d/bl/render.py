@@ -50,9 +50,11 @@ def render_spec(spec: dict, release_root: Path) -> tuple[dict, dict]:
     (recorded in the annotation), up to ``occlusion.render_resamples`` times.
     """
     final = Path(release_root) / scene_dir_rel(spec)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    for stale in final.parent.glob(f".{final.name}.partial-*"):  # left by a killed worker
+        shutil.rmtree(stale, ignore_errors=True)
     tmp = final.with_name(f".{final.name}.partial-{os.getpid()}")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
+    tmp.mkdir()
     timings = {"build": 0.0, "render": 0.0, "write": 0.0, "annotate": 0.0}
     excluded: list[int] = []
     resamples: list[dict] = []
@@ -83,7 +85,7 @@ def render_spec(spec: dict, release_root: Path) -> tuple[dict, dict]:
         finalize_rgb(tmp / "rgb.png", spec["effects"]["noise_sigma"], spec["seed"])
         record = finish_scene(spec, tmp, full, alone, depth, resamples)
         timings["annotate"] = time.perf_counter() - t4
-        write_complete_marker(tmp, {k: round(v, 4) for k, v in timings.items()})
+        write_complete_marker(tmp, {k: round(v, 4) for k, v in timings.items()}, bpy.app.version_string)
         if final.exists():
             shutil.rmtree(final)
         os.replace(tmp, final)

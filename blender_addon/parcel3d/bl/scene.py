@@ -6,6 +6,7 @@ Everything comes from the spec; nothing here draws random numbers.
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import bpy
@@ -70,7 +71,10 @@ def _world(spec_env: dict) -> None:
         nt.links.new(mapping.outputs["Vector"], env.inputs["Vector"])
         nt.links.new(env.outputs["Color"], bg.inputs["Color"])
         return
-    # Procedural studio sky: a vertical gradient plus a sun for shadows.
+    # Procedural studio sky: a vertical gradient plus a sun for shadows. A smooth sky needs only a
+    # coarse importance map; Cycles' default (1024) costs ~0.5 s per view layer and render.
+    world.cycles.sampling_method = "MANUAL"
+    world.cycles.sample_map_resolution = 256
     sep = nt.nodes.new("ShaderNodeSeparateXYZ")
     ramp = nt.nodes.new("ShaderNodeValToRGB")
     nt.links.new(mapping.outputs["Vector"], sep.inputs["Vector"])
@@ -146,9 +150,11 @@ def _render_settings(spec: dict) -> None:
     scene.cycles.use_denoising = bool(r["denoise"])
     if r["denoise"]:
         scene.cycles.denoiser = "OPENIMAGEDENOISE"
-    scene.render.threads_mode = "FIXED" if r["threads"] else "AUTO"
-    if r["threads"]:
-        scene.render.threads = int(r["threads"])
+    # Threads never change pixels; the farm splits cores between workers through the environment.
+    threads = int(r["threads"]) or int(os.environ.get("PARCEL3D_THREADS", "0") or 0)
+    scene.render.threads_mode = "FIXED" if threads else "AUTO"
+    if threads:
+        scene.render.threads = threads
     scene.render.resolution_x, scene.render.resolution_y = int(r["width"]), int(r["height"])
     scene.render.resolution_percentage = 100
     scene.render.film_transparent = False

@@ -35,6 +35,8 @@ class GsoModel:
     category: str
     description: str
     source: Path  # the folder or the zip it came from
+    license: str = ""
+    copyright: str = ""
     warnings: list[str] = field(default_factory=list)
 
     def files(self) -> dict[str, str]:
@@ -126,7 +128,11 @@ def read_metadata(path: Path) -> dict:
             category = str(cat.first("first"))
             break
     name = msg.first("name")
+    legal = msg.first("legal")
+    legal = legal if isinstance(legal, pbtxt.Message) else pbtxt.Message()
     return {
+        "license": str(legal.first("license", "")),
+        "copyright": str(legal.first("copyright", "")),
         "name": None if name is None else str(name),
         "brand": annotations.get("brand", ""),
         "category": category,
@@ -166,7 +172,7 @@ def load_model_folder(folder: os.PathLike | str, source: os.PathLike | str | Non
         meta = read_metadata(meta_path)
     else:
         warnings.append(f"{meta_path}: missing; name from folder, no brand or category")
-        meta = {"name": None, "brand": "", "category": "", "description": ""}
+        meta = {"name": None, "brand": "", "category": "", "description": "", "license": "", "copyright": ""}
     return GsoModel(
         name=meta["name"] or folder.name,
         folder=folder,
@@ -178,6 +184,8 @@ def load_model_folder(folder: os.PathLike | str, source: os.PathLike | str | Non
         category=meta["category"],
         description=meta["description"],
         source=Path(source).resolve() if source else folder,
+        license=meta["license"],
+        copyright=meta["copyright"],
         warnings=warnings,
     )
 

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ConfigError
+from .jsonfile import read_json_object
 
 DEFAULTS: dict[str, Any] = {
     "name": "parcel3d",
@@ -151,16 +152,7 @@ def load_manifest(path: os.PathLike | str | None = None, overrides: list[str] = 
     manifest = copy.deepcopy(DEFAULTS)
     source = None if path is None else os.fspath(path)
     if path is not None:
-        try:
-            data = json.loads(Path(path).read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise ConfigError(source, f"cannot read manifest: {exc.strerror or exc}") from None
-        except json.JSONDecodeError as exc:
-            raise ConfigError(source, f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
-        if not isinstance(data, dict):
-            raise ConfigError(source, "manifest must be a JSON object")
-        data.pop("$comment", None)
-        _merge(manifest, data, "", source)
+        _merge(manifest, read_json_object(path, "manifest"), "", source)
         base = Path(path).resolve().parent
         for key in PATH_LIST_KEYS:
             section, leaf = key.split(".")

@@ -7,11 +7,11 @@ wrong types are errors naming the key and the file (the manifest's rules, shared
 from __future__ import annotations
 
 import copy
-import json
 import os
 from pathlib import Path
 
 from .errors import ConfigError
+from .jsonfile import read_json_object
 from .manifest import merge_checked
 
 PRESETS_DIR = Path(__file__).resolve().parent.parent / "presets"
@@ -19,16 +19,7 @@ KINDS = ("scenes",)
 
 
 def _read(path: Path) -> dict:
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(path, f"cannot read preset: {exc.strerror or exc}") from None
-    except json.JSONDecodeError as exc:
-        raise ConfigError(path, f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(path, "a preset must be a JSON object")
-    data.pop("$comment", None)
-    return data
+    return read_json_object(path, "preset")
 
 
 def shipped(kind: str) -> list[str]:

@@ -174,10 +174,11 @@ def finish_scene(spec: dict, folder: Path, full_ids: np.ndarray, target_ids: np.
     return record
 
 
-def write_complete_marker(folder: Path, timings: dict) -> None:
+def write_complete_marker(folder: Path, timings: dict, blender_version: str = "") -> None:
     """Checksums of every output, written last: a scene is finished iff this file exists."""
     sums = {}
     for p in sorted(folder.rglob("*")):
         if p.is_file() and p.name != "_complete.json":
             sums[str(p.relative_to(folder))] = hashlib.sha256(p.read_bytes()).hexdigest()
-    write_text_atomic(folder / "_complete.json", json.dumps({"sha256": sums, "timings_s": timings}, indent=1) + "\n")
+    marker = {"sha256": sums, "timings_s": timings, "blender": blender_version}
+    write_text_atomic(folder / "_complete.json", json.dumps(marker, indent=1) + "\n")

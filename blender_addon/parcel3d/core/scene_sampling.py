@@ -187,7 +187,6 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
     look = centre + jitter
     eye = orbit_position(look, elevation, azimuth, distance)
     cam = look_at(eye, look, UP)
-    K = intrinsics(focal, width, height, cam_p["sensor_mm"])
 
     pool = [d for d in distractors if d.split == split]
     count = int(rng.integers(preset["distractors"]["min"], preset["distractors"]["max"] + 1)) if pool else 0

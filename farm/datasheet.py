@@ -1,0 +1,73 @@
+"""``DATASHEET.md``: what is in a release, how it was made, and under which licences."""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from importlib import metadata
+from pathlib import Path
+
+from parcel3d import __version__
+from parcel3d.core.objio import write_text_atomic
+
+PACKAGES = ("bpy", "numpy", "scipy", "trimesh", "manifold3d", "OpenEXR", "pycocotools", "pillow", "matplotlib")
+GSO_ATTRIBUTION = ("Google Scanned Objects, Google LLC (Downs et al., \"Google Scanned Objects: A High-Quality "
+                   "Dataset of 3D Scanned Household Items\", ICRA 2022), licensed CC BY 4.0: "
+                   "https://creativecommons.org/licenses/by/4.0/")
+
+
+def _versions() -> list[str]:
+    out = []
+    for name in PACKAGES:
+        try:
+            out.append(f"| {name} | {metadata.version(name)} |")
+        except metadata.PackageNotFoundError:
+            out.append(f"| {name} | not installed |")
+    return out
+
+
+def write_datasheet(release: Path, records: list[dict]) -> Path:
+    release = Path(release)
+    specs = [r["spec"] for r in records]
+    counts = Counter((s["split"], s["category"]) for s in specs)
+    splits = sorted({s["split"] for s in specs}, key=["train", "validation", "test"].index)
+    manifest_path = release / "specs" / "manifest.json"
+    manifest = json.loads(manifest_path.read_text()) if manifest_path.is_file() else {}
+    catalog_path = release / "catalog.json"
+    catalog = {m["name"]: m for m in json.loads(catalog_path.read_text())["models"]} if catalog_path.is_file() else {}
+    used = sorted({s["target"]["model"] for s in specs} | {d["model"] for s in specs for d in s["distractors"]})
+    blender = sorted({json.loads(p.read_text()).get("blender", "") for p in (release / "scenes").glob("*/*/_complete.json")})
+    lines = [
+        f"# Datasheet: {manifest.get('name', release.name)}",
+        "",
+        f"Synthetic images of parcels with 3D ground truth (Parcel3D format), made by the Parcel3D factory "
+        f"{__version__}. Units are metres. Seed {manifest.get('seed', 'unknown')}.",
+        "",
+        "## Contents",
+        "",
+        "| split | normal box | damaged box | images |",
+        "| --- | --- | --- | --- |",
+    ]
+    for split in splits:
+        n, d = counts[(split, "normal box")], counts[(split, "damaged box")]
+        lines.append(f"| {split} | {n} | {d} | {n + d} |")
+    lines += ["", f"Total: {len(specs)} images, one annotated parcel each; Omni3D files `Parcel3D_<split>.json`.", "",
+              "## Assets and licences", ""]
+    licences = Counter(catalog.get(m, {}).get("license", "unknown") or "unknown" for m in used)
+    for licence, n in sorted(licences.items()):
+        lines.append(f"- {n} models under: {licence}")
+    if any("Creative Commons Attribution" in lic for lic in licences):
+        lines += ["", f"Attribution: {GSO_ATTRIBUTION}"]
+    lines += ["", "| model | class | licence | copyright |", "| --- | --- | --- | --- |"]
+    for m in used:
+        e = catalog.get(m, {})
+        lines.append(f"| {m} | {e.get('class', '?')} | {e.get('license', '?') or '-'} | {e.get('copyright', '?') or '-'} |")
+    envs = sorted({s["environment"].get("path", "procedural sky") for s in specs})
+    lines += ["", "Environment maps: " + ", ".join(Path(e).name for e in envs), "",
+              "## Software", "", f"Blender: {', '.join(b for b in blender if b) or 'unknown'}", "",
+              "| package | version |", "| --- | --- |", *_versions(), "",
+              "## Parameters", "", "The resolved manifest (paper defaults plus this release's changes):", "",
+              "```json", json.dumps({k: v for k, v in manifest.items() if k != "_source"}, indent=1), "```", ""]
+    path = release / "DATASHEET.md"
+    write_text_atomic(path, "\n".join(lines) + "\n")
+    return path

@@ -1,0 +1,183 @@
+"""The farm's render backends: shard invariance, crash/kill recovery, bad output folders, Ray, release."""
+
+import json
+import os
+import resource
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import REPO, tiny_manifest
+from PIL import Image
+
+from farm.plan_cmd import plan_specs, write_specs
+from parcel3d.core import exr
+
+pytestmark = pytest.mark.blender
+pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")
+
+
+@pytest.fixture(scope="module")
+def spec_file(sample_catalog, sample_variants, demo_manifest, tmp_path_factory):
+    m = tiny_manifest(demo_manifest, width=64, height=48, samples=1)
+    m["scenes"]["per_group"] = 1
+    path = tmp_path_factory.mktemp("plan") / "scenes.jsonl"
+    write_specs(plan_specs(sample_catalog[1], sample_variants, m), path)
+    return path
+
+
+def farm(*args, timeout=600, **kw):
+    return subprocess.run([sys.executable, "-m", "farm", *map(str, args)], cwd=REPO, capture_output=True, text=True,
+                          timeout=timeout, **kw)
+
+
+def render(out, spec_file, *extra, **kw):
+    return farm("render", "--out", out, "--specs", spec_file, *extra, **kw)
+
+
+def outputs(out: Path) -> dict:
+    """Everything a release promises to reproduce: merged JSON bytes and scene pixels."""
+    assert farm("merge", "--out", out).returncode == 0
+    result = {p.name: p.read_bytes() for p in sorted(out.glob("Parcel3D_*.json"))}
+    for folder in sorted((out / "scenes").glob("*/*")):
+        rel = folder.relative_to(out)
+        result[f"{rel}/rgb"] = np.asarray(Image.open(folder / "rgb.png")).tobytes()
+        result[f"{rel}/mask"] = np.asarray(Image.open(folder / "mask.png")).tobytes()
+        result[f"{rel}/depth"] = exr.read_depth(folder / "depth.exr").tobytes()
+        result[f"{rel}/annotations"] = (folder / "annotations.json").read_bytes()
+    return result
+
+
+@pytest.fixture(scope="module")
+def reference(spec_file, tmp_path_factory):
+    out = tmp_path_factory.mktemp("one_shard")
+    proc = render(out, spec_file, "--workers", "1")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "render: 6 rendered, 0 already done, 0 failed" in proc.stdout
+    return outputs(out)
+
+
+def test_three_shards_equal_one_shard(reference, spec_file, tmp_path):
+    for shard in range(3):
+        proc = render(tmp_path, spec_file, "--shard", shard, "--num-shards", 3, "--workers", 2)
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert outputs(tmp_path) == reference
+
+
+def test_shard_from_slurm_environment(spec_file, tmp_path):
+    env = {**os.environ, "SLURM_ARRAY_TASK_ID": "2"}
+    proc = render(tmp_path, spec_file, "--num-shards", 3, "--workers", 1, env=env)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    lines = spec_file.read_text().splitlines()
+    expected = sorted(json.loads(lines[i])["scene_id"] for i in (2, 5))  # lines i with i % 3 == 2
+    done = sorted(p.parent.name for p in (tmp_path / "scenes").glob("*/*/_complete.json"))
+    assert done == expected
+
+
+def _wait_for(predicate, timeout=120):
+    end = time.time() + timeout
+    while time.time() < end:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_sigkill_mid_run_then_rerun_equals_uninterrupted(reference, spec_file, tmp_path):
+    proc = subprocess.Popen([sys.executable, "-m", "farm", "render", "--out", str(tmp_path), "--specs", str(spec_file),
+                             "--workers", "1"], cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    done = lambda: len(list((tmp_path / "scenes").glob("*/*/_complete.json")))
+    assert _wait_for(lambda: done() >= 2)
+    os.killpg(proc.pid, signal.SIGKILL)  # the farm and its Blender worker, mid-scene
+    proc.wait()
+    assert done() < 6
+    again = render(tmp_path, spec_file, "--workers", "1")
+    assert again.returncode == 0
+    assert "already done" in again.stdout and "0 failed" in again.stdout
+    assert outputs(tmp_path) == reference
+    assert not list((tmp_path / "scenes").glob("*/.*"))  # no partial folder left
+
+
+def _children(pid: int) -> list[int]:
+    """Child processes of ``pid``, whichever of its threads started them."""
+    out = []
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            out += [int(c) for c in (task / "children").read_text().split()]
+        except OSError:
+            pass
+    return out
+
+
+def test_crashed_worker_is_restarted_and_its_scene_retried(reference, spec_file, tmp_path):
+    proc = subprocess.Popen([sys.executable, "-m", "farm", "render", "--out", str(tmp_path), "--specs", str(spec_file),
+                             "--workers", "1"], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    assert _wait_for(lambda: len(list((tmp_path / "scenes").glob("*/*/_complete.json"))) >= 1)
+    workers = _children(proc.pid)
+    assert workers
+    os.kill(workers[0], signal.SIGKILL)
+    stdout, _ = proc.communicate(timeout=600)
+    assert proc.returncode == 0, stdout
+    assert "render: 6 rendered, 0 already done, 0 failed" in stdout
+    assert outputs(tmp_path) == reference
+
+
+def test_unwritable_output_folder_is_a_clear_error(spec_file, tmp_path):
+    blocker = tmp_path / "not_a_folder"
+    blocker.write_text("x")
+    proc = render(blocker / "release", spec_file, "--workers", "1")
+    assert proc.returncode == 1
+    assert f"{blocker / 'release'}: output folder is not writable" in proc.stderr
+
+
+def _small_file_limit():
+    resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))  # a disk that fills after 20 kB per file
+
+
+def test_full_disk_fails_scenes_cleanly(spec_file, tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "farm", "render", "--out", str(tmp_path), "--specs", str(spec_file),
+                           "--workers", "1"], cwd=REPO, capture_output=True, text=True, timeout=600,
+                          preexec_fn=_small_file_limit)
+    assert proc.returncode == 1
+    assert "6 failed" in proc.stdout
+    failures = [l for l in proc.stdout.splitlines() if l.startswith("  ")]
+    assert all(str(spec_file) in l for l in failures) and any("large" in l or "space" in l for l in failures)
+    assert not list((tmp_path / "scenes").glob("*/*/_complete.json"))
+    assert not list((tmp_path / "scenes").glob("*/.*"))  # nothing half-written left behind
+
+
+def test_ray_backend_equals_local(reference, spec_file, tmp_path):
+    pytest.importorskip("ray", reason="the optional 'ray' extra is not installed")
+    proc = render(tmp_path, spec_file, "--backend", "ray", "--workers", 2)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "render: 6 rendered" in proc.stdout
+    assert outputs(tmp_path) == reference
+
+
+def test_release_files(spec_file, sample_catalog, tmp_path):
+    assert render(tmp_path, spec_file, "--workers", "2").returncode == 0
+    (tmp_path / "catalog.json").write_bytes(sample_catalog[0].read_bytes())
+    (tmp_path / "specs").mkdir()
+    (tmp_path / "specs/manifest.json").write_text(json.dumps({"name": "t", "seed": 23}))
+    proc = farm("release", "--out", tmp_path)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    check = subprocess.run(["sha256sum", "-c", "--quiet", "SHA256SUMS"], cwd=tmp_path, capture_output=True, text=True)
+    assert check.returncode == 0, check.stdout
+    listed = (tmp_path / "SHA256SUMS").read_text()
+    assert "Parcel3D_train.json" in listed and "stats/elevation.png" in listed and "logs/" not in listed
+    sheet = (tmp_path / "DATASHEET.md").read_text()
+    assert "| train |" in sheet and "CC0-1.0" in sheet and "bpy" in sheet and "Blender: 5.0.1" in sheet
+    assert Image.open(tmp_path / "preview.jpg").size[0] == 3 * 360
+    first = (tmp_path / "stats/elevation.png").read_bytes()
+    assert farm("stats", "--out", tmp_path).returncode == 0
+    assert (tmp_path / "stats/elevation.png").read_bytes() == first  # deterministic plots
+    # a tampered file is caught by the release's checks
+    target = next((tmp_path / "scenes").glob("*/*/mask.png"))
+    target.write_bytes(target.read_bytes()[:-10])
+    broken = farm("release", "--out", tmp_path)
+    assert broken.returncode == 1 and "checksum differs" in broken.stdout
