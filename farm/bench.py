@@ -168,7 +168,7 @@ def bench_farm(out: Path) -> None:
     out = Path(out) / "farm"
     shutil.rmtree(out, ignore_errors=True)
     # (a) throughput at equal total threads
-    specs_a = _tiny_specs(out / "a_plan", 2, 270, 180, 16)
+    specs_a = _tiny_specs(out / "a_plan", 2, 540, 360, 16)
     todo = [(f"{specs_a}:{i + 1}", l) for i, l in enumerate(specs_a.read_text().splitlines())]
     scenes_a = len(todo)
     one = run_local(todo, out / "a1", workers=1)
@@ -199,7 +199,7 @@ def bench_farm(out: Path) -> None:
     print()
     print(f"== bench: farm ({os.cpu_count()} cores) ==")
     print(f"(a) 2 workers x {two['threads_per_worker']} threads vs 1 worker x {one['threads_per_worker']} threads, "
-          f"{scenes_a} scenes at 270x180, 16 samples: "
+          f"{scenes_a} scenes at 540x360, 16 samples: "
           f"{one['elapsed_s']:.1f} s vs {two['elapsed_s']:.1f} s -> throughput ratio {ratio:.2f} (goal >= 1.8)")
     print(f"(b) per scene at 64x48, 1 sample: persistent worker {persistent:.2f} s, one process per scene "
           f"{naive:.2f} s -> {naive / persistent:.1f}x")

@@ -40,7 +40,9 @@ def run_merge(release: Path) -> dict[str, int]:
 
 
 def run_validate(release: Path) -> int:
+    """Every record's geometry and files, and every scene file against its recorded checksum."""
     checked, problems = validate_release(release)
+    problems += verify_checksums(release)
     for p in problems:
         print(f"  {p}")
     print(f"validate: {checked} records checked, {len(problems)} problems")
@@ -106,11 +108,7 @@ def run_release(release: Path) -> int:
     if not run_merge(release):
         print(f"error: {release}: no finished scenes", file=sys.stderr)
         return 1
-    problems = verify_checksums(release)
-    for p in problems:
-        print(f"  {p}")
-    code = run_validate(release)
-    if problems or code:
+    if run_validate(release):
         print("release: NOT written: fix the problems above (or re-render those scenes) first", file=sys.stderr)
         return 1
     preview = run_preview(release)
