@@ -58,6 +58,7 @@ bench: sample-pack
 	$(PY) -m farm bench catalog --models 1030
 	$(PY) -m farm bench render
 	$(PY) -m farm bench farm
+	$(PY) -m farm bench damage
 
 clean:
 	rm -rf out

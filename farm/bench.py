@@ -205,3 +205,31 @@ def bench_farm(out: Path) -> None:
           f"{naive:.2f} s -> {naive / persistent:.1f}x")
     print(f"(c) worker RSS over {len(rss)} consecutive scenes: {base:.0f} MiB after 10, {rss[-1]:.0f} MiB at the end "
           f"-> growth {growth:+.1f}% (goal <= 5%)")
+
+
+def bench_damage(out: Path, count: int = 24) -> None:
+    """Seconds per damaged model at the default resolution and the first-try success rate."""
+    from .damage_cmd import run_damage
+    from .plan_cmd import run_plan
+
+    os.environ.setdefault("PARCEL3D_NO_PROGRESS", "1")
+    out = Path(out) / "damage"
+    manifest = load_manifest(DEFAULT_MANIFEST, ["scenes.per_group=1", "scenes.damaged_fraction=0"])
+    plan = out / "plan"
+    if not (plan / "catalog.json").is_file():
+        run_plan(manifest, plan, 2)
+    results = out / "damaged"
+    shutil.rmtree(results, ignore_errors=True)
+    t0 = time.perf_counter()
+    summary = run_damage(plan / "catalog.json", plan / "assets" / "scaled", results, "paper", count,
+                         int(manifest["seed"]), manifest, workers=2)
+    wall = time.perf_counter() - t0
+    built = summary["built"]
+    print()
+    print(f"== bench: damage ({os.cpu_count()} cores, preset paper, default resolution) ==")
+    print(f"drops          {count} models, {built} built, {len(summary['failed'])} failed")
+    if built:
+        secs = np.asarray(summary["seconds"])
+        print(f"per model      {secs.mean():.2f} s mean, {secs.max():.2f} s max (all tries, one process)  goal: <= 10 s")
+        print(f"throughput     {wall / built:.2f} s wall per model with 2 workers")
+    print(f"first try      {summary['first_try']} of {count} = {100 * summary['first_try'] / count:.0f}%  goal: >= 80%")

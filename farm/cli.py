@@ -11,13 +11,14 @@ from parcel3d.core.errors import Parcel3DError
 from parcel3d.core.manifest import load_manifest
 
 from .paths import DEFAULT_MANIFEST
-from .progress import default_workers
+from .progress import default_render_workers, default_workers
 
 EPILOG = """\
 stages (each idempotent and resumable):
   samplepack  build the project's own sample pack (GSO layout) into a folder
   catalog     score every GSO model against its cuboid; classes, groups, splits -> catalog.json
   variants    ten anisotropically scaled copies of every picked model
+  damage      damaged variants by simulated drops (presets: paper, corner_drop, flat_crush, soft_mailer)
   plan        missing asset stages, then every scene spec -> OUT/specs/scenes.jsonl
   render      render a shard of the specs (one persistent Blender session)
   merge       per-scene annotations -> Parcel3D_<split>.json (Omni3D)
@@ -80,6 +81,22 @@ def build_parser() -> argparse.ArgumentParser:
     _manifest_args(p)
     _workers_arg(p)
 
+    p = sub.add_parser("damage", help="damaged variants by simulated drops",
+                       description="Drop scaled variants onto rigid ground (Blender cloth with a pressure-volume "
+                                   "constraint), keep a frame whose volume ratio is in [damage.volume_min, "
+                                   "damage.volume_max], track the pose with RANSAC, find the impact side, smooth, "
+                                   "and write DIR/<model>/<id>/model.obj + damage.json. Resumable.")
+    p.add_argument("--catalog", type=Path, required=True, help="catalog.json")
+    p.add_argument("--variants", type=Path, help="scaled variants (default: <catalog dir>/assets/scaled)")
+    p.add_argument("--preset", default=None, help="damage preset name or JSON file (default: damage.preset: paper; "
+                                                   "shipped: paper, corner_drop, flat_crush, soft_mailer)")
+    p.add_argument("--count", type=int, required=True, help="damaged models to make")
+    p.add_argument("--seed", type=int, default=None, help="seed (default: the manifest's)")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--preview", action="store_true", help="also render each result small and write DIR/preview.png")
+    _manifest_args(p)
+    _workers_arg(p)
+
     p = sub.add_parser("plan", help="asset stages that are missing, then every scene spec",
                        description="Run catalog and variants where missing, then sample scenes.per_group scenes per "
                                    "group with the scene preset (scenes.preset) into OUT/specs/scenes.jsonl. "
@@ -98,8 +115,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shard", type=int, default=None,
                    help="shard index (default: $SLURM_ARRAY_TASK_ID, $JOB_COMPLETION_INDEX, else 0)")
     p.add_argument("--num-shards", type=int, default=1)
-    p.add_argument("--workers", type=int, default=default_workers(),
-                   help="persistent Blender worker processes; cores are split between them (default: %(default)s)")
+    p.add_argument("--workers", type=int, default=default_render_workers(),
+                   help="persistent Blender worker processes; cores are split between them (default: one per 8 "
+                        "cores, here %(default)s: Cycles itself scales well over threads, see make bench)")
     p.add_argument("--backend", choices=["local", "ray"], default="local", help="local processes or Ray actors")
     p.add_argument("--address", help="Ray cluster address (default: start a local Ray instance)")
     p.add_argument("--retries", type=int, default=2, help="retries of a scene whose worker died (default: 2)")
@@ -114,7 +132,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--out", type=Path, required=True, help="release folder")
 
     p = sub.add_parser("bench", help="benchmarks (figures, not pass/fail)")
-    p.add_argument("what", choices=["catalog", "render", "farm"], help="which benchmark")
+    p.add_argument("what", choices=["catalog", "render", "farm", "damage"], help="which benchmark")
     p.add_argument("--models", type=int, default=1030, help="synthetic catalog size (default: %(default)s)")
     p.add_argument("--out", type=Path, default=Path("out/bench"), help="scratch folder (default: %(default)s)")
     _workers_arg(p)
@@ -195,6 +213,8 @@ def _dispatch(args) -> int:
             bench.bench_catalog(args.models, args.out, args.workers)
         elif args.what == "farm":
             bench.bench_farm(args.out)
+        elif args.what == "damage":
+            bench.bench_damage(args.out)
         else:
             bench.bench_render(args.out)
         return 0
@@ -232,6 +252,14 @@ def _dispatch(args) -> int:
         if not doc["models"] or (args.strict and doc["skipped"]):
             return 1
         return 0
+    if args.command == "damage":
+        from .damage_cmd import run_damage
+
+        variants = args.variants or args.catalog.parent / "assets" / "scaled"
+        summary = run_damage(args.catalog, variants, args.out, args.preset or manifest["damage"]["preset"],
+                             args.count, manifest["seed"] if args.seed is None else args.seed, manifest,
+                             args.workers, args.preview)
+        return 1 if summary["failed"] else 0
     if args.command == "plan":
         from .plan_cmd import run_plan
 

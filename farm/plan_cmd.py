@@ -11,7 +11,7 @@ from parcel3d.core.errors import ConfigError
 from parcel3d.core.gso import sha256_file
 from parcel3d.core.objio import write_text_atomic
 from parcel3d.core.presets import load_preset
-from parcel3d.core.scene_sampling import distractor_assets, sample_scene, target_assets
+from parcel3d.core.scene_sampling import damaged_assets, distractor_assets, sample_scene, target_assets
 from parcel3d.core.spec import spec_hash
 
 from .progress import bar
@@ -32,11 +32,12 @@ def env_maps(paths: list[str]) -> list[str]:
     return out
 
 
-def plan_specs(catalog: dict, variants_dir: Path, manifest: dict) -> list[dict]:
+def plan_specs(catalog: dict, variants_dir: Path, manifest: dict, damaged_dir: Path | None = None) -> list[dict]:
     """All scene specs: ``scenes.per_group`` per group of picked models, indices in group order."""
     preset = load_preset("scenes", manifest["scenes"]["preset"])
     seed = int(manifest["seed"])
     targets = target_assets(catalog, variants_dir)
+    damaged = damaged_assets(catalog, damaged_dir) if damaged_dir else []
     distractors = distractor_assets(catalog)
     maps = env_maps(manifest["assets"]["hdri"])
     fractions = manifest["catalog"]["splits"]
@@ -48,12 +49,14 @@ def plan_specs(catalog: dict, variants_dir: Path, manifest: dict) -> list[dict]:
     with bar(len(groups) * per_group, "plan", unit="scene") as progress:
         for g_index, group in enumerate(groups):
             pool = [a for a in targets if a.group == group]
+            pool_damaged = [a for a in damaged if a.group == group]
             split = pool[0].split
             for k in range(per_group):
                 index = g_index * per_group + k
                 specs.append(sample_scene(index=index, seed=seed, split=split, targets=pool, distractors=distractors,
                                           envmaps=maps_by_split[split] or maps, preset=preset,
-                                          render=manifest["render"]))
+                                          render=manifest["render"], damaged=pool_damaged,
+                                          damaged_fraction=float(manifest["scenes"]["damaged_fraction"])))
                 progress.update(1)
     return specs
 
@@ -62,11 +65,11 @@ def write_specs(specs: list[dict], path: Path) -> None:
     write_text_atomic(path, "".join(json.dumps(s, sort_keys=True) + "\n" for s in specs))
 
 
-def _variants_digest(variants_dir: Path) -> str:
+def _variants_digest(folder: Path, pattern: str = "*/variants.json") -> str:
     import hashlib
 
     h = hashlib.sha256()
-    for record in sorted(Path(variants_dir).glob("*/variants.json")):
+    for record in sorted(Path(folder).glob(pattern)):
         h.update(record.read_bytes())
     return h.hexdigest()
 
@@ -93,19 +96,25 @@ def run_plan(manifest: dict, out: Path, workers: int, num_shards: int = 1) -> Pa
         run_catalog(manifest["assets"]["gso"], catalog_path, manifest, workers)
     variants_dir = out / "assets" / "scaled"
     run_variants(catalog_path, variants_dir, manifest, workers)
+    damaged_dir = out / "assets" / "damaged"
+    if manifest["scenes"]["damaged_fraction"] > 0 and manifest["damage"]["per_model"] > 0:
+        from .damage_cmd import run_damage
+
+        count = manifest["damage"]["per_model"] * sum(m["class"] == "picked" for m in
+                                                      json.loads(catalog_path.read_text())["models"])
+        run_damage(catalog_path, variants_dir, damaged_dir, manifest["damage"]["preset"], count,
+                   int(manifest["seed"]), manifest, workers)
     path = out / "specs" / "scenes.jsonl"
     stamp_path = out / "specs" / "plan_stamp.json"
     stamp = {"manifest": spec_hash({k: v for k, v in manifest.items() if k != "_source"}), "num_shards": num_shards,
              "preset": spec_hash(load_preset("scenes", manifest["scenes"]["preset"])),
-             "catalog_sha256": sha256_file(catalog_path), "variants_sha256": _variants_digest(variants_dir)}
+             "catalog_sha256": sha256_file(catalog_path), "variants_sha256": _variants_digest(variants_dir),
+             "damaged_sha256": _variants_digest(damaged_dir, "*/*/damage.json")}
     if path.is_file() and stamp_path.is_file() and json.loads(stamp_path.read_text()) == stamp:
         print(f"plan: up to date ({path})")
         return path
     catalog = json.loads(catalog_path.read_text(encoding="utf-8"))
-    specs = plan_specs(catalog, variants_dir, manifest)
-    if manifest["scenes"]["damaged_fraction"] > 0:
-        print(f"note: scenes.damaged_fraction={manifest['scenes']['damaged_fraction']:g} asked, but no damaged "
-              "assets exist yet; all scenes are intact", file=sys.stderr)
+    specs = plan_specs(catalog, variants_dir, manifest, damaged_dir)
     write_specs(specs, path)
     write_shards(specs, path.parent, num_shards)
     resolved = {k: v for k, v in manifest.items() if k != "_source"}

@@ -22,6 +22,11 @@ def default_workers() -> int:
     return max(1, os.cpu_count() or 1)
 
 
+def default_render_workers() -> int:
+    """One Blender worker per 8 cores: Cycles uses the threads; more workers only add memory."""
+    return max(1, (os.cpu_count() or 1) // 8)
+
+
 def parallel_map(fn: Callable, items: Iterable, *, workers: int, desc: str, unit: str = "model",
                  chunksize: int = 1):
     """Yield ``(item, result, error)`` for each item, in completion order, with a progress bar.

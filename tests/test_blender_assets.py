@@ -5,6 +5,8 @@ import json
 import numpy as np
 import pytest
 
+from conftest import REPO
+
 pytestmark = pytest.mark.blender
 
 
@@ -108,3 +110,38 @@ def test_panel_is_in_the_parcel3d_tab(blender):
     bpy = blender
     panel = bpy.types.PARCEL3D_PT_assets
     assert panel.bl_category == "Parcel3D" and panel.bl_space_type == "VIEW_3D" and panel.bl_region_type == "UI"
+
+
+def test_damage_panel_simulate_apply_and_save_preset(blender, sample_pack):
+    bpy = blender
+    from parcel3d.core.volume import manifold_volume
+
+    bpy.ops.parcel3d.import_gso(directory=str(sample_pack / "Polar_Fizz_Cola_12_Pack"))
+    ob = bpy.data.objects["Polar_Fizz_Cola_12_Pack"]
+    _select_only(bpy, ob)
+    settings = bpy.context.scene.parcel3d
+    assert bpy.ops.parcel3d.apply_damage.poll() is False
+    settings.damage_preset = "flat_crush"
+    assert settings.damage_height == pytest.approx(1.7)  # the preset's values fill the fields
+    assert bpy.ops.parcel3d.simulate_damage() == {"FINISHED"}
+    drop = bpy.context.view_layer.objects.active
+    assert drop.name == "Polar_Fizz_Cola_12_Pack_drop" and 0.75 <= drop["parcel3d_volume_ratio"] <= 0.9
+    assert bpy.context.scene.frame_current == drop["parcel3d_frame"]  # the timeline shows the chosen frame
+    assert bpy.ops.parcel3d.apply_damage() == {"FINISHED"}
+    damaged = bpy.data.objects["Polar_Fizz_Cola_12_Pack_damaged"]
+    assert "Polar_Fizz_Cola_12_Pack_drop" not in bpy.data.objects
+    co = np.empty(len(damaged.data.vertices) * 3)
+    damaged.data.vertices.foreach_get("co", co)
+    faces = np.array([p.vertices[:] for p in damaged.data.polygons])
+    ratio = manifold_volume(co.reshape(-1, 3), faces) / (0.40 * 0.27 * 0.12)
+    assert ratio == pytest.approx(damaged["parcel3d_volume_ratio"], rel=0.02)
+    settings.damage_override = True
+    settings.damage_height = 0.9
+    assert bpy.ops.parcel3d.save_damage_preset(name="gentle") == {"FINISHED"}
+    from parcel3d.ui.damage_presets import load, user_folder
+
+    saved = load("user:gentle")
+    assert saved["drop"]["height_m"] == [pytest.approx(0.9)] * 2 and saved["drop"]["orientation"] == "face"
+    assert (user_folder() / "gentle.json").is_file()
+    assert not (REPO / "blender_addon/parcel3d/presets/damage/gentle.json").exists()
+    (user_folder() / "gentle.json").unlink()

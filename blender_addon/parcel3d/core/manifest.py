@@ -33,6 +33,7 @@ DEFAULTS: dict[str, Any] = {
     },
     "variants": {"per_model": 10, "scale_low": 0.5, "scale_mode": 1.0, "scale_high": 2.0},
     "scenes": {"per_group": 200, "damaged_fraction": 0.5, "preset": "paper"},
+    "damage": {"preset": "paper", "per_model": 2, "volume_min": 0.75, "volume_max": 0.9, "max_retries": 4},
     "render": {"width": 1080, "height": 720, "samples": 128, "adaptive_threshold": 0.0, "denoise": False,
                "threads": 0},
 }
@@ -134,6 +135,9 @@ def _check_values(m: dict, source: str | None) -> None:
         raise ConfigError(source, "'variants' needs 0 < scale_low <= scale_mode <= scale_high")
     if v["per_model"] < 0:
         raise ConfigError(source, "'variants.per_model' must be >= 0")
+    d = m["damage"]
+    if not 0 < d["volume_min"] < d["volume_max"] <= 1.0:
+        raise ConfigError(source, "'damage' needs 0 < volume_min < volume_max <= 1")
     if not 0.0 <= m["scenes"]["damaged_fraction"] <= 1.0:
         raise ConfigError(source, "'scenes.damaged_fraction' must be within [0, 1]")
     if m["render"]["adaptive_threshold"] < 0 or m["render"]["threads"] < 0:

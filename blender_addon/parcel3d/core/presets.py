@@ -15,7 +15,7 @@ from .jsonfile import read_json_object
 from .manifest import merge_checked
 
 PRESETS_DIR = Path(__file__).resolve().parent.parent / "presets"
-KINDS = ("scenes",)
+KINDS = ("scenes", "damage")
 
 
 def _read(path: Path) -> dict:

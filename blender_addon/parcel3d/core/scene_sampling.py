@@ -34,6 +34,7 @@ class Asset:
     split: str
     group: str | None = None
     variant: int | None = None
+    damage: dict | None = None  # for damaged assets: id, volume ratio, impact direction (box frame), face
 
     @property
     def obb(self) -> np.ndarray:
@@ -60,6 +61,26 @@ def target_assets(catalog: dict, variants_dir: str | Path) -> list[Asset]:
         for v in record["variants"]:
             out.append(Asset(model=m["name"], mesh=str(folder / v["file"]), texture=texture, box_to_file=_tup(obb),
                              extents=tuple(v["extents_m"]), split=m["split"], group=m["group"], variant=v["index"]))
+    return out
+
+
+def damaged_assets(catalog: dict, damaged_dir: str | Path) -> list[Asset]:
+    """Every damaged model (``damage.json`` present) of the picked models; its box is the original's."""
+    entries = {m["name"]: m for m in catalog["models"] if m["class"] == "picked"}
+    out = []
+    for record_path in sorted(Path(damaged_dir).glob("*/*/damage.json")):
+        rec = json.loads(record_path.read_text(encoding="utf-8"))
+        m = entries.get(rec["model"])
+        if m is None:
+            continue
+        folder = record_path.parent
+        texture = next((str(p) for p in sorted(folder.glob("texture.*"))), None)
+        out.append(Asset(model=m["name"], mesh=str(folder / "model.obj"), texture=texture,
+                         box_to_file=_tup(rec["obb"]["transform"]), extents=tuple(rec["extents_m"]), split=m["split"],
+                         group=m["group"], variant=rec["variant"],
+                         damage={"id": f"{rec['model']}/{folder.name}", "volume_ratio": rec["volume_ratio"],
+                                 "impact_direction_box": rec["impact"]["direction"],
+                                 "impact_face": rec["impact"]["face"], "preset": rec["preset"]}))
     return out
 
 
@@ -91,11 +112,11 @@ def _footprint_radius(asset: Asset) -> float:
 
 
 def place_target(asset: Asset) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[float]]:
-    """Target pose: box centred over the origin, resting on z = 0. Returns (matrix, R, centre, dims)."""
+    """Target pose: box centred over the origin, its mesh resting on z = 0. Returns (matrix, R, centre, dims)."""
     R_file, c_file, dims = box_frame(asset.obb, asset.extents)
-    corners = _obb_corners(asset, np.eye(4))
+    lowest = float(_mesh(asset.mesh)[0][:, 2].min())
     matrix = np.eye(4)
-    matrix[:3, 3] = [-c_file[0], -c_file[1], -corners[:, 2].min()]
+    matrix[:3, 3] = [-c_file[0], -c_file[1], -lowest]
     return matrix, R_file, c_file + matrix[:3, 3], dims
 
 
@@ -160,15 +181,20 @@ def visible_fraction(target: tuple, distractors: list[tuple], cam_to_world: np.n
 
 
 def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], distractors: list[Asset],
-                 envmaps: list[str], preset: dict, render: dict, category: str = "normal box") -> dict:
+                 envmaps: list[str], preset: dict, render: dict, damaged: list[Asset] = (),
+                 damaged_fraction: float = 0.0) -> dict:
     """One scene spec; deterministic in (seed, index) and the pools.
 
-    ``targets`` are the candidate target assets for this scene (e.g. one group's variants),
+    ``targets`` are the candidate intact targets for this scene (e.g. one group's variants),
+    ``damaged`` the group's damaged models (used with probability ``damaged_fraction``),
     ``distractors`` the distractor models of the same split, ``envmaps`` the split's maps.
     """
     rng = np.random.default_rng([int(seed), int(index)])
     scene_seed = int(rng.integers(0, 2**31 - 1))
-    target = targets[int(rng.integers(len(targets)))]
+    is_damaged = bool(damaged) and rng.uniform() < damaged_fraction
+    pool_t = list(damaged) if is_damaged else targets
+    target = pool_t[int(rng.integers(len(pool_t)))]
+    category = "damaged box" if is_damaged else "normal box"
     t_matrix, R_file, centre, dims = place_target(target)
     R_world = t_matrix[:3, :3] @ R_file
     t_radius = _footprint_radius(target)
@@ -177,6 +203,19 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
     width, height = int(render["width"]), int(render["height"])
     elevation = _u(rng, cam_p["elevation_deg"])
     azimuth = _u(rng, cam_p["azimuth_deg"]) % 360.0
+    damage = None
+    if is_damaged:
+        # look at the dent: azimuth within +-window of the impact side's horizontal direction
+        d_world = t_matrix[:3, :3] @ target.obb[:3, :3] @ np.asarray(target.damage["impact_direction_box"], float)
+        window = float(cam_p["damaged_azimuth_window_deg"])
+        offset = float(rng.uniform(-window, window))
+        visible = bool(np.hypot(d_world[0], d_world[1]) > 0.3)
+        impact_az = float(np.degrees(np.arctan2(d_world[1], d_world[0])) % 360.0)
+        if visible:
+            azimuth = (impact_az + offset) % 360.0
+        damage = {**{k: v for k, v in target.damage.items() if k != "impact_direction_box"},
+                  "impact_direction_world": (np.round(d_world, 6) + 0.0).tolist(),
+                  "impact_azimuth_deg": round(impact_az, 6), "impact_visible": visible}
     focal = _u(rng, cam_p["focal_mm"])
     fill = _u(rng, cam_p["fill"])
     radius = 0.5 * float(np.linalg.norm(dims))
@@ -249,7 +288,7 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
         "preset": preset.get("_name", "custom"),
         "category": category,
         "target": {"model": target.model, "variant": target.variant, "mesh": target.mesh, "texture": target.texture,
-                   "matrix": r6(t_matrix), "instance_id": 1, "damage": None,
+                   "matrix": r6(t_matrix), "instance_id": 1, "damage": damage,
                    "box": {"R_world": r6(R_world), "center_world": r6(centre), "dimensions": r6(dims)}},
         "distractors": [{"model": d.model, "mesh": d.mesh, "texture": d.texture, "matrix": r6(m), "instance_id": k + 2}
                         for k, (d, m) in enumerate(zip(chosen, mats))],

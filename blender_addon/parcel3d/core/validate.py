@@ -23,7 +23,7 @@ ROTATION_TOL = 1e-6
 CORNER_TOL_M = 1e-6
 DEPTH_REL_TOL = 0.01        # median relative depth error over the mask
 INTACT_FILL_TOL = 0.03      # intact GT mesh extents vs box dimensions (relative)
-DAMAGED_INSIDE_TOL = 0.03   # damaged GT mesh may poke out of its original box by this much (relative)
+DAMAGED_INSIDE_TOL = 0.30   # crushed board bulges past its original box (measured up to ~1.2x)
 
 
 def check_record(release: Path, image: dict, ann: dict) -> list[str]:

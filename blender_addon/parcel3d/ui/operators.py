@@ -130,6 +130,101 @@ class PARCEL3D_OT_make_variants(bpy.types.Operator):
 CLASSES = (PARCEL3D_OT_import_gso, PARCEL3D_OT_classify_selected, PARCEL3D_OT_make_variants)
 
 
+
+def _damage_window():
+    d = DEFAULTS["damage"]
+    return d["volume_min"], d["volume_max"]
+
+
+class PARCEL3D_OT_simulate_damage(bpy.types.Operator):
+    """Drop the active box onto the ground (cloth with pressure); the timeline plays the drop and stops on the
+    chosen frame"""
+
+    bl_idname = "parcel3d.simulate_damage"
+    bl_label = "Simulate Impact"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        ob = context.active_object
+        return ob is not None and ob.type == "MESH" and "parcel3d_frame" not in ob
+
+    def execute(self, context):
+        from ..bl.damage_gui import simulate_impact
+        from ..core.errors import Parcel3DError
+        from .damage_presets import load, with_overrides
+
+        settings = context.scene.parcel3d
+        source = context.active_object
+        try:
+            preset = with_overrides(load(settings.damage_preset), settings)
+            drop = simulate_impact(source, preset, settings.seed, _damage_window())
+        except Parcel3DError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        for ob in context.selected_objects:
+            ob.select_set(False)
+        drop.select_set(True)
+        context.view_layer.objects.active = drop
+        self.report({"INFO"}, f"Frame {drop['parcel3d_frame']}: volume ratio {drop['parcel3d_volume_ratio']:.3f}")
+        return {"FINISHED"}
+
+
+class PARCEL3D_OT_apply_damage(bpy.types.Operator):
+    """Keep the chosen frame of the drop as a damaged mesh in the original box's pose"""
+
+    bl_idname = "parcel3d.apply_damage"
+    bl_label = "Apply Damage"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        ob = context.active_object
+        return ob is not None and "parcel3d_frame" in ob
+
+    def execute(self, context):
+        from ..bl.damage_gui import apply_damage
+        from .damage_presets import load, with_overrides
+
+        settings = context.scene.parcel3d
+        preset = with_overrides(load(settings.damage_preset), settings)
+        damaged = apply_damage(context.active_object, preset, settings.seed)
+        context.view_layer.objects.active = damaged
+        damaged.select_set(True)
+        self.report({"INFO"}, f"{damaged.name}: volume ratio {damaged['parcel3d_volume_ratio']:.3f}, "
+                              f"impact on {damaged['parcel3d_impact_face']}")
+        return {"FINISHED"}
+
+
+class PARCEL3D_OT_save_damage_preset(bpy.types.Operator):
+    """Save the current damage settings as a user preset (shipped presets stay read-only)"""
+
+    bl_idname = "parcel3d.save_damage_preset"
+    bl_label = "Save Preset"
+
+    name: StringProperty(name="Name", default="my_preset")
+
+    def invoke(self, context, event):
+        return context.window_manager.invoke_props_dialog(self)
+
+    def execute(self, context):
+        import re
+
+        from .damage_presets import USER_PREFIX, load, save, with_overrides
+
+        if not re.fullmatch(r"[A-Za-z0-9_\-]+", self.name):
+            self.report({"ERROR"}, f"Preset name {self.name!r}: use letters, digits, '_' or '-'")
+            return {"CANCELLED"}
+        settings = context.scene.parcel3d
+        path = save(self.name, with_overrides(load(settings.damage_preset), settings))
+        settings.damage_preset = USER_PREFIX + self.name
+        self.report({"INFO"}, f"Saved {path}")
+        return {"FINISHED"}
+
+
+CLASSES = CLASSES + (PARCEL3D_OT_simulate_damage, PARCEL3D_OT_apply_damage, PARCEL3D_OT_save_damage_preset)
+
+
 def register():
     for cls in CLASSES:
         bpy.utils.register_class(cls)

@@ -30,7 +30,36 @@ class PARCEL3D_PT_assets(bpy.types.Panel):
         row.operator("parcel3d.make_variants", text="Make Variants", icon="FULLSCREEN_ENTER")
 
 
-CLASSES = (PARCEL3D_PT_assets,)
+class PARCEL3D_PT_damage(bpy.types.Panel):
+    bl_label = "Damage"
+    bl_idname = "PARCEL3D_PT_damage"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "Parcel3D"
+
+    def draw(self, context):
+        layout = self.layout
+        settings = context.scene.parcel3d
+        row = layout.row(align=True)
+        row.prop(settings, "damage_preset", text="")
+        row.operator("parcel3d.save_damage_preset", text="", icon="FILE_TICK")
+        layout.prop(settings, "damage_override")
+        col = layout.column(align=True)
+        col.enabled = settings.damage_override
+        for name in ("damage_height", "damage_mass", "damage_pressure", "damage_bending", "damage_stiffness"):
+            col.prop(settings, name)
+        layout.operator("parcel3d.simulate_damage", icon="PHYSICS")
+        ob = context.active_object
+        if ob is not None and "parcel3d_frame" in ob:
+            box = layout.box()
+            box.label(text=f"Frame {ob['parcel3d_frame']}: volume {100 * ob['parcel3d_volume_ratio']:.1f}%")
+            box.operator("parcel3d.apply_damage", icon="CHECKMARK")
+        elif ob is not None and "parcel3d_impact_face" in ob:
+            layout.label(text=f"Damaged: volume {100 * ob['parcel3d_volume_ratio']:.1f}%, "
+                              f"impact {ob['parcel3d_impact_face']}")
+
+
+CLASSES = (PARCEL3D_PT_assets, PARCEL3D_PT_damage)
 
 
 def register():

@@ -1,0 +1,118 @@
+"""The drop simulation in Blender: cloth with a pressure-volume constraint onto a rigid ground.
+
+Why cloth and not soft body: Blender's soft body without a goal collapses a closed box (volume
+-> 0) at every stiffness tried, while cloth with ``use_pressure_volume`` keeps the enclosed
+volume as a gas spring, so the shell buckles and creases like board and loses 10-25% volume on
+impact. Collisions with the ground are reliable and 60 frames of a ~1,100-vertex box take < 1 s.
+"""
+
+from __future__ import annotations
+
+import math
+
+import bpy
+import numpy as np
+from mathutils import Matrix
+
+from .mesh import new_mesh
+
+
+def _ground(friction: float) -> bpy.types.Object:
+    v = np.array([[-20, -20, 0], [20, -20, 0], [20, 20, 0], [-20, 20, 0]], float)
+    ob = bpy.data.objects.new("Ground", new_mesh("Ground", v, np.array([[0, 1, 2], [0, 2, 3]])))
+    bpy.context.scene.collection.objects.link(ob)
+    ob.modifiers.new("Collision", "COLLISION")
+    ob.collision.cloth_friction = friction
+    return ob
+
+
+def setup_drop(box: bpy.types.Object, params: dict, rest_volume: float) -> bpy.types.ClothModifier:
+    """Give ``box`` its start pose and a cloth modifier from the sampled ``params``."""
+    lowest = float(np.min((np.array([v.co for v in box.data.vertices]) @ np.array(params["rotation"]).T)[:, 2]))
+    m = np.eye(4)
+    m[:3, :3] = params["rotation"]
+    m[2, 3] = params["height_m"] - lowest
+    box.matrix_world = Matrix(m.tolist())
+    mod = box.modifiers.new("Parcel3D drop", "CLOTH")
+    cs = mod.settings
+    cs.quality = params["quality"]
+    cs.mass = params["mass"]
+    cs.tension_stiffness = cs.compression_stiffness = cs.shear_stiffness = params["stiffness"]
+    cs.bending_stiffness = params["bending_stiffness"]
+    cs.use_pressure = True
+    cs.use_pressure_volume = True
+    cs.target_volume = rest_volume
+    cs.pressure_factor = params["pressure_factor"]
+    cs.uniform_pressure_force = 0.0
+    mod.collision_settings.distance_min = 0.003
+    mod.point_cache.frame_start = 1
+    mod.point_cache.frame_end = params["frames"]
+    return mod
+
+
+def simulate_drop(template: np.ndarray, faces: np.ndarray, params: dict, rest_volume: float,
+                  keep_scene: bool = False) -> list[np.ndarray]:
+    """Drop the template (box frame, (n, 3)) and return every frame's world vertices (n, 3).
+
+    Resets the session first unless ``keep_scene`` (the GUI keeps the artist's file).
+    """
+    if not keep_scene:
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, params["frames"]
+    ground = _ground(params["ground_friction"])
+    box = bpy.data.objects.new("Parcel3D drop", new_mesh("Parcel3D drop", template, faces))
+    scene.collection.objects.link(box)
+    setup_drop(box, params, rest_volume)
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    frames = []
+    try:
+        for frame in range(1, params["frames"] + 1):
+            scene.frame_set(frame)
+            evaluated = box.evaluated_get(depsgraph)
+            me = evaluated.to_mesh()
+            co = np.empty(len(me.vertices) * 3)
+            me.vertices.foreach_get("co", co)
+            evaluated.to_mesh_clear()
+            m = np.array(box.matrix_world)
+            frames.append(co.reshape(-1, 3) @ m[:3, :3].T + m[:3, 3])
+    finally:
+        if keep_scene:
+            for ob in (box, ground):
+                bpy.data.objects.remove(ob, do_unlink=True)
+    return frames
+
+
+def render_preview(vertices: np.ndarray, faces: np.ndarray, path: str, size=(256, 192)) -> None:
+    """A small Cycles picture of a damaged mesh (brown board, sun, three-quarter view)."""
+    from ..core.camera import look_at
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    scene = bpy.context.scene
+    v = np.asarray(vertices) - np.asarray(vertices).mean(axis=0)
+    me = new_mesh("Damaged", v, faces)
+    me.shade_flat()  # creases read better than smooth-shaded pillows
+    mat = bpy.data.materials.new("Board")
+    mat.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value = (0.55, 0.38, 0.2, 1.0)
+    me.materials.append(mat)
+    scene.collection.objects.link(bpy.data.objects.new("Damaged", me))
+    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+    sun.data.energy = 4.0
+    sun.rotation_euler = (0.6, 0.3, 0.8)
+    scene.collection.objects.link(sun)
+    scene.world = bpy.data.worlds.new("World")
+    scene.world.node_tree.nodes["Background"].inputs["Strength"].default_value = 0.6
+    cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
+    scene.collection.objects.link(cam)
+    scene.camera = cam
+    r = float(np.linalg.norm(np.ptp(v, axis=0))) * 1.1
+    cam.matrix_world = Matrix(look_at([r * math.cos(-1.0), r * math.sin(-1.0), r * 0.6], [0, 0, 0]).tolist())
+    scene.render.engine = "CYCLES"
+    scene.cycles.samples = 8
+    scene.cycles.seed = 0
+    scene.render.resolution_x, scene.render.resolution_y = size
+    scene.render.filepath = str(path)
+    for attr in dir(scene.render):
+        if attr.startswith("use_stamp"):
+            setattr(scene.render, attr, False)
+    bpy.ops.render.render(write_still=True)

@@ -1,0 +1,155 @@
+"""Damage: presets, deterministic drops, a real Blender simulation in the volume window."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import REPO
+
+from parcel3d.core.damage import check_preset, drop_parameters, select_frame
+from parcel3d.core.errors import ConfigError
+from parcel3d.core.objio import read_obj
+from parcel3d.core.presets import load_preset, shipped
+from parcel3d.core.sim_mesh import box_template
+from parcel3d.core.volume import manifold_volume
+
+
+def test_shipped_presets_validate_and_differ():
+    names = shipped("damage")
+    assert {"paper", "corner_drop", "flat_crush", "soft_mailer"} <= set(names)
+    presets = {n: check_preset(load_preset("damage", n), n) for n in names}
+    assert presets["corner_drop"]["drop"]["orientation"] == "corner"
+    assert presets["flat_crush"]["drop"]["orientation"] == "face"
+    assert presets["soft_mailer"]["material"]["bending_stiffness"] != presets["paper"]["material"]["bending_stiffness"]
+
+
+def test_preset_errors_name_the_key(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"material": {"stifness": [1, 2]}}')
+    with pytest.raises(ConfigError) as err:
+        load_preset("damage", str(bad))
+    assert "material.stifness" in str(err.value) and str(bad) in str(err.value)
+    bad.write_text('{"drop": {"orientation": "sideways"}}')
+    with pytest.raises(ConfigError, match="drop.orientation"):
+        check_preset(load_preset("damage", str(bad)), str(bad))
+    bad.write_text('{"drop": {"height_m": [2.0, 1.0]}}')
+    with pytest.raises(ConfigError, match="drop.height_m"):
+        check_preset(load_preset("damage", str(bad)), str(bad))
+    bad.write_text('{"material": {"mass": "heavy"}}')
+    with pytest.raises(ConfigError, match="material.mass"):
+        load_preset("damage", str(bad))
+
+
+def test_drop_parameters_are_seeded_and_orient_the_box():
+    preset = load_preset("damage", "corner_drop")
+    a, b = drop_parameters(preset, 7), drop_parameters(preset, 7)
+    assert a == b and drop_parameters(preset, 7, attempt=1) != a and drop_parameters(preset, 8) != a
+    R = np.asarray(a["rotation"])
+    assert np.linalg.det(R) == pytest.approx(1.0)
+    # a corner points (nearly) straight down: the lowest template vertex is a box corner
+    v, _ = box_template([0.3, 0.2, 0.1], 6)
+    lowest = v[np.argmin((v @ R.T)[:, 2])]
+    assert np.allclose(np.abs(lowest), [0.15, 0.1, 0.05])
+    assert 1.2 <= a["height_m"] <= 1.8
+
+
+def test_frame_selection_takes_the_calmest_frame_in_the_window():
+    v, f = box_template([0.2, 0.2, 0.2], 4)
+    rest = manifold_volume(v, f)
+    scale = [1.0, 0.95, 0.9, 0.88, 0.80, 0.801, 0.7]  # volume ~ s^3 when scaling one axis
+    frames = [v * [1, 1, s] for s in scale]
+    sel = select_frame(frames, f, rest, 0.75, 0.9)
+    assert sel.frame == 5 and sel.ratio == pytest.approx(0.801)
+    assert select_frame(frames[:2], f, rest, 0.75, 0.9) is None
+
+
+@pytest.mark.blender
+def test_real_drop_lands_in_the_window_and_repeats_bytewise(sample_catalog, sample_variants, demo_manifest, tmp_path):
+    pytest.importorskip("bpy", reason="bpy is not installed")
+    from farm.damage_cmd import damage_one, plan_items
+
+    preset = check_preset(load_preset("damage", "paper"))
+    preset["template"]["cells_longest"] = 10  # test resolution
+    items = plan_items(sample_catalog[1], sample_variants, 1, seed=5)
+    kw = dict(preset=preset, window=(0.75, 0.9), max_retries=4, seed=5, preview=False)
+    record = damage_one(items[0], out=str(tmp_path / "a"), **kw)
+    damage_one(items[0], out=str(tmp_path / "b"), **kw)
+    folder_a = tmp_path / "a" / items[0]["model"] / "0000"
+    folder_b = tmp_path / "b" / items[0]["model"] / "0000"
+    for name in ("model.obj", "damage.json"):
+        assert (folder_a / name).read_bytes() == (folder_b / name).read_bytes(), name
+    assert 0.75 <= record["volume_ratio_frame"] <= 0.9
+    obj = read_obj(folder_a / "model.obj")
+    assert manifold_volume(obj.vertices, obj.faces) / np.prod(record["extents_m"]) == pytest.approx(
+        record["volume_ratio"], rel=1e-3)
+    # the deformed mesh sits in its original cuboid's frame: inside the variant's box, loosely
+    obb = np.asarray(items[0]["entry"]["obb"]["transform"])
+    local = (obj.vertices - obb[:3, 3]) @ obb[:3, :3]
+    bulge = (np.abs(local) / (np.asarray(record["extents_m"]) / 2)).max(axis=0)
+    assert (bulge <= 1.3).all(), bulge  # crushed board bulges a little past its original box
+    assert record["inlier_ratio"] >= preset["tracking"]["min_inlier_ratio"]
+    assert obj.face_uvs is not None and (obj.uvs >= -1e-6).all() and (obj.uvs <= 1 + 1e-6).all()
+    assert record["impact"]["face"] in ("+x", "-x", "+y", "-y", "+z", "-z") and record["inlier_ratio"] > 0.1
+    again = damage_one(items[0], out=str(tmp_path / "a"), **kw)
+    assert again.get("skipped") is True  # resumable
+
+
+@pytest.mark.blender
+def test_damage_command_isolates_failures(sample_catalog, sample_variants, tmp_path):
+    pytest.importorskip("bpy", reason="bpy is not installed")
+    catalog = tmp_path / "catalog.json"
+    catalog.write_bytes(sample_catalog[0].read_bytes())
+    preset = tmp_path / "quick.json"
+    preset.write_text(json.dumps({"template": {"cells_longest": 6}, "drop": {"frames": 20}}))
+    proc = subprocess.run([sys.executable, "-m", "farm", "damage", "--catalog", str(catalog), "--variants",
+                           str(sample_variants), "--preset", str(preset), "--count", "2", "--out", str(tmp_path / "d"),
+                           "--set", "damage.volume_min=0.1", "--set", "damage.volume_max=0.2",
+                           "--set", "damage.max_retries=0", "--workers", "2"],
+                          cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 1
+    assert "0 built, 0 already done, 2 failed" in proc.stdout
+    assert "no usable drop after 1 tries (no frame in the volume window); volume window [0.1, 0.2]" in proc.stdout
+    assert not list((tmp_path / "d").glob("*/*/damage.json"))
+
+
+@pytest.fixture(scope="module")
+def damaged_dir(sample_catalog, sample_variants, tmp_path_factory):
+    pytest.importorskip("bpy", reason="bpy is not installed")
+    from farm.damage_cmd import damage_one, plan_items
+
+    preset = check_preset(load_preset("damage", "paper"))
+    preset["template"]["cells_longest"] = 10
+    out = tmp_path_factory.mktemp("damaged")
+    for item in plan_items(sample_catalog[1], sample_variants, 6, seed=3):
+        damage_one(item, out=str(out), preset=preset, window=(0.75, 0.9), max_retries=6, seed=3, preview=False)
+    return out
+
+
+@pytest.mark.blender
+def test_damaged_scenes_face_the_impact_and_validate(sample_catalog, sample_variants, damaged_dir, demo_manifest,
+                                                     tmp_path):
+    from conftest import tiny_manifest
+
+    from farm.plan_cmd import plan_specs
+    from parcel3d.bl.render import render_spec
+    from parcel3d.core.validate import check_record
+
+    m = tiny_manifest(demo_manifest, samples=2)
+    m["scenes"]["damaged_fraction"] = 1.0
+    m["scenes"]["per_group"] = 2
+    specs = plan_specs(sample_catalog[1], sample_variants, m, damaged_dir)
+    damaged = [s for s in specs if s["category"] == "damaged box"]
+    groups_with_damage = {json.loads(p.read_text())["model"] for p in damaged_dir.glob("*/*/damage.json")}
+    assert damaged and all(s["target"]["model"] in groups_with_damage for s in damaged)
+    for s in damaged:
+        d = s["target"]["damage"]
+        if d["impact_visible"]:
+            diff = (s["camera"]["azimuth_deg"] - d["impact_azimuth_deg"] + 180) % 360 - 180
+            assert abs(diff) <= 30 + 1e-9
+        assert 0.75 <= d["volume_ratio"] <= 0.9 + 0.02  # smoothing moves it a little
+        assert s["target"]["mesh"].endswith("model.obj") and "damaged" in s["target"]["mesh"]
+    rec, _ = render_spec(damaged[0], tmp_path)
+    assert rec["annotations"][0]["category_name"] == "damaged box" and rec["annotations"][0]["category_id"] == 1
+    assert check_record(tmp_path, rec["image"], rec["annotations"][0]) == []
