@@ -137,11 +137,14 @@ def test_damage_panel_simulate_apply_and_save_preset(blender, sample_pack):
     assert ratio == pytest.approx(damaged["parcel3d_volume_ratio"], rel=0.02)
     settings.damage_override = True
     settings.damage_height = 0.9
+    settings.damage_orientation = "edge"
+    settings.damage_cells = 9
     assert bpy.ops.parcel3d.save_damage_preset(name="gentle") == {"FINISHED"}
     from parcel3d.ui.damage_presets import load, user_folder
 
     saved = load("user:gentle")
-    assert saved["drop"]["height_m"] == [pytest.approx(0.9)] * 2 and saved["drop"]["orientation"] == "face"
+    assert saved["drop"]["height_m"] == [pytest.approx(0.9)] * 2 and saved["drop"]["orientation"] == "edge"
+    assert saved["template"]["cells_longest"] == 9
     assert (user_folder() / "gentle.json").is_file()
     assert not (REPO / "blender_addon/parcel3d/presets/damage/gentle.json").exists()
     (user_folder() / "gentle.json").unlink()

@@ -41,7 +41,11 @@ def with_overrides(preset: dict, settings) -> dict:
     out["material"]["pressure_factor"] = [settings.damage_pressure] * 2
     out["material"]["bending_stiffness"] = [settings.damage_bending] * 2
     out["material"]["stiffness"] = [settings.damage_stiffness] * 2
-    return out
+    out["drop"]["orientation"] = settings.damage_orientation
+    out["drop"]["frames"] = settings.damage_frames
+    out["template"]["cells_longest"] = settings.damage_cells
+    out["smoothing"]["iterations"] = settings.damage_smoothing
+    return check_preset(out, "the Damage panel")
 
 
 def save(name: str, preset: dict) -> Path:

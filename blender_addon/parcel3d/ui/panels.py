@@ -46,7 +46,8 @@ class PARCEL3D_PT_damage(bpy.types.Panel):
         layout.prop(settings, "damage_override")
         col = layout.column(align=True)
         col.enabled = settings.damage_override
-        for name in ("damage_height", "damage_mass", "damage_pressure", "damage_bending", "damage_stiffness"):
+        for name in ("damage_orientation", "damage_height", "damage_mass", "damage_pressure", "damage_bending",
+                     "damage_stiffness", "damage_frames", "damage_cells", "damage_smoothing"):
             col.prop(settings, name)
         layout.operator("parcel3d.simulate_damage", icon="PHYSICS")
         ob = context.active_object

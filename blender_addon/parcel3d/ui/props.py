@@ -23,6 +23,10 @@ def _load_preset_values(self, context):
     self.damage_pressure = mid(preset["material"]["pressure_factor"])
     self.damage_bending = mid(preset["material"]["bending_stiffness"])
     self.damage_stiffness = mid(preset["material"]["stiffness"])
+    self.damage_orientation = preset["drop"]["orientation"]
+    self.damage_frames = preset["drop"]["frames"]
+    self.damage_cells = preset["template"]["cells_longest"]
+    self.damage_smoothing = preset["smoothing"]["iterations"]
 
 
 class PARCEL3D_PG_settings(bpy.types.PropertyGroup):
@@ -42,6 +46,15 @@ class PARCEL3D_PG_settings(bpy.types.PropertyGroup):
     damage_bending: FloatProperty(name="Bending Stiffness", default=10.0, min=0.0, max=100.0)
     damage_stiffness: FloatProperty(name="Stiffness", default=15.0, min=0.1, max=100.0,
                                     description="Tension, compression and shear stiffness of the board")
+    damage_orientation: EnumProperty(name="First Contact", default="any",
+                                     items=[("any", "Any", "Corner, edge or face, at random"),
+                                            ("corner", "Corner", "A corner hits the ground first"),
+                                            ("edge", "Edge", "An edge hits the ground first"),
+                                            ("face", "Face", "A face lands flat")])
+    damage_frames: IntProperty(name="Frames", default=60, min=10, max=500, description="Simulated frames")
+    damage_cells: IntProperty(name="Resolution", default=20, min=2, max=80,
+                              description="Template cells along the box's longest edge")
+    damage_smoothing: IntProperty(name="Smoothing", default=1, min=0, max=20, description="Taubin smoothing passes")
 
 
 CLASSES = (PARCEL3D_PG_settings,)
