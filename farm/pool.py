@@ -96,8 +96,10 @@ def run_local(todo: list[tuple[str, str]], release: Path, workers: int, retries:
     start = time.perf_counter()
     progress = bar(len(todo), desc, unit="scene")
 
-    def slot_loop(slot: int) -> None:
-        worker = WorkerProcess(release, slot, threads, blender)
+    def failed(where: str, why: str) -> dict:
+        return {"where": where, "status": "failed", "timings": None, "scene": None, "error": f"{where}: {why}"}
+
+    def slot_loop(worker: WorkerProcess) -> None:
         try:
             while True:
                 try:
@@ -110,9 +112,14 @@ def run_local(todo: list[tuple[str, str]], release: Path, workers: int, retries:
                     if answer is not None:
                         break
                     code = worker.proc.poll() if worker.proc else None
-                    worker.restart()
-                    answer = {"where": where, "status": "failed", "timings": None, "scene": None,
-                              "error": f"{where}: render worker died (exit code {code}) {attempt + 1} time(s)"}
+                    answer = failed(where, f"render worker died (exit code {code}) {attempt + 1} time(s)")
+                    try:
+                        worker.restart()
+                    except (RuntimeError, OSError) as exc:
+                        with lock:
+                            results.append(failed(where, f"render worker could not restart: {exc}"))
+                            progress.update(1)
+                        return
                 with lock:
                     results.append(answer)
                     progress.update(1)
@@ -122,7 +129,14 @@ def run_local(todo: list[tuple[str, str]], release: Path, workers: int, retries:
         finally:
             worker.stop()
 
-    threads_list = [threading.Thread(target=slot_loop, args=(k,), daemon=True) for k in range(max(1, workers))]
+    try:
+        pool = [WorkerProcess(release, k, threads, blender) for k in range(max(1, workers))] if todo else []
+    except (RuntimeError, OSError) as exc:  # e.g. a wrong --blender path: fail every scene, loudly
+        progress.close()
+        summary = summarise([failed(w, f"no render worker: {exc}") for w, _ in todo], time.perf_counter() - start)
+        print_summary(summary)
+        return summary
+    threads_list = [threading.Thread(target=slot_loop, args=(w,), daemon=True) for w in pool]
     try:
         for t in threads_list:
             t.start()
@@ -130,6 +144,9 @@ def run_local(todo: list[tuple[str, str]], release: Path, workers: int, retries:
             t.join()
     finally:
         progress.close()
+    while not jobs.empty():  # every worker gave up: nothing may go unreported
+        where, _ = jobs.get_nowait()
+        results.append(failed(where, "no render worker left"))
     summary = summarise(results, time.perf_counter() - start)
     summary["workers"] = workers
     summary["threads_per_worker"] = threads

@@ -181,3 +181,9 @@ def test_release_files(spec_file, sample_catalog, tmp_path):
     target.write_bytes(target.read_bytes()[:-10])
     broken = farm("release", "--out", tmp_path)
     assert broken.returncode == 1 and "checksum differs" in broken.stdout
+
+
+def test_missing_blender_binary_fails_every_scene_loudly(spec_file, tmp_path):
+    proc = render(tmp_path, spec_file, "--workers", "1", "--blender", tmp_path / "no-such-blender")
+    assert proc.returncode == 1
+    assert "0 rendered, 0 already done, 6 failed" in proc.stdout and "no render worker" in proc.stdout

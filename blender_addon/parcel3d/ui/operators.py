@@ -6,6 +6,15 @@ from bpy.props import StringProperty
 from ..core.manifest import DEFAULTS
 
 
+def _select_only(context, objects) -> None:
+    """Select ``objects`` (the first becomes active) and nothing else."""
+    for ob in context.selected_objects:
+        ob.select_set(False)
+    for ob in objects:
+        ob.select_set(True)
+    context.view_layer.objects.active = objects[0]
+
+
 def _cuboid_params():
     from ..core.cuboid import CuboidParams
 
@@ -59,11 +68,7 @@ class PARCEL3D_OT_import_gso(bpy.types.Operator):
         if not imported:
             self.report({"ERROR"}, f"No model imported from {self.directory}" + (f": {failed[0]}" if failed else ""))
             return {"CANCELLED"}
-        for ob in context.selected_objects:
-            ob.select_set(False)
-        for ob in imported:
-            ob.select_set(True)
-        context.view_layer.objects.active = imported[0]
+        _select_only(context, imported)
         self.report({"INFO"}, f"Imported {len(imported)} model(s), {len(failed)} skipped")
         return {"FINISHED"}
 
@@ -162,10 +167,7 @@ class PARCEL3D_OT_simulate_damage(bpy.types.Operator):
         except Parcel3DError as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
-        for ob in context.selected_objects:
-            ob.select_set(False)
-        drop.select_set(True)
-        context.view_layer.objects.active = drop
+        _select_only(context, [drop])
         self.report({"INFO"}, f"Frame {drop['parcel3d_frame']}: volume ratio {drop['parcel3d_volume_ratio']:.3f}")
         return {"FINISHED"}
 
@@ -189,8 +191,7 @@ class PARCEL3D_OT_apply_damage(bpy.types.Operator):
         settings = context.scene.parcel3d
         preset = with_overrides(load(settings.damage_preset), settings)
         damaged = apply_damage(context.active_object, preset, settings.seed)
-        context.view_layer.objects.active = damaged
-        damaged.select_set(True)
+        _select_only(context, [damaged])
         self.report({"INFO"}, f"{damaged.name}: volume ratio {damaged['parcel3d_volume_ratio']:.3f}, "
                               f"impact on {damaged['parcel3d_impact_face']}")
         return {"FINISHED"}

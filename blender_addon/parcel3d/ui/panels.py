@@ -3,12 +3,17 @@
 import bpy
 
 
-class PARCEL3D_PT_assets(bpy.types.Panel):
-    bl_label = "Assets"
-    bl_idname = "PARCEL3D_PT_assets"
+class _SidebarPanel:
+    """Every panel lives in the 3D viewport's sidebar, tab "Parcel3D"."""
+
     bl_space_type = "VIEW_3D"
     bl_region_type = "UI"
     bl_category = "Parcel3D"
+
+
+class PARCEL3D_PT_assets(_SidebarPanel, bpy.types.Panel):
+    bl_label = "Assets"
+    bl_idname = "PARCEL3D_PT_assets"
 
     def draw(self, context):
         layout = self.layout
@@ -30,12 +35,9 @@ class PARCEL3D_PT_assets(bpy.types.Panel):
         row.operator("parcel3d.make_variants", text="Make Variants", icon="FULLSCREEN_ENTER")
 
 
-class PARCEL3D_PT_damage(bpy.types.Panel):
+class PARCEL3D_PT_damage(_SidebarPanel, bpy.types.Panel):
     bl_label = "Damage"
     bl_idname = "PARCEL3D_PT_damage"
-    bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "Parcel3D"
 
     def draw(self, context):
         layout = self.layout
