@@ -19,6 +19,7 @@ stages (each idempotent and resumable):
   catalog     score every GSO model against its cuboid; classes, groups, splits -> catalog.json
   variants    ten anisotropically scaled copies of every picked model
   damage      damaged variants by simulated drops (presets: paper, corner_drop, flat_crush, soft_mailer)
+  labels      decal artwork: shipping labels with scannable barcodes, fragile labels, logos
   plan        missing asset stages, then every scene spec -> OUT/specs/scenes.jsonl
   render      render a shard of the specs (one persistent Blender session)
   merge       per-scene annotations -> Parcel3D_<split>.json (Omni3D)
@@ -96,6 +97,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--preview", action="store_true", help="also render each result small and write DIR/preview.png")
     _manifest_args(p)
     _workers_arg(p)
+
+    p = sub.add_parser("labels", help="shipping labels (Code 128 / GS1-128), handling labels and logos (RGBA PNG)")
+    p.add_argument("--out", type=Path, default=Path("out/labels"), help="folder (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--shipping", type=int, default=30)
+    p.add_argument("--fragile", type=int, default=16)
+    p.add_argument("--logos", type=int, default=50)
 
     p = sub.add_parser("plan", help="asset stages that are missing, then every scene spec",
                        description="Run catalog and variants where missing, then sample scenes.per_group scenes per "
@@ -205,6 +213,12 @@ def _dispatch(args) -> int:
         from .samplepack import build_sample_pack
 
         build_sample_pack(args.out, force=args.force)
+        return 0
+    if args.command == "labels":
+        from parcel3d.core.labels import write_label_set
+
+        index = write_label_set(args.out, args.seed, args.shipping, args.fragile, args.logos)
+        print(f"labels: {len(index['items'])} images in {args.out} (index: {args.out / 'labels.json'})")
         return 0
     if args.command == "bench":
         from . import bench

@@ -1,0 +1,52 @@
+"""UV-space texture tools: island masks and extrapolation beyond the islands.
+
+A damaged parcel keeps its original texture through transferred UVs; texels outside the original
+UV islands would show as black seams once mip-mapping or the new triangles sample them, so they
+are filled outward, ring by ring, with the average of their already-filled neighbours
+(pixel-wise nearest-neighbour averaging).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from PIL import Image, ImageDraw
+from scipy import ndimage
+
+
+def island_mask(uvs: np.ndarray, face_uvs: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """(h, w) bool: texels covered by the UV triangles (v up, as in OBJ/Blender)."""
+    w, h = size
+    img = Image.new("L", (w, h))
+    draw = ImageDraw.Draw(img)
+    px = np.stack([np.asarray(uvs)[:, 0] * w - 0.5, (1.0 - np.asarray(uvs)[:, 1]) * h - 0.5], axis=1)
+    for tri in np.asarray(face_uvs):
+        draw.polygon([tuple(px[i]) for i in tri], fill=1)
+    return np.asarray(img).astype(bool)
+
+
+def extrapolate(image: np.ndarray, known: np.ndarray, max_rings: int | None = None) -> np.ndarray:
+    """Fill every texel outside ``known`` from its known 8-neighbours, one ring at a time.
+
+    Parameters
+    ----------
+    image : (h, w, c) float or uint8
+    known : (h, w) bool, the texels inside the UV islands
+    """
+    out = np.asarray(image, dtype=np.float64).copy()
+    if out.ndim == 2:
+        out = out[..., None]
+    filled = np.asarray(known, bool).copy()
+    if not filled.any():
+        raise ValueError("no known texel to extrapolate from")
+    kernel = np.ones((3, 3))
+    rings = 0
+    while not filled.all() and (max_rings is None or rings < max_rings):
+        weights = ndimage.convolve(filled.astype(np.float64), kernel, mode="nearest")
+        frontier = ~filled & (weights > 0)
+        sums = np.stack([ndimage.convolve(out[..., c] * filled, kernel, mode="nearest")
+                         for c in range(out.shape[-1])], axis=-1)
+        out[frontier] = sums[frontier] / weights[frontier, None]
+        filled |= frontier
+        rings += 1
+    result = out if np.asarray(image).ndim == 3 else out[..., 0]
+    return result.astype(np.asarray(image).dtype) if np.issubdtype(np.asarray(image).dtype, np.integer) else result
