@@ -10,7 +10,7 @@ NUM_SHARDS ?= 1
 SET     ?=
 SET_ARGS := $(foreach kv,$(SET),--set $(kv))
 
-.PHONY: help venv demo test test-fast bench catalog variants plan render sample-pack clean
+.PHONY: help venv demo test test-fast bench catalog variants plan render sample-pack envmaps clean
 
 help:
 	@echo "make demo    - set up .venv and run the main job on the shipped sample pack (out/demo)"
@@ -40,11 +40,18 @@ variants: catalog
 plan: sample-pack
 	$(PY) -m farm plan --manifest $(MANIFEST) $(SET_ARGS) --out $(OUT)
 
+envmaps: $(STAMP)
+	$(PY) -m farm envmaps --out out/envmaps
+
+# The demo lights its scenes with the project's authored environment maps.
+DEMO_SET := --set 'assets.hdri=["out/envmaps"]'
+
 # One shard of the release, headless (CI / cluster arrays). SHARD may come from the scheduler.
 render: plan
 	$(PY) -m farm render --out $(OUT) $(if $(SHARD),--shard $(SHARD)) --num-shards $(NUM_SHARDS)
 
-demo: plan
+demo: sample-pack envmaps
+	$(PY) -m farm plan --manifest $(MANIFEST) $(DEMO_SET) $(SET_ARGS) --out $(OUT)
 	$(PY) -m farm render --out $(OUT)
 	$(PY) -m farm release --out $(OUT)
 

@@ -20,6 +20,7 @@ stages (each idempotent and resumable):
   variants    ten anisotropically scaled copies of every picked model
   damage      damaged variants by simulated drops (presets: paper, corner_drop, flat_crush, soft_mailer)
   labels      decal artwork: shipping labels with scannable barcodes, fragile labels, logos
+  envmaps     six authored environment maps (warehouse aisle, office, hallway, loading dock, doorstep, living room)
   plan        missing asset stages, then every scene spec -> OUT/specs/scenes.jsonl
   render      render a shard of the specs (one persistent Blender session)
   merge       per-scene annotations -> Parcel3D_<split>.json (Omni3D)
@@ -104,6 +105,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shipping", type=int, default=30)
     p.add_argument("--fragile", type=int, default=16)
     p.add_argument("--logos", type=int, default=50)
+
+    p = sub.add_parser("envmaps", help="authored HDR environment maps: six procedural rooms rendered as panoramas")
+    p.add_argument("--out", type=Path, default=Path("out/envmaps"), help="folder (default: %(default)s)")
+    p.add_argument("--samples", type=int, default=8, help="Cycles samples, denoised (default: %(default)s)")
+    _workers_arg(p)
 
     p = sub.add_parser("plan", help="asset stages that are missing, then every scene spec",
                        description="Run catalog and variants where missing, then sample scenes.per_group scenes per "
@@ -214,6 +220,10 @@ def _dispatch(args) -> int:
 
         build_sample_pack(args.out, force=args.force)
         return 0
+    if args.command == "envmaps":
+        from .envmaps_cmd import run_envmaps
+
+        return 0 if len(run_envmaps(args.out, args.workers, samples=args.samples)) == 6 else 1
     if args.command == "labels":
         from parcel3d.core.labels import write_label_set
 

@@ -170,3 +170,15 @@ def test_env_map_loads_and_broken_map_names_itself(specs, shared_dir, tmp_path):
         render_spec(_rehash(spec), tmp_path / "b")
     assert str(broken) in str(err.value)
     assert not (tmp_path / "b" / "scenes" / spec["split"] / spec["scene_id"]).exists()
+
+
+def test_authored_envmap_renders_an_hdr_panorama(tmp_path):
+    from parcel3d.bl.envmaps import render_envmap
+    from parcel3d.core.envmap_rooms import ROOMS
+
+    assert len(ROOMS) >= 6
+    path = render_envmap("office", tmp_path / "office.exr", size=(64, 32), samples=2)
+    rgba = exr.read_channels(path)["RGBA"]
+    assert rgba.shape == (32, 64, 4) and rgba.dtype == np.float32 and np.isfinite(rgba).all()
+    assert rgba[..., :3].max() > 1.0  # lamps and the window are brighter than white: a real HDR
+    assert not list(tmp_path.glob(".*"))  # written atomically
