@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import os
 import sys
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # before numpy: see farm/__init__.py
+    os.environ.setdefault(_var, "1")
 from pathlib import Path
 
 import pytest

@@ -104,3 +104,12 @@ def test_real_cereal_box_picked_and_mug_distractor(shared_dir):
     assert classify(mug.chamfer, mug.normal_consistency) == DISTRACTOR
     # an 11 oz cereal box is roughly 28 x 20 x 5.6 cm
     assert box.obb.extents == pytest.approx([0.281, 0.199, 0.0556], abs=0.005)
+
+
+def test_obb_of_a_ball_is_axis_aligned_and_stable():
+    ball = trimesh.creation.icosphere(4, radius=0.05)
+    obb = fit_obb(ball)
+    assert np.allclose(np.abs(obb.transform[:3, :3]) @ np.ones(3), 1.0)  # a signed permutation: axis aligned
+    jittered = trimesh.Trimesh(ball.vertices + 1e-12 * np.random.default_rng(0).normal(size=ball.vertices.shape),
+                               ball.faces, process=False)
+    assert np.allclose(fit_obb(jittered).transform, obb.transform, atol=1e-9)

@@ -19,6 +19,9 @@ from scipy.spatial import cKDTree
 
 PICKED, REMOVED, DISTRACTOR = "picked", "removed", "distractor"
 
+#: Relative volume margin within which the axis-aligned box is preferred to the hull-search OBB.
+AABB_PREFERENCE = 0.01
+
 
 @dataclass(frozen=True)
 class CuboidParams:
@@ -69,6 +72,13 @@ def fit_obb(mesh: trimesh.Trimesh) -> Obb:
     same mesh in any rigid pose gets the same box.
     """
     to_origin, extents = trimesh.bounds.oriented_bounds(mesh)
+    lo, hi = mesh.bounds
+    if np.prod(hi - lo) <= np.prod(extents) * (1.0 + AABB_PREFERENCE):
+        # The axis-aligned box is as tight: take it. For shapes with a free rotation (balls, upright
+        # cylinders, tori) the hull search would otherwise pick among equal boxes by rounding noise,
+        # which differs between processes (SIMD alignment) and broke worker-count independence.
+        to_origin, extents = np.eye(4), hi - lo
+        to_origin[:3, 3] = -(hi + lo) / 2
     box_to_mesh = np.linalg.inv(to_origin)
     order = np.argsort(-np.asarray(extents), kind="stable")
     rot = box_to_mesh[:3, :3][:, order]
