@@ -50,6 +50,18 @@ def setup_drop(box: bpy.types.Object, params: dict, rest_volume: float) -> bpy.t
     return mod
 
 
+def world_vertices_at(ob: bpy.types.Object, frame: int) -> np.ndarray:
+    """(n, 3) world coordinates of ``ob``'s evaluated mesh at ``frame`` (steps the simulation)."""
+    bpy.context.scene.frame_set(frame)
+    evaluated = ob.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    me = evaluated.to_mesh()
+    co = np.empty(len(me.vertices) * 3)
+    me.vertices.foreach_get("co", co)
+    evaluated.to_mesh_clear()
+    m = np.array(ob.matrix_world)
+    return co.reshape(-1, 3) @ m[:3, :3].T + m[:3, 3]
+
+
 def simulate_drop(template: np.ndarray, faces: np.ndarray, params: dict, rest_volume: float,
                   keep_scene: bool = False) -> list[np.ndarray]:
     """Drop the template (box frame, (n, 3)) and return every frame's world vertices (n, 3).
@@ -64,18 +76,8 @@ def simulate_drop(template: np.ndarray, faces: np.ndarray, params: dict, rest_vo
     box = bpy.data.objects.new("Parcel3D drop", new_mesh("Parcel3D drop", template, faces))
     scene.collection.objects.link(box)
     setup_drop(box, params, rest_volume)
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    frames = []
     try:
-        for frame in range(1, params["frames"] + 1):
-            scene.frame_set(frame)
-            evaluated = box.evaluated_get(depsgraph)
-            me = evaluated.to_mesh()
-            co = np.empty(len(me.vertices) * 3)
-            me.vertices.foreach_get("co", co)
-            evaluated.to_mesh_clear()
-            m = np.array(box.matrix_world)
-            frames.append(co.reshape(-1, 3) @ m[:3, :3].T + m[:3, 3])
+        frames = [world_vertices_at(box, frame) for frame in range(1, params["frames"] + 1)]
     finally:
         if keep_scene:
             for ob in (box, ground):

@@ -14,7 +14,7 @@ from ..core.errors import Parcel3DError
 from ..core.sim_mesh import box_template
 from ..core.variants import stable_int
 from .classify import classify_object, model_name
-from .damage import _ground, setup_drop
+from .damage import _ground, setup_drop, world_vertices_at
 from .mesh import new_mesh
 
 DROP_SUFFIX, DAMAGED_SUFFIX = "_drop", "_damaged"
@@ -34,16 +34,7 @@ def simulate_impact(ob: bpy.types.Object, preset: dict, seed: int, window: tuple
     ground = _ground(params["ground_friction"])
     ground.name = ob.name + "_ground"
     setup_drop(drop, params, rest)
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    frames = []
-    for frame in range(1, params["frames"] + 1):
-        scene.frame_set(frame)
-        me = drop.evaluated_get(depsgraph).to_mesh()
-        co = np.empty(len(me.vertices) * 3)
-        me.vertices.foreach_get("co", co)
-        drop.evaluated_get(depsgraph).to_mesh_clear()
-        m = np.array(drop.matrix_world)
-        frames.append(co.reshape(-1, 3) @ m[:3, :3].T + m[:3, 3])
+    frames = [world_vertices_at(drop, frame) for frame in range(1, params["frames"] + 1)]
     selection = select_frame(frames, faces, rest, *window)
     if selection is None:
         raise Parcel3DError(ob.name, f"no frame with volume ratio in [{window[0]}, {window[1]}]; try another seed "
@@ -61,14 +52,7 @@ def simulate_impact(ob: bpy.types.Object, preset: dict, seed: int, window: tuple
 def apply_damage(drop: bpy.types.Object, preset: dict, seed: int) -> bpy.types.Object:
     """Turn the chosen frame of a drop into ``<source>_damaged`` in the source's box pose."""
     scene = bpy.context.scene
-    scene.frame_set(int(drop["parcel3d_frame"]))
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    me = drop.evaluated_get(depsgraph).to_mesh()
-    co = np.empty(len(me.vertices) * 3)
-    me.vertices.foreach_get("co", co)
-    drop.evaluated_get(depsgraph).to_mesh_clear()
-    m = np.array(drop.matrix_world)
-    deformed = co.reshape(-1, 3) @ m[:3, :3].T + m[:3, 3]
+    deformed = world_vertices_at(drop, int(drop["parcel3d_frame"]))
     template = np.asarray(drop["parcel3d_template"], float).reshape(-1, 3)
     faces = np.array([p.vertices[:] for p in drop.data.polygons])
     result = analyse(template, faces, deformed, drop["parcel3d_extents"], preset["tracking"], preset["smoothing"], seed)
