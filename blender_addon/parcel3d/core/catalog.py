@@ -10,8 +10,6 @@ import os
 from collections import Counter
 from dataclasses import asdict
 
-import numpy as np
-
 from . import grouping
 from .cuboid import PICKED, REMOVED, DISTRACTOR, CuboidParams, classify, score_cuboid
 from .gso import load_model, sha256_file
@@ -147,9 +145,5 @@ def build_catalog_document(entries: list[dict], skipped: list[dict], *, seed: in
 
 def picked(catalog: dict) -> list[dict]:
     return [m for m in catalog["models"] if m["class"] == PICKED]
-
-
-def obb_transform(entry: dict) -> np.ndarray:
-    return np.asarray(entry["obb"]["transform"], float)
 
 

@@ -11,7 +11,7 @@ on each surface, and two scores compare them:
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 import trimesh
@@ -131,7 +131,3 @@ def classify(chamfer: float, normal_consistency: float, params: CuboidParams = C
     if chamfer <= params.removed_chamfer_max and normal_consistency >= params.removed_nc_min:
         return REMOVED
     return DISTRACTOR
-
-
-def params_dict(params: CuboidParams) -> dict:
-    return asdict(params)

@@ -174,12 +174,6 @@ class OcclusionCheck:
         return 1.0 - float(hidden.sum()) / total
 
 
-def visible_fraction(target: tuple, distractors: list[tuple], cam_to_world: np.ndarray, K: np.ndarray,
-                     width: int, height: int) -> float:
-    """Target pixels visible with distractors / without them (see :class:`OcclusionCheck`)."""
-    return OcclusionCheck(target, cam_to_world, K, width, height).visible(distractors)
-
-
 def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], distractors: list[Asset],
                  envmaps: list[str], preset: dict, render: dict, damaged: list[Asset] = (),
                  damaged_fraction: float = 0.0) -> dict:
