@@ -66,6 +66,7 @@ bench: sample-pack
 	$(PY) -m farm bench render
 	$(PY) -m farm bench farm
 	$(PY) -m farm bench damage
+	$(PY) -m farm bench look
 
 clean:
 	rm -rf out

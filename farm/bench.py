@@ -233,3 +233,63 @@ def bench_damage(out: Path, count: int = 24) -> None:
         print(f"per model      {secs.mean():.2f} s mean, {secs.max():.2f} s max (all tries, one process)  goal: <= 10 s")
         print(f"throughput     {wall / built:.2f} s wall per model with 2 workers")
     print(f"first try      {summary['first_try']} of {count} = {100 * summary['first_try'] / count:.0f}%  goal: >= 80%")
+
+
+def bench_look(out: Path, boards: int = 3, decals: int = 8) -> None:
+    """Seconds per baked 1024x1024 board and per decal composited into a real parcel's texture."""
+    import json
+
+    from parcel3d.core.decals import place
+    from parcel3d.core.objio import read_obj
+    from parcel3d.core.parcel_look import WIDTH_M, _rgba
+    from parcel3d.core.scene_sampling import target_assets
+    from parcel3d.core.surface_texture import Decal, face_extents, paint
+
+    from .plan_cmd import run_plan
+    from .textures_cmd import run_textures
+
+    os.environ.setdefault("PARCEL3D_NO_PROGRESS", "1")
+    out = Path(out) / "look"
+    manifest = load_manifest(DEFAULT_MANIFEST, ["scenes.per_group=1", "scenes.damaged_fraction=0",
+                                                "textures.count=0", "decals.shipping_p=0", "decals.logos=[0,0]",
+                                                "decals.fragile_p=0"])
+    plan = out / "plan"
+    run_plan(manifest, plan, 2)
+    catalog = json.loads((plan / "catalog.json").read_text())
+    asset = target_assets(catalog, plan / "assets" / "scaled")[0]
+    mesh = read_obj(asset.mesh)
+    label_dir = out / "labels"
+    from parcel3d.core.labels import write_label_set
+
+    write_label_set(label_dir, 0)
+    art = _rgba(str(label_dir / "shipping" / "000.png"))
+    shutil.rmtree(out / "boards", ignore_errors=True)
+    # one process, all cores: the figure a single board costs
+    summary = run_textures(out / "boards", boards, 0, 1024, int(manifest["textures"]["samples"]),
+                           manifest["textures"]["presets"], workers=1)
+    board = _rgba(str(out / "boards" / "board_0000.png"))[..., :3]
+    rng = np.random.default_rng(0)
+    placed = []
+    while len(placed) < decals:
+        w, h = face_extents(asset.extents, "+x")
+        rect = np.array([[-w / 2, -h / 2], [w / 2, -h / 2], [w / 2, h / 2], [-w / 2, h / 2]])
+        p = place(rng, rect, 2 / 3, scale_range=(0.3, 0.6))
+        if p is not None:
+            placed.append(Decal("+x", p, art))
+    args = (mesh.vertices, mesh.faces, mesh.uvs, mesh.face_uvs, asset.obb, asset.extents, (1024, 1024))
+    timings = {}
+    for label, kw in (("cardboard, no decal", {"decals": []}), (f"cardboard, {decals} decals", {"decals": placed})):
+        runs = []
+        for _ in range(3):  # the fastest of three: decals cost little next to the paint itself
+            t0 = time.perf_counter()
+            paint(*args, cardboard=board, tile_m=0.6, **kw)
+            runs.append(time.perf_counter() - t0)
+        timings[label] = min(runs)
+    base, with_decals = timings.values()
+    print()
+    print(f"== bench: cardboard look ({os.cpu_count()} cores) ==")
+    secs = np.asarray(summary["seconds"])
+    print(f"bake 1024x1024   {secs.mean():.2f} s per board (mean of {len(secs)}, {manifest['textures']['samples']} "
+          f"samples, one process); 230 boards ~ {230 * secs.mean() / 60:.1f} min")
+    print(f"paint 1024x1024  {base:.2f} s for {asset.model} ({len(mesh.faces)} faces): cardboard + fill")
+    print(f"per decal        {(with_decals - base) / decals * 1000:.0f} ms ({decals} shipping labels on one face)")

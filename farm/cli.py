@@ -19,6 +19,8 @@ stages (each idempotent and resumable):
   catalog     score every GSO model against its cuboid; classes, groups, splits -> catalog.json
   variants    ten anisotropically scaled copies of every picked model
   damage      damaged variants by simulated drops (presets: paper, corner_drop, flat_crush, soft_mailer)
+  textures    bake the cardboard texture set (brown corrugated, white mailer, grey recycled boards)
+  lookbook    contact sheet of baked boards and decorated parcels under two env maps
   labels      decal artwork: shipping labels with scannable barcodes, fragile labels, logos
   envmaps     six authored environment maps (warehouse aisle, office, hallway, loading dock, doorstep, living room)
   plan        missing asset stages, then every scene spec -> OUT/specs/scenes.jsonl
@@ -99,6 +101,33 @@ def build_parser() -> argparse.ArgumentParser:
     _manifest_args(p)
     _workers_arg(p)
 
+    p = sub.add_parser("textures", help="bake the cardboard texture set (PNG + params JSON per board)",
+                       description="Bake COUNT boards of the Parcel3D cardboard shader with seeded parameters "
+                                   "(board i depends on (seed, i) only) into DIR/board_NNNN.png + .json, and list "
+                                   "them in DIR/textures.json. Parallel and resumable: finished boards are kept.")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--count", type=int, default=None, help="boards to bake (default: textures.count, 230)")
+    p.add_argument("--seed", type=int, default=None, help="seed (default: the manifest's)")
+    p.add_argument("--size", type=int, default=None, help="pixels per side (default: textures.size, 1024)")
+    p.add_argument("--samples", type=int, default=None, help="bake samples per texel (default: textures.samples)")
+    p.add_argument("--preset", action="append", default=None, metavar="NAME",
+                   help="cardboard preset(s) to draw from, by weight (default: textures.presets; shipped: "
+                        "brown_corrugated, white_mailer, grey_recycled); repeatable")
+    p.add_argument("--sheet", action="store_true", help="also write DIR/sheet.png, a contact sheet of the boards")
+    _manifest_args(p)
+    _workers_arg(p)
+
+    p = sub.add_parser("lookbook", help="contact sheet: 12 baked boards and 6 decorated parcels under two env maps",
+                       description="Render 6 parcels of a planned release (3 intact, 3 damaged; cardboard and "
+                                   "their own textures; every decal kind) close up under two environment maps and "
+                                   "write OUT/lookbook.png with the first 12 baked boards above them.")
+    p.add_argument("--release", type=Path, required=True, help="a planned release folder (catalog + assets)")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default: RELEASE/lookbook)")
+    p.add_argument("--envmaps", nargs="+", default=["out/envmaps"], help="env map files or folders (first two used)")
+    p.add_argument("--samples", type=int, default=32, help="Cycles samples (default: %(default)s)")
+    _manifest_args(p)
+    _workers_arg(p)
+
     p = sub.add_parser("labels", help="shipping labels (Code 128 / GS1-128), handling labels and logos (RGBA PNG)")
     p.add_argument("--out", type=Path, default=Path("out/labels"), help="folder (default: %(default)s)")
     p.add_argument("--seed", type=int, default=0)
@@ -146,7 +175,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--out", type=Path, required=True, help="release folder")
 
     p = sub.add_parser("bench", help="benchmarks (figures, not pass/fail)")
-    p.add_argument("what", choices=["catalog", "render", "farm", "damage"], help="which benchmark")
+    p.add_argument("what", choices=["catalog", "render", "farm", "damage", "look"], help="which benchmark")
     p.add_argument("--models", type=int, default=1030, help="synthetic catalog size (default: %(default)s)")
     p.add_argument("--out", type=Path, default=Path("out/bench"), help="scratch folder (default: %(default)s)")
     _workers_arg(p)
@@ -239,6 +268,8 @@ def _dispatch(args) -> int:
             bench.bench_farm(args.out)
         elif args.what == "damage":
             bench.bench_damage(args.out)
+        elif args.what == "look":
+            bench.bench_look(args.out)
         else:
             bench.bench_render(args.out)
         return 0
@@ -283,6 +314,23 @@ def _dispatch(args) -> int:
         summary = run_damage(args.catalog, variants, args.out, args.preset or manifest["damage"]["preset"],
                              args.count, manifest["seed"] if args.seed is None else args.seed, manifest,
                              args.workers, args.preview)
+        return 1 if summary["failed"] else 0
+    if args.command == "lookbook":
+        from .lookbook import run_lookbook
+
+        run_lookbook(args.release, args.out or args.release / "lookbook", manifest, args.workers, args.envmaps,
+                     samples=args.samples)
+        return 0
+    if args.command == "textures":
+        from .textures_cmd import run_textures, write_sheet
+
+        t = manifest["textures"]
+        summary = run_textures(args.out, t["count"] if args.count is None else args.count,
+                               manifest["seed"] if args.seed is None else args.seed,
+                               args.size or t["size"], args.samples or t["samples"], args.preset or t["presets"],
+                               args.workers)
+        if args.sheet:
+            print(f"sheet: {write_sheet(args.out)}")
         return 1 if summary["failed"] else 0
     if args.command == "plan":
         from .plan_cmd import run_plan

@@ -9,6 +9,7 @@ from parcel3d.core import grouping
 from parcel3d.core.errors import ConfigError
 from parcel3d.core.gso import sha256_file
 from parcel3d.core.objio import write_text_atomic
+from parcel3d.core.parcel_look import LookPools, load_pools
 from parcel3d.core.presets import load_preset
 from parcel3d.core.scene_sampling import damaged_assets, distractor_assets, sample_scene, target_assets
 from parcel3d.core.spec import spec_hash
@@ -31,12 +32,13 @@ def env_maps(paths: list[str]) -> list[str]:
     return out
 
 
-def plan_specs(catalog: dict, variants_dir: Path, manifest: dict, damaged_dir: Path | None = None) -> list[dict]:
+def plan_specs(catalog: dict, variants_dir: Path, manifest: dict, damaged_dir: Path | None = None,
+               look: LookPools | None = None) -> list[dict]:
     """All scene specs: ``scenes.per_group`` per group of picked models, indices in group order."""
     preset = load_preset("scenes", manifest["scenes"]["preset"])
     seed = int(manifest["seed"])
     targets = target_assets(catalog, variants_dir)
-    damaged = damaged_assets(catalog, damaged_dir) if damaged_dir else []
+    damaged = damaged_assets(catalog, damaged_dir, variants_dir) if damaged_dir else []
     distractors = distractor_assets(catalog)
     maps = env_maps(manifest["assets"]["hdri"])
     fractions = manifest["catalog"]["splits"]
@@ -55,7 +57,8 @@ def plan_specs(catalog: dict, variants_dir: Path, manifest: dict, damaged_dir: P
                 specs.append(sample_scene(index=index, seed=seed, split=split, targets=pool, distractors=distractors,
                                           envmaps=maps_by_split[split] or maps, preset=preset,
                                           render=manifest["render"], damaged=pool_damaged,
-                                          damaged_fraction=float(manifest["scenes"]["damaged_fraction"])))
+                                          damaged_fraction=float(manifest["scenes"]["damaged_fraction"]),
+                                          pools=look))
                 progress.update(1)
     return specs
 
@@ -85,6 +88,27 @@ def write_shards(specs: list[dict], folder: Path, num_shards: int) -> list[Path]
     return paths
 
 
+def _look_assets(manifest: dict, assets: Path, workers: int) -> LookPools:
+    """Bake the cardboard set and draw the decal artwork where the manifest asks for them and they are missing."""
+    t, d = manifest["textures"], manifest["decals"]
+    textures_dir = labels_dir = None
+    if t["count"] > 0 and t["cardboard_p"] > 0:
+        from .textures_cmd import run_textures
+
+        textures_dir = assets / "textures"
+        summary = run_textures(textures_dir, int(t["count"]), int(manifest["seed"]), int(t["size"]),
+                               int(t["samples"]), t["presets"], workers)
+        if summary["failed"]:
+            raise ConfigError(textures_dir, f"{len(summary['failed'])} cardboard boards failed to bake: "
+                                            f"{summary['failed'][0]}")
+    if d["logos"][1] > 0 or d["shipping_p"] > 0 or (d["fragile"][1] > 0 and d["fragile_p"] > 0):
+        from parcel3d.core.labels import write_label_set
+
+        labels_dir = assets / "labels"
+        write_label_set(labels_dir, int(manifest["seed"]))
+    return load_pools(textures_dir, labels_dir, t, d)
+
+
 def run_plan(manifest: dict, out: Path, workers: int, num_shards: int = 1) -> Path:
     """Catalog and variants when missing, then ``OUT/specs/scenes.jsonl``."""
     from .catalog_cmd import run_catalog
@@ -103,17 +127,20 @@ def run_plan(manifest: dict, out: Path, workers: int, num_shards: int = 1) -> Pa
                                                       json.loads(catalog_path.read_text())["models"])
         run_damage(catalog_path, variants_dir, damaged_dir, manifest["damage"]["preset"], count,
                    int(manifest["seed"]), manifest, workers)
+    look = _look_assets(manifest, out / "assets", workers)
     path = out / "specs" / "scenes.jsonl"
     stamp_path = out / "specs" / "plan_stamp.json"
     stamp = {"manifest": spec_hash({k: v for k, v in manifest.items() if k != "_source"}), "num_shards": num_shards,
              "preset": spec_hash(load_preset("scenes", manifest["scenes"]["preset"])),
              "catalog_sha256": sha256_file(catalog_path), "variants_sha256": _variants_digest(variants_dir),
-             "damaged_sha256": _variants_digest(damaged_dir, "*/*/damage.json")}
+             "damaged_sha256": _variants_digest(damaged_dir, "*/*/damage.json"),
+             "textures_sha256": _variants_digest(out / "assets", "textures/textures.json"),
+             "labels_sha256": _variants_digest(out / "assets", "labels/labels.json")}
     if path.is_file() and stamp_path.is_file() and json.loads(stamp_path.read_text()) == stamp:
         print(f"plan: up to date ({path})")
         return path
     catalog = json.loads(catalog_path.read_text(encoding="utf-8"))
-    specs = plan_specs(catalog, variants_dir, manifest, damaged_dir)
+    specs = plan_specs(catalog, variants_dir, manifest, damaged_dir, look)
     write_specs(specs, path)
     write_shards(specs, path.parent, num_shards)
     resolved = {k: v for k, v in manifest.items() if k != "_source"}

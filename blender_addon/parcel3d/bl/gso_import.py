@@ -13,13 +13,14 @@ from .mesh import new_mesh
 from .paths import user_dir
 
 
-def textured_material(name: str, texture: Path | None) -> bpy.types.Material:
-    """Principled BSDF fed by the model's texture (plain grey when it has none)."""
+def textured_material(name: str, texture: Path | None, image: bpy.types.Image | None = None) -> bpy.types.Material:
+    """Principled BSDF fed by the model's texture file or a given ``image`` (plain grey without either)."""
     mat = bpy.data.materials.new(name)  # Blender 5 materials always come with a node tree
     bsdf = next(n for n in mat.node_tree.nodes if n.type == "BSDF_PRINCIPLED")
     bsdf.inputs["Roughness"].default_value = 0.6
-    if texture is not None:
-        image = bpy.data.images.load(str(texture), check_existing=True)
+    if texture is not None or image is not None:
+        if image is None:
+            image = bpy.data.images.load(str(texture), check_existing=True)
         node = mat.node_tree.nodes.new("ShaderNodeTexImage")
         node.image = image
         node.location = (-400, 200)

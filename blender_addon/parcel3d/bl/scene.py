@@ -35,11 +35,30 @@ def _texture(path: str | None) -> Path | None:
     return p if p.is_file() else None
 
 
+def image_from_pixels(name: str, pixels: np.ndarray) -> bpy.types.Image:
+    """A Blender image holding (h, w, 3) uint8 sRGB ``pixels`` (top row first)."""
+    h, w = pixels.shape[:2]
+    image = bpy.data.images.new(name, w, h, alpha=False)
+    rgba = np.concatenate([pixels[::-1].astype(np.float32) / 255.0, np.ones((h, w, 1), np.float32)], axis=-1)
+    image.pixels.foreach_set(rgba.ravel())
+    image.update()
+    return image
+
+
+def target_image(spec: dict) -> bpy.types.Image | None:
+    """The target's painted texture (cardboard, decals, filled islands) when the spec asks for one."""
+    if not spec["texture"]["compose"]:
+        return None
+    from ..core.parcel_look import compose
+
+    return image_from_pixels("Target texture", compose(spec))
+
+
 def add_mesh_object(name: str, mesh_path: str, texture: str | None, matrix, pass_index: int,
-                    collection: bpy.types.Collection) -> bpy.types.Object:
+                    collection: bpy.types.Collection, image: bpy.types.Image | None = None) -> bpy.types.Object:
     obj = read_obj(mesh_path)
     me = new_mesh(name, obj.vertices, obj.faces, obj.uvs, obj.face_uvs)
-    me.materials.append(textured_material(name, _texture(texture)))
+    me.materials.append(textured_material(name, _texture(texture), image))
     for poly in me.polygons:
         poly.use_smooth = False
     ob = bpy.data.objects.new(name, me)
@@ -195,7 +214,8 @@ def build_scene(spec: dict, *, exclude_distractors: tuple[int, ...] = ()) -> dic
     floor = bpy.data.collections.new(FLOOR)
     root.children.link(floor)
     t = spec["target"]
-    target = add_mesh_object("Target", t["mesh"], t["texture"], t["matrix"], t["instance_id"], root)
+    target = add_mesh_object("Target", t["mesh"], t["texture"], t["matrix"], t["instance_id"], root,
+                             image=target_image(spec))
     others = [add_mesh_object(f"Distractor_{d['instance_id']}", d["mesh"], d["texture"], d["matrix"], d["instance_id"],
                               distractors)
               for d in spec["distractors"] if d["instance_id"] not in exclude_distractors]

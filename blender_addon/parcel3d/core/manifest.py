@@ -34,6 +34,11 @@ DEFAULTS: dict[str, Any] = {
     "variants": {"per_model": 10, "scale_low": 0.5, "scale_mode": 1.0, "scale_high": 2.0},
     "scenes": {"per_group": 200, "damaged_fraction": 0.5, "preset": "paper"},
     "damage": {"preset": "paper", "per_model": 2, "volume_min": 0.75, "volume_max": 0.9, "max_retries": 4},
+    # Cardboard look: a baked set of boards replaces a target's own texture with p = 0.6.
+    "textures": {"count": 230, "size": 1024, "samples": 4, "cardboard_p": 0.6, "composite_size": 1024,
+                 "presets": ["brown_corrugated", "white_mailer", "grey_recycled"]},
+    # Decals per target: 0-3 logos; one shipping label with p = 0.6; 0-2 fragile labels with p = 0.4.
+    "decals": {"logos": [0, 3], "shipping_p": 0.6, "fragile": [0, 2], "fragile_p": 0.4},
     "render": {"width": 1080, "height": 720, "samples": 128, "adaptive_threshold": 0.0, "denoise": False,
                "threads": 0},
 }

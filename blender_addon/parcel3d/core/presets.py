@@ -15,7 +15,9 @@ from .jsonfile import read_json_object
 from .manifest import merge_checked
 
 PRESETS_DIR = Path(__file__).resolve().parent.parent / "presets"
-KINDS = ("scenes", "damage")
+#: Preset kinds and the base preset every file of that kind updates.
+BASES = {"scenes": "paper", "damage": "paper", "cardboard": "brown_corrugated"}
+KINDS = tuple(BASES)
 
 
 def _read(path: Path) -> dict:
@@ -37,12 +39,13 @@ def preset_path(kind: str, name_or_path: str) -> Path:
 
 
 def load_preset(kind: str, name_or_path: str) -> dict:
-    """The paper preset of ``kind`` updated by the named (or given) preset file."""
+    """The base preset of ``kind`` (the paper's) updated by the named (or given) preset file."""
     if kind not in KINDS:
         raise ConfigError(None, f"unknown preset kind {kind!r}")
-    base = _read(PRESETS_DIR / kind / "paper.json")
+    base_path = PRESETS_DIR / kind / f"{BASES[kind]}.json"
+    base = _read(base_path)
     path = preset_path(kind, name_or_path)
-    if path.resolve() != (PRESETS_DIR / kind / "paper.json").resolve():
+    if path.resolve() != base_path.resolve():
         merged = copy.deepcopy(base)
         merge_checked(merged, _read(path), str(path))
         base = merged

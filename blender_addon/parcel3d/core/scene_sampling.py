@@ -17,6 +17,7 @@ from . import raster
 from .camera import focal_pixels, intrinsics, look_at, orbit_position, world_to_omni
 from .cuboid_frame import box_frame
 from .objio import read_obj
+from .parcel_look import LOOK_STREAM, LookPools, finish_look, sample_look
 from .spec import SPEC_VERSION, spec_hash
 
 UP = np.array([0.0, 0.0, 1.0])
@@ -35,6 +36,7 @@ class Asset:
     group: str | None = None
     variant: int | None = None
     damage: dict | None = None  # for damaged assets: id, volume ratio, impact direction (box frame), face
+    rest_mesh: str | None = None  # the undamaged surface whose UV atlas the texture is painted in
 
     @property
     def obb(self) -> np.ndarray:
@@ -64,8 +66,12 @@ def target_assets(catalog: dict, variants_dir: str | Path) -> list[Asset]:
     return out
 
 
-def damaged_assets(catalog: dict, damaged_dir: str | Path) -> list[Asset]:
-    """Every damaged model (``damage.json`` present) of the picked models; its box is the original's."""
+def damaged_assets(catalog: dict, damaged_dir: str | Path, variants_dir: str | Path | None = None) -> list[Asset]:
+    """Every damaged model (``damage.json`` present) of the picked models; its box is the original's.
+
+    ``variants_dir`` (default: ``scaled`` beside ``damaged_dir``) holds the undamaged variants.
+    """
+    variants_dir = Path(variants_dir) if variants_dir is not None else Path(damaged_dir).parent / "scaled"
     entries = {m["name"]: m for m in catalog["models"] if m["class"] == "picked"}
     out = []
     for record_path in sorted(Path(damaged_dir).glob("*/*/damage.json")):
@@ -78,6 +84,7 @@ def damaged_assets(catalog: dict, damaged_dir: str | Path) -> list[Asset]:
         out.append(Asset(model=m["name"], mesh=str(folder / "model.obj"), texture=texture,
                          box_to_file=_tup(rec["obb"]["transform"]), extents=tuple(rec["extents_m"]), split=m["split"],
                          group=m["group"], variant=rec["variant"],
+                         rest_mesh=str(variants_dir / rec["model"] / rec["variant_file"]),
                          damage={"id": f"{rec['model']}/{folder.name}", "volume_ratio": rec["volume_ratio"],
                                  "impact_direction_box": rec["impact"]["direction"],
                                  "impact_face": rec["impact"]["face"], "preset": rec["preset"]}))
@@ -95,6 +102,11 @@ def distractor_assets(catalog: dict) -> list[Asset]:
 def _mesh(path: str) -> tuple[np.ndarray, np.ndarray]:
     obj = read_obj(path)
     return obj.vertices, obj.faces
+
+
+@functools.lru_cache(maxsize=256)
+def _has_uvs(path: str) -> bool:
+    return read_obj(path).face_uvs is not None
 
 
 def _obb_corners(asset: Asset, matrix: np.ndarray) -> np.ndarray:
@@ -176,12 +188,13 @@ class OcclusionCheck:
 
 def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], distractors: list[Asset],
                  envmaps: list[str], preset: dict, render: dict, damaged: list[Asset] = (),
-                 damaged_fraction: float = 0.0) -> dict:
+                 damaged_fraction: float = 0.0, pools: LookPools | None = None) -> dict:
     """One scene spec; deterministic in (seed, index) and the pools.
 
     ``targets`` are the candidate intact targets for this scene (e.g. one group's variants),
     ``damaged`` the group's damaged models (used with probability ``damaged_fraction``),
-    ``distractors`` the distractor models of the same split, ``envmaps`` the split's maps.
+    ``distractors`` the distractor models of the same split, ``envmaps`` the split's maps,
+    ``pools`` the cardboard boards and decal artwork (none: the target keeps its own texture).
     """
     rng = np.random.default_rng([int(seed), int(index)])
     scene_seed = int(rng.integers(0, 2**31 - 1))
@@ -272,6 +285,13 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
     effects = {"floor": bool(fx["floor"]), "dof": dof, "motion": motion, "exposure": _u(rng, fx["exposure"]),
                "noise_sigma": _u(rng, fx["noise_sigma"])}
 
+    pools = pools or LookPools()
+    rest = target.rest_mesh or target.mesh
+    texture, decals = sample_look(np.random.default_rng([int(seed), int(index), LOOK_STREAM]), has_uvs=_has_uvs(rest),
+                                  box_to_world=t_matrix @ target.obb, extents=target.extents, pools=pools)
+    texture = finish_look(texture, damaged=is_damaged, texture=target.texture, rest_mesh=rest, box_to_file=target.obb,
+                          extents=target.extents, pools=pools)
+
     r6 = lambda a: (np.round(np.asarray(a, float), 9) + 0.0).tolist()
     spec = {
         "version": SPEC_VERSION,
@@ -297,8 +317,8 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
         "occlusion": {"max": float(occ_p["max"]), "precheck_visibility": round(vis, 6),
                       "precheck_attempts": attempts, "distractors_dropped": dropped,
                       "render_resamples": int(occ_p["render_resamples"])},
-        "texture": {"kind": "original"},
-        "decals": [],
+        "texture": texture,
+        "decals": decals,
     }
     spec["hash"] = spec_hash(spec)
     return spec

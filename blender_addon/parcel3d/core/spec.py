@@ -28,6 +28,9 @@ CAMERA = {"elevation_deg": _NUM, "azimuth_deg": _NUM, "distance_m": _NUM, "focal
 RENDER = {"width": int, "height": int, "samples": int, "seed": int, "adaptive_threshold": _NUM, "denoise": bool,
           "threads": int}
 ENVIRONMENT = {"kind": str, "strength": _NUM, "rotation_deg": _NUM}
+TEXTURE = {"kind": str, "compose": bool}
+COMPOSED = {"uv_mesh": str, "box_to_file": list, "extents": list, "size": list}
+DECAL = {"kind": str, "artwork": str, "face": str, "centre": list, "size": list, "angle_deg": _NUM}
 EFFECTS = {"floor": bool, "dof": (dict, type(None)), "motion": (list, type(None)), "exposure": _NUM,
            "noise_sigma": _NUM}
 
@@ -76,6 +79,21 @@ def validate_spec(spec: dict, source=None) -> dict:
     _check(spec["render"], RENDER, "render", source)
     _check(spec["environment"], ENVIRONMENT, "environment", source, allow_extra=True)
     _check(spec["effects"], EFFECTS, "effects", source)
+    _check(spec["texture"], TEXTURE, "texture", source, allow_extra=True)
+    look = spec["texture"]
+    if look["kind"] not in ("original", "cardboard"):
+        raise ConfigError(source, f"texture.kind {look['kind']!r} is not 'original' or 'cardboard'")
+    if look["compose"]:
+        _check(look, {**TEXTURE, **COMPOSED}, "texture", source, allow_extra=True)
+        _matrix(look["box_to_file"], 4, 4, "texture.box_to_file", source)
+    if look["kind"] == "cardboard":
+        _check(look.get("cardboard"), {"path": str, "tile_m": _NUM}, "texture.cardboard", source)
+    for i, d in enumerate(spec["decals"]):
+        _check(d, DECAL, f"decals[{i}]", source)
+        if d["face"] not in ("+x", "-x", "+y", "-y", "+z", "-z"):
+            raise ConfigError(source, f"decals[{i}].face {d['face']!r} is not one of +x -x +y -y +z -z")
+    if spec["decals"] and not look["compose"]:
+        raise ConfigError(source, "decals need texture.compose = true")
     r = spec["render"]
     if r["width"] < 1 or r["height"] < 1 or r["samples"] < 1:
         raise ConfigError(source, "render.width, render.height and render.samples must be >= 1")

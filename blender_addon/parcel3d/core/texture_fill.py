@@ -50,3 +50,25 @@ def extrapolate(image: np.ndarray, known: np.ndarray, max_rings: int | None = No
         rings += 1
     result = out if np.asarray(image).ndim == 3 else out[..., 0]
     return result.astype(np.asarray(image).dtype) if np.issubdtype(np.asarray(image).dtype, np.integer) else result
+
+
+#: Rings filled by neighbour averaging before the rest is copied from the nearest filled texel;
+#: beyond a few rings nothing samples the fill at a visible mip level, and averaging costs a
+#: full-image pass per ring.
+AVERAGED_RINGS = 8
+
+
+def fill_outside(image: np.ndarray, known: np.ndarray, rings: int = AVERAGED_RINGS) -> np.ndarray:
+    """Every texel filled: ``rings`` rings by :func:`extrapolate`, the rest by the nearest filled texel.
+
+    Parameters
+    ----------
+    image : (h, w, c) float
+    known : (h, w) bool
+    """
+    near = extrapolate(image, known, max_rings=rings)
+    filled = ndimage.binary_dilation(known, structure=np.ones((3, 3), bool), iterations=rings)
+    if filled.all():
+        return near
+    _, (iy, ix) = ndimage.distance_transform_edt(~filled, return_indices=True)
+    return near[iy, ix]

@@ -1,0 +1,152 @@
+"""A target parcel's look for one scene: cardboard or its own texture, and its decals (pure data).
+
+Drawn from its own random stream (scene seed, index, ``LOOK_STREAM``), so adding or changing
+decal pools never moves the camera or the layout of a scene. The spec records every choice;
+:func:`compose` turns that record into texture pixels, identically in the farm and the GUI.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .decals import Placement, decal_counts, place
+from .errors import Parcel3DError
+from .objio import read_obj
+from .surface_texture import FACES, Decal, face_extents, paint
+
+LOOK_STREAM = 5
+#: Physical decal widths (m): a 4x6" shipping label, handling stickers, printed logos.
+WIDTH_M = {"shipping": (0.09, 0.13), "fragile": (0.06, 0.12), "logo": (0.05, 0.2)}
+#: A decal never covers more than this fraction of its face's shorter side.
+MAX_FACE_FRACTION = 0.85
+DECAL_KINDS = {"logo": "logos", "shipping": "shipping", "fragile": "fragile"}
+
+
+@dataclass
+class LookPools:
+    """What a look is drawn from: baked boards and decal artwork, with the manifest's odds."""
+
+    textures: list[dict] = field(default_factory=list)        # {"path", "tile_m"} per baked board
+    decals: dict = field(default_factory=dict)                # kind -> [{"path", "aspect"}]
+    cardboard_p: float = 0.6
+    counts: dict = field(default_factory=dict)                # kwargs of decals.decal_counts
+    size: int = 1024                                          # texture size without an original
+
+
+def load_pools(textures_dir: Path | None, labels_dir: Path | None, textures: dict, decals: dict) -> LookPools:
+    """Pools from a baked texture set (``textures.json``) and a label set (``labels.json``)."""
+    boards = []
+    if textures_dir is not None and (Path(textures_dir) / "textures.json").is_file():
+        index = json.loads((Path(textures_dir) / "textures.json").read_text(encoding="utf-8"))
+        boards = [{"path": str(Path(textures_dir) / t["file"]), "tile_m": t["params"]["tile_m"]} for t in index["items"]]
+    art: dict = {}
+    if labels_dir is not None and (Path(labels_dir) / "labels.json").is_file():
+        index = json.loads((Path(labels_dir) / "labels.json").read_text(encoding="utf-8"))
+        for item in index["items"]:
+            kind = "logo" if item["kind"] == "logo" else item["kind"]
+            art.setdefault(kind, []).append({"path": str(Path(labels_dir) / item["file"]),
+                                             "aspect": item["size"][0] / item["size"][1]})
+    counts = {"logos": tuple(int(v) for v in decals["logos"]), "shipping_p": float(decals["shipping_p"]),
+              "fragile": tuple(int(v) for v in decals["fragile"]), "fragile_p": float(decals["fragile_p"])}
+    return LookPools(textures=boards, decals=art, cardboard_p=float(textures["cardboard_p"]), counts=counts,
+                     size=int(textures["composite_size"]))
+
+
+@functools.lru_cache(maxsize=512)
+def image_size(path: str) -> tuple[int, int]:
+    from PIL import Image
+
+    with Image.open(path) as im:
+        return im.size
+
+
+def bottom_face(box_to_world: np.ndarray) -> str:
+    """The box face whose outward normal points most downwards in the world."""
+    z = {name: sign * box_to_world[2, axis] for name, (axis, sign) in FACES.items()}
+    return min(sorted(z), key=lambda n: z[n])
+
+
+def _overlaps(a: Placement, placed: list[Placement]) -> bool:
+    r = lambda p: 0.5 * float(np.hypot(*p.size))
+    return any(np.hypot(*(np.subtract(a.centre, b.centre))) < 0.8 * (r(a) + r(b)) for b in placed)
+
+
+def sample_look(rng: np.random.Generator, *, has_uvs: bool, box_to_world, extents, pools: LookPools
+                ) -> tuple[dict, list[dict]]:
+    """(spec ``texture``, spec ``decals``) for one target parcel."""
+    if not has_uvs:  # nothing to paint on: the model keeps its look
+        return {"kind": "original", "compose": False}, []
+    board = None
+    if pools.textures and rng.uniform() < pools.cardboard_p:
+        board = pools.textures[int(rng.integers(len(pools.textures)))]
+    counts = decal_counts(rng, **pools.counts) if pools.counts else {}
+    bottom = bottom_face(np.asarray(box_to_world, float))
+    faces = [f for f in FACES if f != bottom]
+    areas = np.array([np.prod(face_extents(extents, f)) for f in faces])
+    decals, placed = [], {f: [] for f in faces}
+    for kind in ("shipping", "fragile", "logo"):
+        art = pools.decals.get(kind, [])
+        for _ in range(counts.get(kind, 0) if art else 0):
+            artwork = art[int(rng.integers(len(art)))]
+            for _attempt in range(6):
+                face = faces[int(rng.choice(len(faces), p=areas / areas.sum()))]
+                fw, fh = face_extents(extents, face)
+                short = min(fw, fh)
+                lo, hi = (min(w / short, MAX_FACE_FRACTION) for w in WIDTH_M[kind])
+                rect = np.array([[-fw / 2, -fh / 2], [fw / 2, -fh / 2], [fw / 2, fh / 2], [-fw / 2, fh / 2]])
+                p = place(rng, rect, artwork["aspect"], scale_range=(min(lo, hi) * 0.9, hi), tries=40)
+                if p is not None and not _overlaps(p, placed[face]):
+                    placed[face].append(p)
+                    decals.append({"kind": kind, "artwork": artwork["path"], "face": face,
+                                   "centre": [round(c, 6) for c in p.centre],
+                                   "size": [round(s, 6) for s in p.size], "angle_deg": round(p.angle_deg, 4)})
+                    break
+    compose = board is not None or bool(decals)
+    look = {"kind": "cardboard" if board else "original", "compose": compose}
+    if board:
+        look["cardboard"] = {"path": board["path"], "tile_m": board["tile_m"]}
+    return look, decals
+
+
+def finish_look(look: dict, *, damaged: bool, texture: str | None, rest_mesh: str, box_to_file, extents,
+                pools: LookPools) -> dict:
+    """Complete the texture record: the rest surface painted on, its box, the texture size.
+
+    A damaged parcel is always painted (its texture must be filled beyond the UV islands).
+    """
+    if not (look["compose"] or (damaged and texture)):
+        return look
+    size = list(image_size(texture)) if texture else [pools.size, pools.size]
+    r = lambda a: (np.round(np.asarray(a, float), 9) + 0.0).tolist()
+    return {**look, "compose": True, "uv_mesh": rest_mesh, "box_to_file": r(box_to_file), "extents": r(extents),
+            "size": size}
+
+
+def _rgba(path: str) -> np.ndarray:
+    from PIL import Image
+
+    try:
+        with Image.open(path) as im:
+            return np.asarray(im.convert("RGBA"), dtype=np.float64) / 255.0
+    except (OSError, ValueError) as exc:
+        raise Parcel3DError(path, f"cannot read image: {exc}") from None
+
+
+def compose(spec: dict) -> np.ndarray:
+    """(h, w, 3) uint8 texture of the spec's target (``texture.compose`` must be true), top row first."""
+    look, target = spec["texture"], spec["target"]
+    rest = read_obj(look["uv_mesh"])
+    if rest.face_uvs is None:
+        raise Parcel3DError(look["uv_mesh"], "has no UVs to paint a texture on")
+    base = _rgba(target["texture"])[..., :3] if target["texture"] and look["kind"] == "original" else None
+    board = _rgba(look["cardboard"]["path"])[..., :3] if look["kind"] == "cardboard" else None
+    decals = [Decal(face=d["face"], placement=Placement(tuple(d["centre"]), tuple(d["size"]), d["angle_deg"]),
+                    image=_rgba(d["artwork"])) for d in spec["decals"]]
+    texture, _ = paint(rest.vertices, rest.faces, rest.uvs, rest.face_uvs, np.asarray(look["box_to_file"], float),
+                       look["extents"], tuple(look["size"]), base=base, cardboard=board, tile_m=look.get("cardboard", {}).get("tile_m", 0.6), decals=decals)
+    return np.rint(texture * 255).astype(np.uint8)

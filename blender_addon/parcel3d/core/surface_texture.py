@@ -1,0 +1,191 @@
+"""Paint a parcel's texture in its own UV space: cardboard base, decals on box faces, fill.
+
+Every texel covered by the mesh's UV triangles is traced back to its point on the rest
+surface (barycentric interpolation), expressed in the box frame and in the 2D coordinates of
+the box face it lies on. Cardboard is then sampled at that physical position, and decals are
+placed in face coordinates, so they never cross a face edge, whatever the UV atlas looks like.
+A damaged parcel samples this texture through UVs transferred from the rest surface, so its
+decals deform with the dent. Texels outside the islands are filled last (texture_fill).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .decals import Placement
+from .texture_fill import fill_outside
+
+#: Box faces as (axis, sign); the face's 2D frame (u, v) satisfies u x v = outward normal.
+FACES = {"+x": (0, 1), "-x": (0, -1), "+y": (1, 1), "-y": (1, -1), "+z": (2, 1), "-z": (2, -1)}
+_FACE_UV = {"+x": ((1, 1), (2, 1)), "-x": ((1, -1), (2, 1)), "+y": ((0, -1), (2, 1)), "-y": ((0, 1), (2, 1)),
+            "+z": ((0, 1), (1, 1)), "-z": ((0, 1), (1, -1))}
+#: Cardboard sampling offset per face (metres) so neighbouring faces do not repeat each other.
+_FACE_OFFSET = {f: (0.37 * k, 0.23 * k) for k, f in enumerate(FACES)}
+#: A triangle belongs to a face when its normal is within ~25 deg of the face normal and it
+#: lies within this fraction of the box's smallest extent of the face plane.
+FACE_NORMAL_MIN_COS = 0.9
+FACE_PLANE_TOL = 0.08
+
+
+@dataclass(frozen=True)
+class Decal:
+    face: str
+    placement: Placement          # in face coordinates, metres
+    image: np.ndarray             # (h, w, 4) float RGBA in [0, 1]
+
+
+def face_extents(extents, face: str) -> tuple[float, float]:
+    """(width along u, height along v) of a box face, metres."""
+    (ua, _), (va, _) = _FACE_UV[face]
+    return float(extents[ua]), float(extents[va])
+
+
+def face_coordinates(points_box: np.ndarray, face: str) -> np.ndarray:
+    """(n, 2) face coordinates of (n, 3) box-frame points."""
+    (ua, us), (va, vs) = _FACE_UV[face]
+    return np.stack([us * points_box[:, ua], vs * points_box[:, va]], axis=1)
+
+
+def rasterize_uv(uvs: np.ndarray, face_uvs: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Which triangle covers each texel centre, and where.
+
+    Returns
+    -------
+    triangle : (h, w) int, triangle index or -1
+    bary : (h, w, 3) float, barycentric coordinates in that triangle
+    """
+    w, h = size
+    tri_uv = np.asarray(uvs, float)[np.asarray(face_uvs)]
+    px = np.stack([tri_uv[..., 0] * w, (1.0 - tri_uv[..., 1]) * h], axis=-1)  # texel units, row 0 on top
+    triangle = np.full((h, w), -1, dtype=np.int64)
+    bary = np.zeros((h, w, 3))
+    x0 = np.clip(np.floor(px[..., 0].min(1) - 0.5).astype(int), 0, w)
+    x1 = np.clip(np.ceil(px[..., 0].max(1) - 0.5).astype(int) + 1, 0, w)
+    y0 = np.clip(np.floor(px[..., 1].min(1) - 0.5).astype(int), 0, h)
+    y1 = np.clip(np.ceil(px[..., 1].max(1) - 0.5).astype(int) + 1, 0, h)
+    for k in np.nonzero((x1 > x0) & (y1 > y0))[0]:
+        (ax, ay), (bx, by), (cx, cy) = px[k]
+        area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+        if abs(area) < 1e-12:
+            continue
+        gx, gy = np.meshgrid(np.arange(x0[k], x1[k]) + 0.5, np.arange(y0[k], y1[k]) + 0.5)
+        w0 = ((bx - gx) * (cy - gy) - (by - gy) * (cx - gx)) / area
+        w1 = ((cx - gx) * (ay - gy) - (cy - gy) * (ax - gx)) / area
+        w2 = 1.0 - w0 - w1
+        inside = (w0 >= 0) & (w1 >= 0) & (w2 >= 0)
+        if inside.any():
+            triangle[y0[k]:y1[k], x0[k]:x1[k]][inside] = k
+            bary[y0[k]:y1[k], x0[k]:x1[k]][inside] = np.stack([w0, w1, w2], axis=-1)[inside]
+    return triangle, bary
+
+
+def sample_bilinear(image: np.ndarray, x: np.ndarray, y: np.ndarray, mirror: bool = False) -> np.ndarray:
+    """Sample (h, w, c) ``image`` at fractional texel coordinates (texel centres at +0.5).
+
+    ``mirror`` repeats the image mirrored beyond its borders (a seamless tiling of any image).
+    """
+    h, w = image.shape[:2]
+    fx, fy = np.asarray(x, float) - 0.5, np.asarray(y, float) - 0.5
+    if mirror:
+        fx = np.abs((fx + w) % (2 * w) - w)
+        fy = np.abs((fy + h) % (2 * h) - h)
+        fx, fy = np.minimum(fx, w - 1), np.minimum(fy, h - 1)
+    fx, fy = np.clip(fx, 0, w - 1), np.clip(fy, 0, h - 1)
+    ix, iy = np.minimum(fx.astype(int), w - 2 if w > 1 else 0), np.minimum(fy.astype(int), h - 2 if h > 1 else 0)
+    tx, ty = (fx - ix)[..., None], (fy - iy)[..., None]
+    jx, jy = np.minimum(ix + 1, w - 1), np.minimum(iy + 1, h - 1)
+    top = image[iy, ix] * (1 - tx) + image[iy, jx] * tx
+    bottom = image[jy, ix] * (1 - tx) + image[jy, jx] * tx
+    return top * (1 - ty) + bottom * ty
+
+
+def triangle_faces(vertices_box: np.ndarray, faces: np.ndarray, extents) -> np.ndarray:
+    """(m,) face name index into ``list(FACES)`` per triangle, -1 when it lies on no box face."""
+    tri = vertices_box[faces]
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    length = np.linalg.norm(normal, axis=1)
+    normal = normal / np.where(length > 0, length, 1.0)[:, None]
+    centre = tri.mean(1)
+    out = np.full(len(faces), -1, dtype=np.int64)
+    tol = FACE_PLANE_TOL * float(min(extents))
+    for k, (axis, sign) in enumerate(FACES.values()):
+        aligned = normal[:, axis] * sign >= FACE_NORMAL_MIN_COS
+        on_plane = np.abs(centre[:, axis] * sign - extents[axis] / 2) <= tol
+        out[aligned & on_plane & (out < 0)] = k
+    return out
+
+
+def paint(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, face_uvs: np.ndarray, box_to_file: np.ndarray,
+          extents, size: tuple[int, int], base: np.ndarray | None = None, cardboard: np.ndarray | None = None,
+          tile_m: float = 0.6, decals: list[Decal] = (), fill: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """The parcel's texture.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float rest-surface vertices in the mesh file's frame
+    faces, face_uvs : (m, 3) int; uvs : (k, 2) float
+    box_to_file : (4, 4) float, the OBB frame -> file frame; extents : (3,) float OBB edges (m)
+    size : (width, height) of the texture
+    base : (h, w, 3) float original texture in [0, 1] (resampled to ``size``) or None
+    cardboard : (H, W, 3) float baked board covering ``tile_m`` metres, or None
+
+    Returns
+    -------
+    texture : (h, w, 3) float in [0, 1]
+    covered : (h, w) bool, texels inside the UV islands
+    """
+    w, h = size
+    extents = np.asarray(extents, float)
+    obb = np.asarray(box_to_file, float)
+    v_box = (np.asarray(vertices, float) - obb[:3, 3]) @ obb[:3, :3]
+    triangle, bary = rasterize_uv(uvs, face_uvs, size)
+    covered = triangle >= 0
+    tri = triangle[covered]
+    points = np.einsum("nk,nkd->nd", bary[covered], v_box[np.asarray(faces)[tri]])
+    tri_face = triangle_faces(v_box, np.asarray(faces), extents)[tri]
+    if base is not None:
+        base = np.asarray(base, float)
+        if base.shape[:2] != (h, w):
+            ys, xs = np.mgrid[0:h, 0:w]
+            base = sample_bilinear(base, (xs + 0.5) * base.shape[1] / w, (ys + 0.5) * base.shape[0] / h)
+        texture = base[..., :3].copy()
+    else:
+        texture = np.full((h, w, 3), 0.5)
+    values = texture[covered]
+    names = list(FACES)
+    if cardboard is not None:
+        # texels on no box face (rounded edges, GSO noise) use the face their normal points to most
+        nearest = np.argmax(np.abs(points) / (extents / 2), axis=1)
+        negative = points[np.arange(len(points)), nearest] < 0
+        fallback = 2 * nearest + negative  # FACES order: +x -x +y -y +z -z
+        which = np.where(tri_face >= 0, tri_face, fallback)
+        cw, ch = cardboard.shape[1], cardboard.shape[0]
+        for k, name in enumerate(names):
+            sel = which == k
+            if sel.any():
+                uv = face_coordinates(points[sel], name) + _FACE_OFFSET[name]
+                values[sel] = sample_bilinear(cardboard, uv[:, 0] / tile_m * cw, (1 - uv[:, 1] / tile_m) * ch,
+                                              mirror=True)[:, :3]
+    for decal in decals:
+        sel = tri_face == names.index(decal.face)
+        if not sel.any():
+            continue
+        uv = face_coordinates(points[sel], decal.face) - np.asarray(decal.placement.centre)
+        c, s = np.cos(np.radians(decal.placement.angle_deg)), np.sin(np.radians(decal.placement.angle_deg))
+        local = uv @ np.array([[c, -s], [s, c]])  # undo the decal's rotation
+        dw, dh = decal.placement.size
+        fx, fy = local[:, 0] / dw + 0.5, 0.5 - local[:, 1] / dh
+        inside = (fx >= 0) & (fx <= 1) & (fy >= 0) & (fy <= 1)
+        if not inside.any():
+            continue
+        ih, iw = decal.image.shape[:2]
+        rgba = sample_bilinear(decal.image, fx[inside] * iw, fy[inside] * ih)
+        alpha = rgba[:, 3:4]
+        idx = np.nonzero(sel)[0][inside]
+        values[idx] = values[idx] * (1 - alpha) + rgba[:, :3] * alpha
+    texture[covered] = values
+    if fill and covered.any():
+        texture = fill_outside(texture, covered)
+    return np.clip(texture, 0.0, 1.0), covered

@@ -1,0 +1,82 @@
+"""``python -m farm textures``: bake the cardboard texture set (seeded, parallel, resumable)."""
+
+from __future__ import annotations
+
+import functools
+import json
+import time
+from pathlib import Path
+
+from parcel3d.core.cardboard import check_preset, sample_parameters
+from parcel3d.core.objio import write_text_atomic
+from parcel3d.core.presets import load_preset
+
+from .progress import parallel_map
+from .report import error_line
+
+
+def load_presets(names: list[str]) -> list[dict]:
+    return [check_preset(load_preset("cardboard", n), n) for n in names]
+
+
+def _bake_one(index: int, *, out: str, presets: list[dict], seed: int, size: int, samples: int) -> dict:
+    folder = Path(out)
+    params = sample_parameters(presets, seed, index)
+    record = {"index": index, "seed": seed, "size": size, "samples": samples, "params": params,
+              "file": f"board_{index:04d}.png"}
+    sidecar = folder / f"board_{index:04d}.json"
+    # the sidecar is written after the PNG: present and equal means this board is done
+    if sidecar.is_file() and (folder / record["file"]).is_file():
+        if json.loads(sidecar.read_text(encoding="utf-8")) == record:
+            return {**record, "skipped": True}
+    from parcel3d.bl.bake import bake_texture
+
+    t0 = time.perf_counter()
+    bake_texture(params, size, folder / record["file"], samples)
+    write_text_atomic(sidecar, json.dumps(record, indent=1, sort_keys=True) + "\n")
+    return {**record, "seconds": round(time.perf_counter() - t0, 3)}
+
+
+def run_textures(out: Path, count: int, seed: int, size: int, samples: int, preset_names: list[str],
+                 workers: int) -> dict:
+    """Bake boards 0..count-1 into ``out``; write ``out/textures.json`` listing them."""
+    presets = load_presets(preset_names)
+    out.mkdir(parents=True, exist_ok=True)
+    fn = functools.partial(_bake_one, out=str(out), presets=presets, seed=int(seed), size=int(size),
+                           samples=int(samples))
+    done, failed, seconds = [], [], []
+    for index, record, err in parallel_map(fn, list(range(count)), workers=workers, desc="textures", unit="board"):
+        if err is not None:
+            failed.append(error_line(f"board_{index:04d}", err))
+            continue
+        done.append(record)
+        if "seconds" in record:
+            seconds.append(record["seconds"])
+    done.sort(key=lambda r: r["index"])
+    index_doc = {"seed": seed, "size": size, "samples": samples, "presets": preset_names,
+                 "items": [{k: v for k, v in r.items() if k not in ("skipped", "seconds")} for r in done]}
+    write_text_atomic(out / "textures.json", json.dumps(index_doc, indent=1, sort_keys=True) + "\n")
+    by_preset = {}
+    for r in done:
+        by_preset[r["params"]["preset"]] = by_preset.get(r["params"]["preset"], 0) + 1
+    mean = f", {sum(seconds) / len(seconds):.2f} s per board" if seconds else ""
+    print(f"textures: {len(seconds)} baked, {len(done) - len(seconds)} already done, {len(failed)} failed "
+          f"({size}x{size}, {', '.join(f'{k} {v}' for k, v in sorted(by_preset.items()))}{mean}) in {out}")
+    for f in failed:
+        print(f"  {f}")
+    return {"baked": len(seconds), "done": len(done), "failed": failed, "seconds": seconds}
+
+
+def write_sheet(out: Path, limit: int = 24) -> Path:
+    """``out/sheet.png``: the first ``limit`` boards, labelled with preset and index."""
+    from PIL import Image
+
+    from parcel3d.core.preview import contact_sheet
+
+    index = json.loads((out / "textures.json").read_text(encoding="utf-8"))
+    items = index["items"][:limit]
+    images = [Image.open(out / r["file"]).convert("RGB") for r in items]
+    labels = [f"{r['index']:04d} {r['params']['preset']}" for r in items]
+    path = out / "sheet.png"
+    contact_sheet(images, columns=6, cell_width=200, labels=labels).save(path)
+    return path

@@ -1,0 +1,158 @@
+"""Painting a parcel's texture in UV space, checked against an independent UV <-> surface mapping."""
+
+import math
+
+import numpy as np
+import pytest
+
+from parcel3d.core.decals import Placement
+from parcel3d.core.errors import ConfigError
+from parcel3d.core.parcel_look import LookPools, bottom_face, sample_look
+from parcel3d.core.spec import validate_spec
+from parcel3d.core.surface_texture import Decal, face_extents, paint, rasterize_uv
+from parcel3d.core.texture_fill import fill_outside
+
+EXTENTS = np.array([0.4, 0.3, 0.2])
+SIZE = 256
+
+
+def _face_point(face: str, u: float, v: float) -> np.ndarray:
+    """The test's own definition of each face's (u, v) frame (u x v = outward normal)."""
+    ex, ey, ez = EXTENTS / 2
+    return {"+x": (ex, u, v), "-x": (-ex, -u, v), "+y": (-u, ey, v), "-y": (u, -ey, v),
+            "+z": (u, v, ez), "-z": (u, -v, -ez)}[face]
+
+
+def _island_maps():
+    """Each face's UV island: uv = origin + A @ (u, v), islands rotated and mirrored on purpose."""
+    maps, k = {}, 0
+    for face in ("+x", "-x", "+y", "-y", "+z", "-z"):
+        col, row = k % 3, k // 3
+        angle = math.radians(90 * k)
+        A = np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]]) * 0.8
+        if k == 3:
+            A = A @ np.diag([-1.0, 1.0])  # a mirrored island
+        maps[face] = (np.array([col / 3 + 1 / 6, row / 2 + 1 / 4]), A)
+        k += 1
+    return maps
+
+
+def _box_mesh():
+    maps = _island_maps()
+    verts, uvs, faces = [], [], []
+    for face, (origin, A) in maps.items():
+        w, h = face_extents(EXTENTS, face)
+        corners = [(-w / 2, -h / 2), (w / 2, -h / 2), (w / 2, h / 2), (-w / 2, h / 2)]
+        base = len(verts)
+        for u, v in corners:
+            verts.append(_face_point(face, u, v))
+            uvs.append(origin + A @ np.array([u, v]))
+        faces += [[base, base + 1, base + 2], [base, base + 2, base + 3]]
+    return np.array(verts, float), np.array(faces), np.array(uvs, float), maps
+
+
+def test_rasterized_barycentrics_reproduce_each_texel_centre():
+    verts, faces, uvs, _ = _box_mesh()
+    tri, bary = rasterize_uv(uvs, faces, (SIZE, SIZE))
+    ys, xs = np.nonzero(tri >= 0)
+    uv = np.einsum("nk,nkd->nd", bary[ys, xs], uvs[faces[tri[ys, xs]]])
+    assert np.allclose(uv[:, 0] * SIZE, xs + 0.5, atol=1e-9)
+    assert np.allclose((1 - uv[:, 1]) * SIZE, ys + 0.5, atol=1e-9)
+    assert 0.2 < (tri >= 0).mean() < 0.9
+
+
+def test_decal_lands_exactly_where_an_independent_mapping_puts_it():
+    verts, faces, uvs, maps = _box_mesh()
+    red = np.zeros((8, 12, 4))
+    red[..., 0] = red[..., 3] = 1.0
+    placement = Placement(centre=(0.04, -0.01), size=(0.12, 0.08), angle_deg=20.0)
+    texture, covered = paint(verts, faces, uvs, faces, np.eye(4), EXTENTS, (SIZE, SIZE),
+                             decals=[Decal("+y", placement, red)])
+    # independent: texel centre -> island's inverse affine map -> face (u, v) -> inside the rotated rectangle?
+    origin, A = maps["+y"]
+    ys, xs = np.mgrid[0:SIZE, 0:SIZE]
+    uv = np.stack([(xs + 0.5) / SIZE, 1 - (ys + 0.5) / SIZE], axis=-1).reshape(-1, 2)
+    face_uv = (uv - origin) @ np.linalg.inv(A).T
+    c, s = math.cos(math.radians(20)), math.sin(math.radians(20))
+    rel = face_uv - placement.centre
+    local = np.stack([rel[:, 0] * c + rel[:, 1] * s, -rel[:, 0] * s + rel[:, 1] * c], axis=1)
+    margin = 1.5 / SIZE / 0.8  # 1.5 texels, in metres on the face
+    half = np.array(placement.size) / 2
+    inside = (np.abs(local) < half - margin).all(1).reshape(SIZE, SIZE)
+    outside = (np.abs(local) > half + margin).any(1).reshape(SIZE, SIZE)
+    red_texel = (texture[..., 0] > 0.99) & (texture[..., 1] < 0.01)
+    assert inside.sum() > 200
+    assert red_texel[inside].all()
+    assert not red_texel[outside & covered].any()  # nowhere else, on no other face
+
+
+def test_cardboard_is_sampled_at_the_surface_position_so_faces_join_without_a_seam():
+    verts, faces, uvs, _ = _box_mesh()
+    yy, xx = np.mgrid[0:128, 0:128]
+    board = np.stack([xx / 127, yy / 127, np.full_like(xx, 0.5, dtype=float)], axis=-1)  # a smooth ramp
+    texture, covered = paint(verts, faces, uvs, faces, np.eye(4), EXTENTS, (SIZE, SIZE), cardboard=board,
+                             tile_m=0.5)
+    assert covered.any()
+    # inside every island, neighbouring texels differ only as much as the smooth ramp allows
+    inner = covered & np.roll(covered, 1, 1) & np.roll(covered, -1, 1)
+    step = np.abs(texture - np.roll(texture, 1, 1))[inner].max()
+    assert step < 0.05
+    assert (texture[covered][:, 2] == pytest.approx(0.5, abs=1e-9))
+
+
+def test_fill_leaves_no_unfilled_texel_and_keeps_the_islands():
+    verts, faces, uvs, _ = _box_mesh()
+    yy, xx = np.mgrid[0:SIZE, 0:SIZE]
+    image = np.stack([xx / SIZE, yy / SIZE, np.zeros_like(xx, dtype=float)], axis=-1)
+    _, covered = paint(verts, faces, uvs, faces, np.eye(4), EXTENTS, (SIZE, SIZE), fill=False)
+    dark = image.copy()
+    dark[~covered] = 0.0
+    filled = fill_outside(dark, covered)
+    assert np.isfinite(filled).all()
+    assert (filled[covered] == dark[covered]).all()
+    assert (filled[~covered].sum(-1) > 0).all()  # the ramp is > 0 everywhere but one corner texel
+    # at every mip level (box filter), no texel is much darker than the true image: no black seam
+    for level in (2, 4, 8):
+        small = filled.reshape(SIZE // level, level, SIZE // level, level, 3).mean((1, 3))
+        truth = image.reshape(SIZE // level, level, SIZE // level, level, 3).mean((1, 3))
+        assert np.abs(small - truth)[..., :2].max() < 0.2 + 2 * level / SIZE
+
+
+def test_sampled_decals_fit_their_face_and_avoid_the_bottom():
+    rng = np.random.default_rng(3)
+    art = {k: [{"path": f"/art/{k}.png", "aspect": a}] for k, a in (("shipping", 2 / 3), ("fragile", 1.5),
+                                                                      ("logo", 2.0))}
+    pools = LookPools(decals=art, counts={"logos": (0, 3), "shipping_p": 0.6, "fragile": (0, 2), "fragile_p": 0.4})
+    total = 0
+    for _ in range(300):
+        extents = rng.uniform(0.12, 0.8, 3)
+        R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        box = np.eye(4)
+        box[:3, :3] = R
+        look, decals = sample_look(rng, has_uvs=True, box_to_world=box, extents=extents, pools=pools)
+        bottom = bottom_face(box)
+        for d in decals:
+            total += 1
+            assert d["face"] != bottom
+            w, h = face_extents(extents, d["face"])
+            corners = Placement(tuple(d["centre"]), tuple(d["size"]), d["angle_deg"]).corners()
+            assert (np.abs(corners) <= np.array([w, h]) / 2 + 1e-9).all()
+        assert look["compose"] == bool(decals)
+    assert total > 300
+
+
+def test_spec_rejects_a_decal_on_no_face(specs):
+    import copy
+
+    spec = copy.deepcopy(specs[0])
+    spec["texture"] = {"kind": "original", "compose": True, "uv_mesh": "m.obj", "box_to_file": np.eye(4).tolist(),
+                       "extents": [1, 1, 1], "size": [8, 8]}
+    spec["decals"] = [{"kind": "logo", "artwork": "a.png", "face": "top", "centre": [0, 0], "size": [1, 1],
+                       "angle_deg": 0}]
+    with pytest.raises(ConfigError, match="decals\\[0\\].face"):
+        validate_spec(spec, "s.jsonl:1")
+    spec["decals"][0]["face"] = "+z"
+    validate_spec(spec, "s.jsonl:1")
+    spec["texture"]["kind"] = "plastic"
+    with pytest.raises(ConfigError, match="texture.kind"):
+        validate_spec(spec, "s.jsonl:1")
