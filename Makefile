@@ -10,12 +10,13 @@ NUM_SHARDS ?= 1
 SET     ?=
 SET_ARGS := $(foreach kv,$(SET),--set $(kv))
 
-.PHONY: help venv demo test test-fast bench catalog variants plan render sample-pack envmaps clean
+.PHONY: help venv demo test test-fast bench catalog variants plan render sample-pack envmaps addon clean
 
 help:
 	@echo "make demo    - set up .venv and run the main job on the shipped sample pack (out/demo)"
 	@echo "make test    - set up .venv and run the whole test suite"
 	@echo "make bench   - benchmarks (prints figures; no pass/fail)"
+	@echo "make addon   - build the installable Blender extension zip (out/addon/parcel3d-<version>.zip)"
 	@echo "make catalog - catalog the manifest's GSO roots into OUT/catalog.json"
 	@echo "make clean   - remove out/ (keeps .venv)"
 
@@ -67,6 +68,10 @@ bench: sample-pack
 	$(PY) -m farm bench farm
 	$(PY) -m farm bench damage
 	$(PY) -m farm bench look
+
+# The Blender extension, with the wheels of the packages Blender does not ship (pip downloads them).
+addon: $(STAMP)
+	$(PY) -m farm addon --out out/addon --download
 
 clean:
 	rm -rf out

@@ -241,7 +241,7 @@ def bench_look(out: Path, boards: int = 3, decals: int = 8) -> None:
 
     from parcel3d.core.decals import place
     from parcel3d.core.objio import read_obj
-    from parcel3d.core.parcel_look import WIDTH_M, _rgba
+    from parcel3d.core.parcel_look import _rgba
     from parcel3d.core.scene_sampling import target_assets
     from parcel3d.core.surface_texture import Decal, face_extents, paint
 

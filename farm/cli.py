@@ -30,6 +30,7 @@ stages (each idempotent and resumable):
   preview     contact sheet of rendered scenes with their projected 3D boxes
   release     merge + validate + SHA256SUMS, DATASHEET.md, preview.jpg, stats/ plots
   stats       distribution plots (elevation, azimuth, focal, dimensions, visibility, ...)
+  addon       the installable Blender extension zip (make addon)
   bench       benchmarks that print figures (make bench)
 
 examples:
@@ -174,6 +175,16 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=text)
         p.add_argument("--out", type=Path, required=True, help="release folder")
 
+    p = sub.add_parser("addon", help="build the installable Blender extension zip",
+                       description="Stage blender_addon/parcel3d with the wheels of the packages Blender does not "
+                                   "ship, and build OUT/parcel3d-<version>.zip with Blender's own extension builder "
+                                   "(which validates blender_manifest.toml).")
+    p.add_argument("--out", type=Path, default=Path("out/addon"), help="folder (default: %(default)s)")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--download", action="store_true", help="pip-download the pinned wheels for Blender's "
+                                                               "platform (linux-x64, Python 3.11) into OUT/wheels")
+    group.add_argument("--wheels", type=Path, default=None, help="use the .whl files of this folder")
+
     p = sub.add_parser("bench", help="benchmarks (figures, not pass/fail)")
     p.add_argument("what", choices=["catalog", "render", "farm", "damage", "look"], help="which benchmark")
     p.add_argument("--models", type=int, default=1030, help="synthetic catalog size (default: %(default)s)")
@@ -258,6 +269,11 @@ def _dispatch(args) -> int:
 
         index = write_label_set(args.out, args.seed, args.shipping, args.fragile, args.logos)
         print(f"labels: {len(index['items'])} images in {args.out} (index: {args.out / 'labels.json'})")
+        return 0
+    if args.command == "addon":
+        from .addon_cmd import build_addon
+
+        build_addon(args.out, args.wheels, args.download)
         return 0
     if args.command == "bench":
         from . import bench

@@ -13,9 +13,9 @@ from pathlib import Path
 
 from parcel3d.core.parcel_look import load_pools
 from parcel3d.core.presets import load_preset
+from parcel3d.core.scene_plan import env_maps
 from parcel3d.core.scene_sampling import damaged_assets, sample_scene, target_assets
 
-from .plan_cmd import env_maps
 
 #: Every decal kind on every lookbook parcel.
 FORCED_DECALS = {"logos": [1, 2], "shipping_p": 1.0, "fragile": [1, 1], "fragile_p": 1.0}

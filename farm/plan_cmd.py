@@ -11,56 +11,19 @@ from parcel3d.core.gso import sha256_file
 from parcel3d.core.objio import write_text_atomic
 from parcel3d.core.parcel_look import LookPools, load_pools
 from parcel3d.core.presets import load_preset
-from parcel3d.core.scene_sampling import damaged_assets, distractor_assets, sample_scene, target_assets
+from parcel3d.core.scene_plan import ScenePlanner
+from parcel3d.core.scene_plan import plan_specs as core_plan_specs
 from parcel3d.core.spec import spec_hash
 
 from .progress import bar
 
-ENV_SUFFIXES = (".hdr", ".exr")
-
-
-def env_maps(paths: list[str]) -> list[str]:
-    """Environment map files from manifest entries (files or folders), sorted."""
-    out = []
-    for p in map(Path, paths):
-        if p.is_dir():
-            out += sorted(str(f) for f in p.iterdir() if f.suffix.lower() in ENV_SUFFIXES)
-        elif p.is_file():
-            out.append(str(p))
-        else:
-            raise ConfigError(p, "environment map path does not exist")
-    return out
-
 
 def plan_specs(catalog: dict, variants_dir: Path, manifest: dict, damaged_dir: Path | None = None,
                look: LookPools | None = None) -> list[dict]:
-    """All scene specs: ``scenes.per_group`` per group of picked models, indices in group order."""
-    preset = load_preset("scenes", manifest["scenes"]["preset"])
-    seed = int(manifest["seed"])
-    targets = target_assets(catalog, variants_dir)
-    damaged = damaged_assets(catalog, damaged_dir, variants_dir) if damaged_dir else []
-    distractors = distractor_assets(catalog)
-    maps = env_maps(manifest["assets"]["hdri"])
-    fractions = manifest["catalog"]["splits"]
-    maps_by_split = {s: [m for m in maps if grouping.split_for(seed, "env:" + Path(m).name, fractions) == s]
-                     for s in grouping.SPLITS}
-    groups = sorted({a.group for a in targets})
-    per_group = int(manifest["scenes"]["per_group"])
-    specs = []
-    with bar(len(groups) * per_group, "plan", unit="scene") as progress:
-        for g_index, group in enumerate(groups):
-            pool = [a for a in targets if a.group == group]
-            pool_damaged = [a for a in damaged if a.group == group]
-            split = pool[0].split
-            for k in range(per_group):
-                index = g_index * per_group + k
-                specs.append(sample_scene(index=index, seed=seed, split=split, targets=pool, distractors=distractors,
-                                          envmaps=maps_by_split[split] or maps, preset=preset,
-                                          render=manifest["render"], damaged=pool_damaged,
-                                          damaged_fraction=float(manifest["scenes"]["damaged_fraction"]),
-                                          pools=look))
-                progress.update(1)
-    return specs
+    """All scene specs (core.scene_plan), with a progress bar."""
+    count = len(ScenePlanner(catalog, variants_dir, manifest, damaged_dir, look))
+    with bar(count, "plan", unit="scene") as progress:
+        return core_plan_specs(catalog, variants_dir, manifest, damaged_dir, look, progress.update)
 
 
 def write_specs(specs: list[dict], path: Path) -> None:

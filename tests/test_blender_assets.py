@@ -140,11 +140,17 @@ def test_damage_panel_simulate_apply_and_save_preset(blender, sample_pack):
     settings.damage_orientation = "edge"
     settings.damage_cells = 9
     assert bpy.ops.parcel3d.save_damage_preset(name="gentle") == {"FINISHED"}
-    from parcel3d.ui.damage_presets import load, user_folder
+    from parcel3d.ui.damage_presets import load
+    from parcel3d.ui.presets_store import user_folder
 
     saved = load("user:gentle")
     assert saved["drop"]["height_m"] == [pytest.approx(0.9)] * 2 and saved["drop"]["orientation"] == "edge"
     assert saved["template"]["cells_longest"] == 9
-    assert (user_folder() / "gentle.json").is_file()
+    assert (user_folder("damage") / "gentle.json").is_file()
     assert not (REPO / "blender_addon/parcel3d/presets/damage/gentle.json").exists()
-    (user_folder() / "gentle.json").unlink()
+    # the farm reads the very same file by the same key
+    from parcel3d.core.damage import check_preset
+    from parcel3d.core.presets import load_preset
+
+    assert check_preset(load_preset("damage", "user:gentle")) == saved
+    (user_folder("damage") / "gentle.json").unlink()

@@ -12,12 +12,11 @@ import numpy as np
 
 from ..core import exr
 from ..core.scene_outputs import finalize_rgb, finish_scene, scene_dir_rel, write_complete_marker
-from .scene import FULL_LAYER, TARGET_LAYER, build_scene
+from .scene import FULL_LAYER, TARGET_LAYER, build_scene, new_scene, remove_scene
 
 
-def _save_passes(folder: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _save_passes(folder: Path, scene: bpy.types.Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Write rgb.png from the render result; return (full ids, target-alone ids, depth), top row first."""
-    scene = bpy.context.scene
     result = bpy.data.images["Render Result"]
     settings = scene.render.image_settings
     settings.media_type = "IMAGE"
@@ -41,13 +40,16 @@ def _save_passes(folder: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return full, alone, ch[f"{FULL_LAYER}.Depth.Z"].astype(np.float32)
 
 
-def render_spec(spec: dict, release_root: Path) -> tuple[dict, dict]:
+def render_spec(spec: dict, release_root: Path, in_file: bool = False) -> tuple[dict, dict]:
     """Render ``spec`` into ``release_root/scenes/<split>/<scene_id>/``; return (record, timings).
 
     Output goes to a hidden temp folder renamed into place at the end, so a killed render never
     leaves a folder that looks finished. When the measured visibility is below the spec's
     limit, the distractor hiding most of the target is removed and the scene rendered again
     (recorded in the annotation), up to ``occlusion.render_resamples`` times.
+
+    ``in_file``: build into a scene of its own beside the open file's (the GUI) instead of
+    resetting the session (the farm); the pixels are the same.
     """
     final = Path(release_root) / scene_dir_rel(spec)
     final.parent.mkdir(parents=True, exist_ok=True)
@@ -62,11 +64,17 @@ def render_spec(spec: dict, release_root: Path) -> tuple[dict, dict]:
     try:
         while True:
             t0 = time.perf_counter()
-            build_scene(spec, exclude_distractors=tuple(excluded))
-            t1 = time.perf_counter()
-            bpy.ops.render.render(write_still=False)
-            t2 = time.perf_counter()
-            full, alone, depth = _save_passes(tmp)
+            scene = new_scene(f"{spec['scene_id']} (render)") if in_file else None
+            try:
+                build_scene(spec, exclude_distractors=tuple(excluded), scene=scene)
+                scene = scene or bpy.context.scene
+                t1 = time.perf_counter()
+                bpy.ops.render.render(write_still=False, scene=scene.name)
+                t2 = time.perf_counter()
+                full, alone, depth = _save_passes(tmp, scene)
+            finally:
+                if in_file and scene is not None:
+                    remove_scene(scene)
             t3 = time.perf_counter()
             timings["build"] += t1 - t0
             timings["render"] += t2 - t1

@@ -28,6 +28,35 @@ def reset() -> None:
     bpy.data.orphans_purge(do_local_ids=True, do_linked_ids=True, do_recursive=True)
 
 
+def new_scene(name: str) -> bpy.types.Scene:
+    """An empty scene (no objects, default settings) for building a spec beside the user's work."""
+    return bpy.data.scenes.new(name)
+
+
+def remove_scene(scene: bpy.types.Scene) -> None:
+    """Delete ``scene`` with the objects, meshes, materials, images and world that only it used."""
+    objects = list(scene.objects)
+    world = scene.world
+    for ob in objects:
+        data, kind = ob.data, ob.type
+        materials = list(getattr(data, "materials", []) or [])
+        bpy.data.objects.remove(ob, do_unlink=True)
+        if data is not None and data.users == 0:
+            getattr(bpy.data, {"MESH": "meshes", "CAMERA": "cameras", "LIGHT": "lights"}[kind]).remove(data)
+        for mat in materials:
+            if mat is not None and mat.users == 0:
+                images = [n.image for n in mat.node_tree.nodes if n.type == "TEX_IMAGE" and n.image]
+                bpy.data.materials.remove(mat)
+                for image in images:
+                    if image.users == 0:
+                        bpy.data.images.remove(image)
+    for child in list(scene.collection.children):
+        bpy.data.collections.remove(child)
+    bpy.data.scenes.remove(scene)
+    if world is not None and world.users == 0:
+        bpy.data.worlds.remove(world)
+
+
 def _texture(path: str | None) -> Path | None:
     if path is None:
         return None
@@ -68,9 +97,9 @@ def add_mesh_object(name: str, mesh_path: str, texture: str | None, matrix, pass
     return ob
 
 
-def _world(spec_env: dict) -> None:
+def _world(spec_env: dict, scene: bpy.types.Scene) -> None:
     world = bpy.data.worlds.new("Parcel3D world")
-    bpy.context.scene.world = world
+    scene.world = world
     nt = world.node_tree
     bg = next(n for n in nt.nodes if n.type == "BACKGROUND")
     bg.inputs["Strength"].default_value = float(spec_env["strength"])
@@ -109,10 +138,10 @@ def _world(spec_env: dict) -> None:
     sun = bpy.data.objects.new("Sun", sun_data)
     el, az = math.radians(spec_env["sun_elevation_deg"]), math.radians(spec_env["sun_azimuth_deg"])
     sun.rotation_euler = (math.pi / 2 - el, 0.0, az + math.pi / 2)
-    bpy.context.scene.collection.objects.link(sun)
+    scene.collection.objects.link(sun)
 
 
-def _camera(spec: dict) -> bpy.types.Object:
+def _camera(spec: dict, scene: bpy.types.Scene) -> bpy.types.Object:
     cam_spec, fx = spec["camera"], spec["effects"]
     data = bpy.data.cameras.new("Camera")
     data.lens = float(cam_spec["focal_mm"])
@@ -125,11 +154,10 @@ def _camera(spec: dict) -> bpy.types.Object:
         data.dof.aperture_fstop = float(fx["dof"]["fstop"])
     cam = bpy.data.objects.new("Camera", data)
     cam.matrix_world = Matrix(cam_spec["matrix"])
-    bpy.context.scene.collection.objects.link(cam)
-    bpy.context.scene.camera = cam
+    scene.collection.objects.link(cam)
+    scene.camera = cam
     if fx["motion"]:
         # The shutter opens at frame 1 and closes at frame 2: the camera slides by ``motion``.
-        scene = bpy.context.scene
         start = np.array(cam_spec["matrix"])[:3, 3]
         prefs = bpy.context.preferences.edit
         previous, prefs.keyframe_new_interpolation_type = prefs.keyframe_new_interpolation_type, "LINEAR"
@@ -155,8 +183,7 @@ def _floor(collection: bpy.types.Collection) -> None:
     collection.objects.link(ob)
 
 
-def _render_settings(spec: dict) -> None:
-    scene = bpy.context.scene
+def _render_settings(spec: dict, scene: bpy.types.Scene) -> None:
     r = spec["render"]
     scene.render.engine = "CYCLES"
     scene.cycles.device = "CPU"
@@ -166,6 +193,13 @@ def _render_settings(spec: dict) -> None:
     scene.cycles.use_adaptive_sampling = r["adaptive_threshold"] > 0
     if r["adaptive_threshold"] > 0:
         scene.cycles.adaptive_threshold = float(r["adaptive_threshold"])
+    # Stated, not inherited: a scene made with bpy.data.scenes.new (the GUI) has other defaults than
+    # the factory scene (the farm), and the sampling pattern changes every pixel's noise.
+    scene.cycles.sampling_pattern = "TABULATED_SOBOL"
+    scene.render.use_simplify = False
+    scene.render.use_border = False
+    scene.view_settings.use_curve_mapping = False
+    scene.view_settings.use_white_balance = False
     scene.cycles.use_denoising = bool(r["denoise"])
     if r["denoise"]:
         scene.cycles.denoiser = "OPENIMAGEDENOISE"
@@ -189,8 +223,7 @@ def _render_settings(spec: dict) -> None:
     scene.sequencer_colorspace_settings.name = "sRGB"
 
 
-def _view_layers() -> None:
-    scene = bpy.context.scene
+def _view_layers(scene: bpy.types.Scene) -> None:
     full = scene.view_layers[0]
     full.name = FULL_LAYER
     target = scene.view_layers.new(TARGET_LAYER)
@@ -204,10 +237,17 @@ def _view_layers() -> None:
             target.layer_collection.children[name].exclude = True
 
 
-def build_scene(spec: dict, *, exclude_distractors: tuple[int, ...] = ()) -> dict:
-    """Build ``spec`` into the (freshly reset) current Blender session; returns the objects."""
-    reset()
-    scene = bpy.context.scene
+def build_scene(spec: dict, *, exclude_distractors: tuple[int, ...] = (), scene: bpy.types.Scene | None = None
+                ) -> dict:
+    """Build ``spec`` and return its objects.
+
+    Without ``scene`` the session is reset to an empty factory file first (the farm); with one
+    (an empty scene, see :func:`new_scene`) the spec is built into it and the rest of the open
+    file is left alone (the GUI). Both give the same pixels.
+    """
+    if scene is None:
+        reset()
+        scene = bpy.context.scene
     root = scene.collection
     distractors = bpy.data.collections.new(DISTRACTORS)
     root.children.link(distractors)
@@ -221,8 +261,8 @@ def build_scene(spec: dict, *, exclude_distractors: tuple[int, ...] = ()) -> dic
               for d in spec["distractors"] if d["instance_id"] not in exclude_distractors]
     if spec["effects"]["floor"]:
         _floor(floor)
-    _world(spec["environment"])
-    camera = _camera(spec)
-    _render_settings(spec)
-    _view_layers()
+    _world(spec["environment"], scene)
+    camera = _camera(spec, scene)
+    _render_settings(spec, scene)
+    _view_layers(scene)
     return {"target": target, "distractors": others, "camera": camera}

@@ -28,7 +28,27 @@ def shipped(kind: str) -> list[str]:
     return sorted(p.stem for p in (PRESETS_DIR / kind).glob("*.json"))
 
 
+#: User presets are named ``user:NAME``; they live in ``$PARCEL3D_USER_PRESETS/<kind>/NAME.json``
+#: (the add-on's user folder, which the GUI passes to the farm jobs it starts).
+USER_PREFIX = "user:"
+USER_PRESETS_ENV = "PARCEL3D_USER_PRESETS"
+
+
+def user_preset_dir(kind: str) -> Path | None:
+    root = os.environ.get(USER_PRESETS_ENV)
+    return Path(root) / kind if root else None
+
+
 def preset_path(kind: str, name_or_path: str) -> Path:
+    if name_or_path.startswith(USER_PREFIX):
+        folder = user_preset_dir(kind)
+        if folder is None:
+            raise ConfigError(None, f"{kind} preset {name_or_path!r}: set {USER_PRESETS_ENV} to the folder of user "
+                                    "presets (the add-on's preferences show it)")
+        path = folder / f"{name_or_path[len(USER_PREFIX):]}.json"
+        if not path.is_file():
+            raise ConfigError(path, f"no such user {kind} preset")
+        return path
     candidate = Path(name_or_path)
     if candidate.suffix == ".json" or os.sep in name_or_path:
         return candidate

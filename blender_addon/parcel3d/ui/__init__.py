@@ -1,15 +1,24 @@
-"""Operators, panels and properties: thin wrappers over ``bl`` and ``core``."""
+"""Operators, panels, properties and preferences: thin wrappers over ``bl`` and ``core``."""
 
-from . import operators, panels, props
+import bpy
 
-_MODULES = (props, operators, panels)
+from . import operators, ops_farm, ops_material, ops_presets, ops_scene, panels, preferences, props
+
+_OPERATOR_MODULES = (operators, ops_presets, ops_material, ops_scene, ops_farm)
+OPERATORS = tuple(cls for module in _OPERATOR_MODULES for cls in module.CLASSES)
 
 
 def register():
-    for module in _MODULES:
-        module.register()
+    preferences.register()
+    props.register()
+    for cls in OPERATORS:
+        bpy.utils.register_class(cls)
+    panels.register()
 
 
 def unregister():
-    for module in reversed(_MODULES):
-        module.unregister()
+    panels.unregister()
+    for cls in reversed(OPERATORS):
+        bpy.utils.unregister_class(cls)
+    props.unregister()
+    preferences.unregister()

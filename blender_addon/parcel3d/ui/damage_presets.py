@@ -1,34 +1,15 @@
-"""Damage presets for the GUI: the shipped ones (read-only) plus the user's saved ones."""
+"""The Damage panel's edited values on top of a damage preset."""
 
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 from ..core.damage import check_preset
-from ..core.presets import load_preset, shipped
-
-USER_PREFIX = "user:"
-
-
-def user_folder() -> Path:
-    from ..bl.paths import user_dir
-
-    return user_dir("presets", "damage")
-
-
-def available() -> list[tuple[str, str]]:
-    items = [(name, name.replace("_", " ").title()) for name in shipped("damage")]
-    items += [(USER_PREFIX + p.stem, p.stem + " (user)") for p in sorted(user_folder().glob("*.json"))]
-    return items
+from .presets_store import load as load_preset
 
 
 def load(key: str) -> dict:
-    """The preset for an enum key, validated exactly as the farm validates it."""
-    if key.startswith(USER_PREFIX):
-        path = user_folder() / f"{key[len(USER_PREFIX):]}.json"
-        return check_preset(load_preset("damage", str(path)), str(path))
-    return check_preset(load_preset("damage", key), key)
+    return load_preset("damage", key)
 
 
 def with_overrides(preset: dict, settings) -> dict:
@@ -46,13 +27,3 @@ def with_overrides(preset: dict, settings) -> dict:
     out["template"]["cells_longest"] = settings.damage_cells
     out["smoothing"]["iterations"] = settings.damage_smoothing
     return check_preset(out, "the Damage panel")
-
-
-def save(name: str, preset: dict) -> Path:
-    """Write a user preset (only the keys a preset file may hold); never touches shipped presets."""
-    from ..core.objio import write_text_atomic
-
-    body = {k: v for k, v in preset.items() if not k.startswith("_")}
-    path = user_folder() / f"{name}.json"
-    write_text_atomic(path, json.dumps(body, indent=1, sort_keys=True) + "\n")
-    return path

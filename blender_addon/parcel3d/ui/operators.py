@@ -1,4 +1,4 @@
-"""Asset operators: import GSO models, classify objects, make scaled variants."""
+"""Assets and Damage panel operators: import GSO models, classify, scaled variants, drops."""
 
 import bpy
 from bpy.props import StringProperty
@@ -209,15 +209,17 @@ class PARCEL3D_OT_save_damage_preset(bpy.types.Operator):
         return context.window_manager.invoke_props_dialog(self)
 
     def execute(self, context):
-        import re
+        from ..core.errors import Parcel3DError
+        from ..core.presets import USER_PREFIX
+        from .damage_presets import load, with_overrides
+        from .presets_store import save
 
-        from .damage_presets import USER_PREFIX, load, save, with_overrides
-
-        if not re.fullmatch(r"[A-Za-z0-9_\-]+", self.name):
-            self.report({"ERROR"}, f"Preset name {self.name!r}: use letters, digits, '_' or '-'")
-            return {"CANCELLED"}
         settings = context.scene.parcel3d
-        path = save(self.name, with_overrides(load(settings.damage_preset), settings))
+        try:
+            path = save("damage", self.name, with_overrides(load(settings.damage_preset), settings))
+        except Parcel3DError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
         settings.damage_preset = USER_PREFIX + self.name
         self.report({"INFO"}, f"Saved {path}")
         return {"FINISHED"}
@@ -225,12 +227,3 @@ class PARCEL3D_OT_save_damage_preset(bpy.types.Operator):
 
 CLASSES = CLASSES + (PARCEL3D_OT_simulate_damage, PARCEL3D_OT_apply_damage, PARCEL3D_OT_save_damage_preset)
 
-
-def register():
-    for cls in CLASSES:
-        bpy.utils.register_class(cls)
-
-
-def unregister():
-    for cls in reversed(CLASSES):
-        bpy.utils.unregister_class(cls)

@@ -1,6 +1,16 @@
-"""The "Parcel3D" sidebar tab of the 3D viewport."""
+"""The "Parcel3D" sidebar tab of the 3D viewport, its panels in pipeline order."""
 
 import bpy
+
+
+def _preset_row(layout, settings, prop: str, kind: str, save_op: str | None = None) -> None:
+    """A preset menu with import / export (and save) buttons."""
+    row = layout.row(align=True)
+    row.prop(settings, prop, text="")
+    if save_op:
+        row.operator(save_op, text="", icon="FILE_TICK")
+    row.operator("parcel3d.import_preset", text="", icon="IMPORT").kind = kind
+    row.operator("parcel3d.export_preset", text="", icon="EXPORT").kind = kind
 
 
 class _SidebarPanel:
@@ -14,6 +24,7 @@ class _SidebarPanel:
 class PARCEL3D_PT_assets(_SidebarPanel, bpy.types.Panel):
     bl_label = "Assets"
     bl_idname = "PARCEL3D_PT_assets"
+    bl_order = 0
 
     def draw(self, context):
         layout = self.layout
@@ -38,13 +49,12 @@ class PARCEL3D_PT_assets(_SidebarPanel, bpy.types.Panel):
 class PARCEL3D_PT_damage(_SidebarPanel, bpy.types.Panel):
     bl_label = "Damage"
     bl_idname = "PARCEL3D_PT_damage"
+    bl_order = 1
 
     def draw(self, context):
         layout = self.layout
         settings = context.scene.parcel3d
-        row = layout.row(align=True)
-        row.prop(settings, "damage_preset", text="")
-        row.operator("parcel3d.save_damage_preset", text="", icon="FILE_TICK")
+        _preset_row(layout, settings, "damage_preset", "damage", "parcel3d.save_damage_preset")
         layout.prop(settings, "damage_override")
         col = layout.column(align=True)
         col.enabled = settings.damage_override
@@ -62,7 +72,107 @@ class PARCEL3D_PT_damage(_SidebarPanel, bpy.types.Panel):
                               f"impact {ob['parcel3d_impact_face']}")
 
 
-CLASSES = (PARCEL3D_PT_assets, PARCEL3D_PT_damage)
+def _cardboard_node(ob):
+    if ob is None or ob.active_material is None or ob.active_material.node_tree is None:
+        return None
+    node = ob.active_material.node_tree.nodes.get("Cardboard")
+    return node if node is not None and node.type == "GROUP" else None
+
+
+class PARCEL3D_PT_material(_SidebarPanel, bpy.types.Panel):
+    bl_label = "Material"
+    bl_idname = "PARCEL3D_PT_material"
+    bl_order = 2
+
+    def draw(self, context):
+        layout = self.layout
+        settings = context.scene.parcel3d
+        ob = context.active_object
+        _preset_row(layout, settings, "cardboard_preset", "cardboard")
+        row = layout.row(align=True)
+        row.prop(settings, "cardboard_index")
+        row.operator("parcel3d.apply_cardboard", text="Apply", icon="MATERIAL")
+        node = _cardboard_node(ob)
+        if node is not None:
+            box = layout.box()
+            box.label(text="Cardboard Shader", icon="NODE_MATERIAL")
+            col = box.column(align=True)
+            for sock in node.inputs:
+                if sock.name != "Vector":
+                    col.prop(sock, "default_value", text=sock.name)
+        layout.separator()
+        layout.label(text="Decals", icon="IMAGE_RGB_ALPHA")
+        layout.prop(settings, "decal_kind", text="")
+        col = layout.column(align=True)
+        for name in ("decal_artwork", "decal_offset", "decal_rotation", "decal_scale"):
+            col.prop(settings, name)
+        row = layout.row(align=True)
+        row.operator("parcel3d.add_decal", icon="ADD")
+        row.operator("parcel3d.clear_decals", text="", icon="TRASH")
+        layout.separator()
+        layout.label(text="Texture Set", icon="TEXTURE")
+        row = layout.row(align=True)
+        row.prop(settings, "bake_count")
+        row.prop(settings, "bake_size")
+        layout.operator("parcel3d.farm_job", text="Bake Textures", icon="RENDER_STILL").kind = "textures"
+
+
+class PARCEL3D_PT_scene(_SidebarPanel, bpy.types.Panel):
+    bl_label = "Scene"
+    bl_idname = "PARCEL3D_PT_scene"
+    bl_order = 3
+
+    def draw(self, context):
+        import json
+
+        layout = self.layout
+        settings = context.scene.parcel3d
+        _preset_row(layout, settings, "scene_preset", "scenes")
+        row = layout.row(align=True)
+        row.prop(settings, "scene_index")
+        row.operator("parcel3d.sample_scene", icon="SCENE_DATA")
+        layout.separator()
+        layout.prop(settings, "spec_path")
+        row = layout.row(align=True)
+        row.prop(settings, "spec_line")
+        row.operator("parcel3d.load_scene_spec", text="Load", icon="FILE_FOLDER")
+        if "parcel3d_spec" in context.scene:
+            spec = json.loads(context.scene["parcel3d_spec"])
+            box = layout.box()
+            box.label(text=f"{spec['scene_id']}: {spec['category']}", icon="OUTLINER_OB_CAMERA")
+            box.label(text=f"{spec['target']['model']}, {spec['texture']['kind']}, {len(spec['decals'])} decals")
+            row = box.row(align=True)
+            row.operator("parcel3d.render_scene_spec", icon="RENDER_STILL")
+            row.operator("parcel3d.save_scene_spec", text="Save Spec", icon="FILE_TICK")
+
+
+class PARCEL3D_PT_farm(_SidebarPanel, bpy.types.Panel):
+    bl_label = "Farm"
+    bl_idname = "PARCEL3D_PT_farm"
+    bl_order = 4
+
+    def draw(self, context):
+        from .preferences import output_folder
+
+        layout = self.layout
+        settings = context.scene.parcel3d
+        layout.prop(settings, "manifest_path")
+        row = layout.row(align=True)
+        row.prop(settings, "shard")
+        row.prop(settings, "num_shards")
+        row = layout.row(align=True)
+        row.operator("parcel3d.farm_job", text="Plan", icon="PRESET").kind = "plan"
+        row.operator("parcel3d.farm_job", text="Render Shard", icon="RENDER_ANIMATION").kind = "render"
+        if settings.job_running:
+            row = layout.row(align=True)
+            row.progress(factor=settings.job_progress, type="BAR", text=f"{settings.job_label} "
+                                                                         f"{100 * settings.job_progress:.0f}%")
+            row.operator("parcel3d.cancel_job", text="", icon="CANCEL")
+        layout.label(text=output_folder(context), icon="FOLDER_REDIRECT")
+        layout.operator("parcel3d.open_release_folder", icon="FILEBROWSER")
+
+
+CLASSES = (PARCEL3D_PT_assets, PARCEL3D_PT_damage, PARCEL3D_PT_material, PARCEL3D_PT_scene, PARCEL3D_PT_farm)
 
 
 def register():

@@ -1,15 +1,31 @@
 """Scene-level settings of the Parcel3D sidebar."""
 
 import bpy
-from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty
+from bpy.props import (BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty, IntProperty, PointerProperty,
+                       StringProperty)
 
 from ..core.manifest import DEFAULTS
 
+# Blender keeps no reference to the strings a dynamic enum returns: hold them here.
+_ENUM_CACHE: dict[str, list] = {}
 
-def damage_preset_items(self, context):
-    from .damage_presets import available
 
-    return [(key, label, f"Damage preset {label}") for key, label in available()]
+#: The Scene panel's "use the manifest's scene preset" choice.
+FROM_MANIFEST = "MANIFEST"
+
+
+def _preset_items(kind: str):
+    def items(self, context):
+        from .presets_store import available
+
+        first = [(FROM_MANIFEST, "From Manifest", "The manifest's scenes.preset")] if kind == "scenes" else []
+        _ENUM_CACHE[kind] = first + [(key, label, f"{kind.title()} preset {label}") for key, label in available(kind)]
+        return _ENUM_CACHE[kind]
+
+    return items
+
+
+damage_preset_items = _preset_items("damage")
 
 
 def _load_preset_values(self, context):
@@ -55,6 +71,47 @@ class PARCEL3D_PG_settings(bpy.types.PropertyGroup):
     damage_cells: IntProperty(name="Resolution", default=20, min=2, max=80,
                               description="Template cells along the box's longest edge")
     damage_smoothing: IntProperty(name="Smoothing", default=1, min=0, max=20, description="Taubin smoothing passes")
+
+    # Material panel
+    cardboard_preset: EnumProperty(name="Board", items=_preset_items("cardboard"),
+                                   description="Cardboard preset: the look's parameter ranges")
+    cardboard_index: IntProperty(name="Variation", default=0, min=0,
+                                 description="Which draw from the preset's ranges (board i of a texture set "
+                                             "baked with the same seed)")
+    decal_kind: EnumProperty(name="Decal", default="shipping",
+                             items=[("shipping", "Shipping Label", "Carrier label with a scannable barcode"),
+                                    ("fragile", "Fragile Label", "Handling label: fragile, this side up, ..."),
+                                    ("logo", "Logo", "A printed brand mark")])
+    decal_artwork: IntProperty(name="Artwork", default=0, min=0, description="Which image of the label set")
+    decal_offset: FloatVectorProperty(name="Offset", size=2, default=(0.0, 0.0), min=-0.5, max=0.5,
+                                      description="Decal centre on the face, as fractions of its width and height")
+    decal_rotation: FloatProperty(name="Rotation", default=0.0, min=-180.0, max=180.0,
+                                  description="Decal rotation on the face, degrees")
+    decal_scale: FloatProperty(name="Scale", default=0.4, min=0.02, max=1.0,
+                               description="Decal width as a fraction of the face's shorter side")
+    bake_count: IntProperty(name="Boards", default=DEFAULTS["textures"]["count"], min=1, max=10000,
+                            description="Textures to bake into the output folder's assets/textures")
+    bake_size: IntProperty(name="Size", default=DEFAULTS["textures"]["size"], min=16, max=8192,
+                           description="Pixels per side of each baked board")
+
+    # Scene panel
+    spec_path: StringProperty(name="Spec File", subtype="FILE_PATH", default="",
+                              description="A release's specs/scenes.jsonl, or a scene's annotations.json")
+    spec_line: IntProperty(name="Line", default=1, min=1, description="Which spec of a .jsonl file (1 = first)")
+    scene_index: IntProperty(name="Scene", default=0, min=0,
+                             description="Scene index of the release plan to sample (the farm's scene i)")
+    scene_preset: EnumProperty(name="Scene Preset", items=_preset_items("scenes"),
+                               description="Scene preset used by Sample Scene")
+
+    # Farm panel
+    manifest_path: StringProperty(name="Manifest", subtype="FILE_PATH", default="",
+                                  description="Release recipe (empty: the checkout's manifest.json)")
+    shard: IntProperty(name="Shard", default=0, min=0, description="Which shard to render (scene i is in shard "
+                                                                   "i % shards)")
+    num_shards: IntProperty(name="Shards", default=1, min=1)
+    job_label: StringProperty(name="Job", default="")
+    job_progress: FloatProperty(name="Progress", default=0.0, min=0.0, max=1.0, subtype="FACTOR")
+    job_running: BoolProperty(name="Running", default=False)
 
 
 CLASSES = (PARCEL3D_PG_settings,)

@@ -1,0 +1,106 @@
+"""Scene specs in the GUI: open a release scene beside the artist's work, and save what they changed.
+
+Loading builds with the renderer's own :func:`build_scene` into a new scene, so rendering it
+gives the farm's pixels; saving reads back what an artist may move (camera, parcels, light
+strength and rotation, render size and samples) into a new, validated spec.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+
+import bpy
+import numpy as np
+
+from ..core.errors import Parcel3DError
+from ..core.spec import spec_hash, validate_spec
+from .scene import build_scene, new_scene
+
+SPEC_KEY = "parcel3d_spec"
+
+
+def load_spec(spec: dict, context=None) -> bpy.types.Scene:
+    """Build ``spec`` into a new scene named after it and make that the window's scene."""
+    validate_spec(spec, spec.get("scene_id"))
+    scene = new_scene(spec["scene_id"])
+    build_scene(spec, scene=scene)
+    scene[SPEC_KEY] = json.dumps(spec, sort_keys=True)
+    window = getattr(context or bpy.context, "window", None)
+    if window is not None:
+        window.scene = scene
+    return scene
+
+
+def scene_spec(scene: bpy.types.Scene) -> dict:
+    if SPEC_KEY not in scene:
+        raise Parcel3DError(scene.name, "this scene was not loaded from a scene spec")
+    return json.loads(scene[SPEC_KEY])
+
+
+def _matrix(ob: bpy.types.Object) -> np.ndarray:
+    return np.array(ob.matrix_world, dtype=np.float64)
+
+
+def _rigid(ob: bpy.types.Object, m: np.ndarray) -> None:
+    scale = np.linalg.norm(m[:3, :3], axis=0)
+    if not np.allclose(scale, 1.0, atol=1e-5):
+        raise Parcel3DError(ob.name, "is scaled; a spec places parcels rigidly (make scaled variants instead)")
+
+
+def _r9(a) -> list:
+    return (np.round(np.asarray(a, float), 9) + 0.0).tolist()
+
+
+def spec_from_scene(scene: bpy.types.Scene) -> dict:
+    """The loaded spec updated with the scene's current camera, parcels, environment and render size."""
+    spec = copy.deepcopy(scene_spec(scene))
+    objects = scene.objects
+    target = objects.get("Target")
+    if target is None:
+        raise Parcel3DError(scene.name, "has no object named 'Target'")
+    old = np.asarray(spec["target"]["matrix"], float)
+    new = _matrix(target)
+    _rigid(target, new)
+    move = new @ np.linalg.inv(old)  # the rigid motion the artist applied to the parcel
+    box = spec["target"]["box"]
+    box["R_world"] = _r9(move[:3, :3] @ np.asarray(box["R_world"], float))
+    box["center_world"] = _r9(move[:3, :3] @ np.asarray(box["center_world"], float) + move[:3, 3])
+    spec["target"]["matrix"] = _r9(new)
+    if spec["target"]["damage"]:
+        d = spec["target"]["damage"]
+        direction = move[:3, :3] @ np.asarray(d["impact_direction_world"], float)
+        d["impact_direction_world"] = _r9(direction)
+        d["impact_azimuth_deg"] = round(float(np.degrees(np.arctan2(direction[1], direction[0])) % 360.0), 6)
+    kept = []
+    for d in spec["distractors"]:
+        ob = objects.get(f"Distractor_{d['instance_id']}")
+        if ob is None:  # deleted by the artist
+            continue
+        m = _matrix(ob)
+        _rigid(ob, m)
+        kept.append({**d, "matrix": _r9(m)})
+    spec["distractors"] = kept
+    cam = scene.camera
+    cam_m = _matrix(cam)
+    _rigid(cam, cam_m)
+    c = spec["camera"]
+    c["matrix"] = _r9(cam_m)
+    c["focal_mm"] = float(cam.data.lens)
+    look = np.asarray(c["look_at"], float)
+    offset = cam_m[:3, 3] - look
+    c["distance_m"] = float(np.linalg.norm(offset))
+    c["elevation_deg"] = float(np.degrees(math.asin(offset[2] / max(c["distance_m"], 1e-12))))
+    c["azimuth_deg"] = float(np.degrees(math.atan2(offset[1], offset[0])) % 360.0)
+    world = scene.world
+    bg = next(n for n in world.node_tree.nodes if n.type == "BACKGROUND")
+    mapping = next(n for n in world.node_tree.nodes if n.type == "MAPPING")
+    spec["environment"]["strength"] = float(bg.inputs["Strength"].default_value)
+    spec["environment"]["rotation_deg"] = float(np.degrees(mapping.inputs["Rotation"].default_value[2]))
+    r = spec["render"]
+    r["width"], r["height"] = int(scene.render.resolution_x), int(scene.render.resolution_y)
+    r["samples"] = int(scene.cycles.samples)
+    spec.pop("hash", None)
+    spec["hash"] = spec_hash(spec)
+    return validate_spec(spec, scene.name)

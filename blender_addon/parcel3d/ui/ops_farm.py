@@ -1,0 +1,174 @@
+"""Farm panel operators: plan, render a shard, bake the texture set (background jobs), open the folder."""
+
+from pathlib import Path
+
+import bpy
+from bpy.props import EnumProperty
+
+_JOBS: dict[str, object] = {}  # the one running job, by key "job"
+_CANCEL = {"requested": False}
+
+
+def manifest_file(context) -> str:
+    """The Farm panel's manifest, or the checkout's manifest.json."""
+    from .jobs import find_checkout
+    from .preferences import prefs
+
+    chosen = context.scene.parcel3d.manifest_path
+    if chosen:
+        return bpy.path.abspath(chosen)
+    checkout = find_checkout(prefs(context).checkout)
+    if checkout is not None and (checkout / "manifest.json").is_file():
+        return str(checkout / "manifest.json")
+    return ""
+
+
+def job_argv(kind: str, context) -> list[str]:
+    """The farm command line of a job, from the panels and the preferences."""
+    from .preferences import output_folder, prefs
+
+    p, settings = prefs(context), context.scene.parcel3d
+    out = output_folder(context)
+    manifest = manifest_file(context)
+    common = ["--manifest", manifest] if manifest else []
+    sets = []
+    if p.gso_roots:
+        roots = [bpy.path.abspath(r.strip()) for r in p.gso_roots.split(";") if r.strip()]
+        sets += ["--set", "assets.gso=[" + ",".join(f'"{r}"' for r in roots) + "]"]
+    if p.hdri_folder:
+        sets += ["--set", f'assets.hdri=["{bpy.path.abspath(p.hdri_folder)}"]']
+    workers = ["--workers", str(p.workers)]
+    if kind == "plan":
+        return ["plan", "--out", out, "--num-shards", str(settings.num_shards), *common, *sets, *workers]
+    if kind == "render":
+        return ["render", "--out", out, "--shard", str(settings.shard), "--num-shards", str(settings.num_shards),
+                *workers]
+    return ["textures", "--out", str(Path(out) / "assets" / "textures"), "--count", str(settings.bake_count),
+            "--size", str(settings.bake_size), "--seed", str(settings.seed), *common, *workers]
+
+
+class PARCEL3D_OT_farm_job(bpy.types.Operator):
+    """Run a farm command in the background with a progress bar (Esc or Cancel stops it; finished work is kept)"""
+
+    bl_idname = "parcel3d.farm_job"
+    bl_label = "Run Farm Job"
+
+    kind: EnumProperty(name="Job", items=[("plan", "Plan", "Catalog, variants, damage, boards, then every spec"),
+                                          ("render", "Render Shard", "Render the chosen shard of the plan"),
+                                          ("textures", "Bake Textures", "Bake the cardboard texture set")])
+
+    _timer = None
+
+    @classmethod
+    def poll(cls, context):
+        from .jobs import find_checkout
+        from .preferences import prefs
+
+        return "job" not in _JOBS and find_checkout(prefs(context).checkout) is not None
+
+    def _start(self, context):
+        from .jobs import Job, farm_argv, find_checkout
+        from .preferences import output_folder, prefs
+        from .presets_store import user_root
+
+        checkout = find_checkout(prefs(context).checkout)
+        log = Path(output_folder(context)) / "logs" / f"gui-{self.kind}.log"
+        job = Job(self.kind, farm_argv(checkout, *job_argv(self.kind, context)), log,
+                  env={"PARCEL3D_USER_PRESETS": str(user_root())})
+        job.start(checkout)
+        _JOBS["job"] = job
+        _CANCEL["requested"] = False
+        settings = context.scene.parcel3d
+        settings.job_label, settings.job_progress, settings.job_running = self.kind, 0.0, True
+        return job
+
+    def _finish(self, context, job) -> set:
+        _JOBS.pop("job", None)
+        settings = context.scene.parcel3d
+        settings.job_running, settings.job_progress = False, 1.0 if job.returncode == 0 else settings.job_progress
+        last = job.last_line()
+        if job.returncode == 0:
+            self.report({"INFO"}, f"{self.kind}: done. {last}")
+            return {"FINISHED"}
+        self.report({"ERROR"}, f"{self.kind} stopped (exit {job.returncode}): {last} (log: {job.log})")
+        return {"CANCELLED"}
+
+    def execute(self, context):
+        """Without a window (scripts, tests): run to the end, blocking."""
+        job = self._start(context)
+        job.process.wait()
+        job.poll()
+        return self._finish(context, job)
+
+    def invoke(self, context, event):
+        self._start(context)
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(0.5, window=context.window)
+        wm.modal_handler_add(self)
+        wm.progress_begin(0, 1000)
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        job = _JOBS.get("job")
+        if job is None:
+            return {"CANCELLED"}
+        wm = context.window_manager
+        if event.type == "ESC" or _CANCEL["requested"]:
+            job.cancel()
+            self._cleanup(context)
+            _JOBS.pop("job", None)
+            context.scene.parcel3d.job_running = False
+            self.report({"WARNING"}, f"{self.kind}: cancelled; finished items are kept and the next run resumes")
+            return {"CANCELLED"}
+        if event.type == "TIMER":
+            done, fraction = job.poll()
+            context.scene.parcel3d.job_progress = fraction
+            wm.progress_update(int(fraction * 1000))
+            for area in context.screen.areas if context.screen else []:
+                area.tag_redraw()
+            if done:
+                self._cleanup(context)
+                return self._finish(context, job)
+        return {"PASS_THROUGH"}
+
+    def _cleanup(self, context):
+        wm = context.window_manager
+        if self._timer is not None:
+            wm.event_timer_remove(self._timer)
+        wm.progress_end()
+
+
+class PARCEL3D_OT_cancel_job(bpy.types.Operator):
+    """Stop the running farm job (finished items are kept; the next run resumes)"""
+
+    bl_idname = "parcel3d.cancel_job"
+    bl_label = "Cancel Job"
+
+    @classmethod
+    def poll(cls, context):
+        return "job" in _JOBS
+
+    def execute(self, context):
+        _CANCEL["requested"] = True
+        return {"FINISHED"}
+
+
+class PARCEL3D_OT_open_release_folder(bpy.types.Operator):
+    """Open the output (release) folder in the file browser"""
+
+    bl_idname = "parcel3d.open_release_folder"
+    bl_label = "Open Release Folder"
+
+    def execute(self, context):
+        from .preferences import output_folder
+
+        folder = output_folder(context)
+        Path(folder).mkdir(parents=True, exist_ok=True)
+        if bpy.app.background:  # nothing to show: say where it is
+            self.report({"INFO"}, folder)
+            return {"FINISHED"}
+        bpy.ops.wm.path_open(filepath=folder)
+        return {"FINISHED"}
+
+
+CLASSES = (PARCEL3D_OT_farm_job, PARCEL3D_OT_cancel_job, PARCEL3D_OT_open_release_folder)

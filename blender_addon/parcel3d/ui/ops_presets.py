@@ -1,0 +1,71 @@
+"""Preset import / export for every preset kind (damage, cardboard, scenes)."""
+
+import bpy
+from bpy.props import EnumProperty, StringProperty
+
+_KINDS = [("damage", "Damage", ""), ("cardboard", "Cardboard", ""), ("scenes", "Scenes", "")]
+_SETTING = {"damage": "damage_preset", "cardboard": "cardboard_preset", "scenes": "scene_preset"}
+
+
+class PARCEL3D_OT_import_preset(bpy.types.Operator):
+    """Validate a preset JSON file and add it to your user presets"""
+
+    bl_idname = "parcel3d.import_preset"
+    bl_label = "Import Preset"
+
+    kind: EnumProperty(name="Kind", items=_KINDS)
+    filepath: StringProperty(name="File", subtype="FILE_PATH")
+    filter_glob: StringProperty(default="*.json", options={"HIDDEN"})
+
+    def invoke(self, context, event):
+        context.window_manager.fileselect_add(self)
+        return {"RUNNING_MODAL"}
+
+    def execute(self, context):
+        from ..core.errors import Parcel3DError
+        from .presets_store import import_file
+
+        try:
+            key = import_file(self.kind, bpy.path.abspath(self.filepath))
+        except Parcel3DError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        setattr(context.scene.parcel3d, _SETTING[self.kind], key)
+        self.report({"INFO"}, f"Imported {self.kind} preset {key}")
+        return {"FINISHED"}
+
+
+class PARCEL3D_OT_export_preset(bpy.types.Operator):
+    """Write the selected preset to a JSON file (what `python -m farm` takes as a preset path)"""
+
+    bl_idname = "parcel3d.export_preset"
+    bl_label = "Export Preset"
+
+    kind: EnumProperty(name="Kind", items=_KINDS)
+    filepath: StringProperty(name="File", subtype="FILE_PATH")
+    filter_glob: StringProperty(default="*.json", options={"HIDDEN"})
+
+    def invoke(self, context, event):
+        key = getattr(context.scene.parcel3d, _SETTING[self.kind])
+        self.filepath = key.split(":")[-1] + ".json"
+        context.window_manager.fileselect_add(self)
+        return {"RUNNING_MODAL"}
+
+    def execute(self, context):
+        from ..core.errors import Parcel3DError
+        from .presets_store import export_file
+
+        key = getattr(context.scene.parcel3d, _SETTING[self.kind])
+        if key == "MANIFEST":
+            self.report({"ERROR"}, "Choose a scene preset to export (not 'From Manifest')")
+            return {"CANCELLED"}
+        try:
+            path = export_file(self.kind, key, bpy.path.abspath(self.filepath))
+        except (Parcel3DError, OSError) as exc:
+            self.report({"ERROR"}, f"{self.filepath}: {exc}")
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"Wrote {path}")
+        return {"FINISHED"}
+
+
+CLASSES = (PARCEL3D_OT_import_preset, PARCEL3D_OT_export_preset)

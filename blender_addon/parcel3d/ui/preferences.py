@@ -1,0 +1,68 @@
+"""Add-on preferences: where assets come from, where results go, how many workers."""
+
+from __future__ import annotations
+
+import os
+from types import SimpleNamespace
+
+import bpy
+from bpy.props import IntProperty, StringProperty
+
+ADDON_ID = __package__.rpartition(".")[0]  # "parcel3d", or "bl_ext.<repo>.parcel3d" as an extension
+
+
+class PARCEL3D_AP_preferences(bpy.types.AddonPreferences):
+    bl_idname = ADDON_ID
+
+    gso_roots: StringProperty(name="GSO Roots", subtype="DIR_PATH", default="",
+                              description="Folder of Google Scanned Objects models (folders or zips); several "
+                                          "folders separated by ';'")
+    hdri_folder: StringProperty(name="HDRI Folder", subtype="DIR_PATH", default="",
+                                description="Environment maps (.hdr / .exr) for scenes; empty: procedural sky")
+    output_folder: StringProperty(name="Output Folder", subtype="DIR_PATH", default="",
+                                  description="Release folder that plans, renders and baked textures go to "
+                                              "(empty: 'releases/gui' in the extension's user folder)")
+    workers: IntProperty(name="Workers", default=max(1, (os.cpu_count() or 1) // 8), min=1, max=256,
+                         description="Render worker processes for farm jobs")
+    checkout: StringProperty(name="Parcel3D Checkout", subtype="DIR_PATH", default="",
+                             description="The repository with farm/ and .venv (empty: the one this add-on is in)")
+
+    def draw(self, context):
+        layout = self.layout
+        for name in ("gso_roots", "hdri_folder", "output_folder", "workers", "checkout"):
+            layout.prop(self, name)
+        from .presets_store import user_root
+
+        layout.label(text=f"User presets: {user_root()}", icon="PRESET")
+
+
+_DEFAULTS = SimpleNamespace(gso_roots="", hdri_folder="", output_folder="", workers=1, checkout="")
+
+
+def prefs(context=None):
+    """The preferences, or their defaults when the add-on runs unregistered as an extension."""
+    context = context or bpy.context
+    addon = context.preferences.addons.get(ADDON_ID)
+    return addon.preferences if addon is not None and addon.preferences is not None else _DEFAULTS
+
+
+def output_folder(context=None) -> str:
+    folder = bpy.path.abspath(prefs(context).output_folder) if prefs(context).output_folder else ""
+    if not folder:
+        from ..bl.paths import user_dir
+
+        folder = str(user_dir("releases", "gui"))
+    return folder
+
+
+CLASSES = (PARCEL3D_AP_preferences,)
+
+
+def register():
+    for cls in CLASSES:
+        bpy.utils.register_class(cls)
+
+
+def unregister():
+    for cls in reversed(CLASSES):
+        bpy.utils.unregister_class(cls)

@@ -1,0 +1,89 @@
+"""Presets in the GUI: shipped ones (read-only) plus the user's, validated exactly as the farm does.
+
+User presets are files in the extension's user folder, ``presets/<kind>/NAME.json``; their key
+``user:NAME`` is also what a manifest may name (the farm finds them through
+``$PARCEL3D_USER_PRESETS``, which the add-on sets).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from pathlib import Path
+
+from ..core.errors import ConfigError
+from ..core.presets import USER_PREFIX, USER_PRESETS_ENV, load_preset, shipped
+
+KINDS = ("damage", "cardboard", "scenes")
+NAME_RE = re.compile(r"[A-Za-z0-9_\-]+")
+
+
+def _checker(kind: str):
+    if kind == "damage":
+        from ..core.damage import check_preset
+    elif kind == "cardboard":
+        from ..core.cardboard import check_preset
+    else:
+        return lambda preset, source=None: preset
+    return check_preset
+
+
+def user_root() -> Path:
+    from ..bl.paths import user_dir
+
+    root = user_dir("presets")
+    os.environ[USER_PRESETS_ENV] = str(root)  # farm jobs started from here resolve user:NAME the same way
+    return root
+
+
+def user_folder(kind: str) -> Path:
+    folder = user_root() / kind
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
+def available(kind: str) -> list[tuple[str, str]]:
+    """(key, label) of every preset of ``kind``: shipped first, then the user's."""
+    items = [(name, name.replace("_", " ").title()) for name in shipped(kind)]
+    items += [(USER_PREFIX + p.stem, p.stem + " (user)") for p in sorted(user_folder(kind).glob("*.json"))]
+    return items
+
+
+def load(kind: str, key: str) -> dict:
+    """The preset for ``key`` (a shipped name or ``user:NAME``), validated as the farm validates it."""
+    user_root()
+    return _checker(kind)(load_preset(kind, key), key)
+
+
+def body(preset: dict) -> dict:
+    """What a preset file holds: everything but the loader's private keys."""
+    return {k: v for k, v in preset.items() if not k.startswith("_")}
+
+
+def save(kind: str, name: str, preset: dict) -> Path:
+    """Write ``user:name``; never touches the shipped presets."""
+    from ..core.objio import write_text_atomic
+
+    if not NAME_RE.fullmatch(name):
+        raise ConfigError(None, f"preset name {name!r}: use letters, digits, '_' or '-'")
+    path = user_folder(kind) / f"{name}.json"
+    write_text_atomic(path, json.dumps(body(preset), indent=1, sort_keys=True) + "\n")
+    return path
+
+
+def import_file(kind: str, path: str | Path) -> str:
+    """Validate a preset file and copy it into the user presets; returns its ``user:`` key."""
+    path = Path(path)
+    preset = _checker(kind)(load_preset(kind, str(path)), str(path))
+    name = re.sub(r"[^A-Za-z0-9_\-]", "_", path.stem)
+    save(kind, name, preset)
+    return USER_PREFIX + name
+
+
+def export_file(kind: str, key: str, path: str | Path) -> Path:
+    from ..core.objio import write_text_atomic
+
+    path = Path(path)
+    write_text_atomic(path, json.dumps(body(load(kind, key)), indent=1, sort_keys=True) + "\n")
+    return path
