@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
+import os
+import sys
 from pathlib import Path
 
 import bpy
@@ -21,6 +25,21 @@ def _bake_plane(material: bpy.types.Material, scene: bpy.types.Scene) -> bpy.typ
     ob = bpy.data.objects.new("Parcel3D bake plane", me)
     scene.collection.objects.link(ob)
     return ob
+
+
+@contextlib.contextmanager
+def _quiet_stdout():
+    """Swallow Blender's "Info: Baking map saved ..." line (C-level stdout), which breaks progress bars."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
 
 
 def bake_pixels(params: dict, size: int, samples: int = 4) -> np.ndarray:
@@ -51,7 +70,8 @@ def bake_pixels(params: dict, size: int, samples: int = 4) -> np.ndarray:
                                        selected_objects=[ob], selected_editable_objects=[ob]):
             layer.objects.active = ob
             ob.select_set(True, view_layer=layer)
-            bpy.ops.object.bake(type="EMIT", margin=0, use_clear=True)
+            with _quiet_stdout():
+                bpy.ops.object.bake(type="EMIT", margin=0, use_clear=True)
         linear = np.empty(size * size * 4, np.float32)
         image.pixels.foreach_get(linear)
     finally:
@@ -72,7 +92,6 @@ def bake_texture(params: dict, size: int, path: str | Path, samples: int = 4) ->
     from PIL import Image
 
     from ..core.objio import write_bytes_atomic
-    import io
 
     pixels = bake_pixels(params, size, samples)
     rgb8 = np.rint(pixels[..., :3] * 255).astype(np.uint8)

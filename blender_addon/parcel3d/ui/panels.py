@@ -175,11 +175,4 @@ class PARCEL3D_PT_farm(_SidebarPanel, bpy.types.Panel):
 CLASSES = (PARCEL3D_PT_assets, PARCEL3D_PT_damage, PARCEL3D_PT_material, PARCEL3D_PT_scene, PARCEL3D_PT_farm)
 
 
-def register():
-    for cls in CLASSES:
-        bpy.utils.register_class(cls)
-
-
-def unregister():
-    for cls in reversed(CLASSES):
-        bpy.utils.unregister_class(cls)
+register, unregister = bpy.utils.register_classes_factory(CLASSES)
