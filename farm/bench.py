@@ -241,7 +241,7 @@ def bench_look(out: Path, boards: int = 3, decals: int = 8) -> None:
 
     from parcel3d.core.decals import place
     from parcel3d.core.objio import read_obj
-    from parcel3d.core.parcel_look import _rgba
+    from parcel3d.core.parcel_look import read_rgba
     from parcel3d.core.scene_sampling import target_assets
     from parcel3d.core.surface_texture import Decal, face_extents, paint
 
@@ -262,12 +262,12 @@ def bench_look(out: Path, boards: int = 3, decals: int = 8) -> None:
     from parcel3d.core.labels import write_label_set
 
     write_label_set(label_dir, 0)
-    art = _rgba(str(label_dir / "shipping" / "000.png"))
+    art = read_rgba(str(label_dir / "shipping" / "000.png"))
     shutil.rmtree(out / "boards", ignore_errors=True)
     # one process, all cores: the figure a single board costs
     summary = run_textures(out / "boards", boards, 0, 1024, int(manifest["textures"]["samples"]),
                            manifest["textures"]["presets"], workers=1)
-    board = _rgba(str(out / "boards" / "board_0000.png"))[..., :3]
+    board = read_rgba(str(out / "boards" / "board_0000.png"))[..., :3]
     rng = np.random.default_rng(0)
     placed = []
     while len(placed) < decals:

@@ -12,7 +12,6 @@ from parcel3d.core.objio import write_text_atomic
 from parcel3d.core.parcel_look import LookPools, load_pools
 from parcel3d.core.presets import load_preset
 from parcel3d.core.scene_plan import ScenePlanner
-from parcel3d.core.scene_plan import plan_specs as core_plan_specs
 from parcel3d.core.spec import spec_hash
 
 from .progress import bar
@@ -21,9 +20,13 @@ from .progress import bar
 def plan_specs(catalog: dict, variants_dir: Path, manifest: dict, damaged_dir: Path | None = None,
                look: LookPools | None = None) -> list[dict]:
     """All scene specs (core.scene_plan), with a progress bar."""
-    count = len(ScenePlanner(catalog, variants_dir, manifest, damaged_dir, look))
-    with bar(count, "plan", unit="scene") as progress:
-        return core_plan_specs(catalog, variants_dir, manifest, damaged_dir, look, progress.update)
+    planner = ScenePlanner(catalog, variants_dir, manifest, damaged_dir, look)
+    specs = []
+    with bar(len(planner), "plan", unit="scene") as progress:
+        for index in range(len(planner)):
+            specs.append(planner.scene(index))
+            progress.update(1)
+    return specs
 
 
 def write_specs(specs: list[dict], path: Path) -> None:

@@ -52,7 +52,7 @@ def active_face(ob: bpy.types.Object, box: np.ndarray) -> str:
 
 
 def decal_record(kind: str, artwork: str, aspect: float, face: str, extents, offset, rotation_deg: float,
-                 scale: float) -> dict:
+                 scale: float, where: str | None = None) -> dict:
     """A decal record from panel values; raises when the decal would cross its face's edge.
 
     ``offset``: centre as fractions of the face (-0.5..0.5); ``scale``: width as a fraction of
@@ -63,8 +63,8 @@ def decal_record(kind: str, artwork: str, aspect: float, face: str, extents, off
     p = Placement(centre=(offset[0] * w, offset[1] * h), size=(width, width / aspect), angle_deg=rotation_deg)
     face_rect = np.array([[-w / 2, -h / 2], [w / 2, -h / 2], [w / 2, h / 2], [-w / 2, h / 2]])
     if not _inside_convex(p.corners(), face_rect):
-        raise Parcel3DError(artwork, f"the decal would cross the edge of face {face}: make it smaller or move it "
-                                     "towards the centre")
+        raise Parcel3DError(where, f"the decal would cross the edge of face {face}: make it smaller or move it "
+                                   "towards the centre")
     return {"kind": kind, "artwork": artwork, "face": face, "centre": [float(c) for c in p.centre],
             "size": [float(s) for s in p.size], "angle_deg": float(rotation_deg)}
 
@@ -93,7 +93,7 @@ def _base_image(ob: bpy.types.Object) -> bpy.types.Image | None:
 
 def repaint(ob: bpy.types.Object) -> bpy.types.Image:
     """Paint the object's texture from its base (cardboard or original) and recorded decals."""
-    from ..core.parcel_look import _rgba
+    from ..core.parcel_look import read_rgba
     from .bake import bake_pixels
     from .gso_import import textured_material
     from .scene import image_from_pixels
@@ -120,7 +120,7 @@ def repaint(ob: bpy.types.Object) -> bpy.types.Image:
         image = _base_image(ob)
         base = _image_pixels(image) if image is not None else None
         tile = 0.6
-    decals = [Decal(d["face"], Placement(tuple(d["centre"]), tuple(d["size"]), d["angle_deg"]), _rgba(d["artwork"]))
+    decals = [Decal(d["face"], Placement(tuple(d["centre"]), tuple(d["size"]), d["angle_deg"]), read_rgba(d["artwork"]))
               for d in json.loads(ob.get("parcel3d_decals", "[]"))]
     size = tuple(base.shape[1::-1]) if base is not None else (PAINTED_SIZE, PAINTED_SIZE)
     texture, _ = paint(verts.reshape(-1, 3), tris.reshape(-1, 3), uv.reshape(-1, 2), loops.reshape(-1, 3), box,

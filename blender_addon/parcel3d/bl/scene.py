@@ -5,6 +5,7 @@ Everything comes from the spec; nothing here draws random numbers.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 from pathlib import Path
@@ -74,13 +75,20 @@ def image_from_pixels(name: str, pixels: np.ndarray) -> bpy.types.Image:
     return image
 
 
+_PAINTED: dict[str, np.ndarray] = {}  # the last spec's painted texture: occlusion re-renders reuse it
+
+
 def target_image(spec: dict) -> bpy.types.Image | None:
     """The target's painted texture (cardboard, decals, filled islands) when the spec asks for one."""
     if not spec["texture"]["compose"]:
         return None
     from ..core.parcel_look import compose
 
-    return image_from_pixels("Target texture", compose(spec))
+    key = spec.get("hash") or json.dumps(spec, sort_keys=True)
+    if key not in _PAINTED:
+        _PAINTED.clear()
+        _PAINTED[key] = compose(spec)
+    return image_from_pixels("Target texture", _PAINTED[key])
 
 
 def add_mesh_object(name: str, mesh_path: str, texture: str | None, matrix, pass_index: int,

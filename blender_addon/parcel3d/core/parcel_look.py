@@ -24,7 +24,6 @@ LOOK_STREAM = 5
 WIDTH_M = {"shipping": (0.09, 0.13), "fragile": (0.06, 0.12), "logo": (0.05, 0.2)}
 #: A decal never covers more than this fraction of its face's shorter side.
 MAX_FACE_FRACTION = 0.85
-DECAL_KINDS = {"logo": "logos", "shipping": "shipping", "fragile": "fragile"}
 
 
 @dataclass
@@ -48,8 +47,7 @@ def load_pools(textures_dir: Path | None, labels_dir: Path | None, textures: dic
     if labels_dir is not None and (Path(labels_dir) / "labels.json").is_file():
         index = json.loads((Path(labels_dir) / "labels.json").read_text(encoding="utf-8"))
         for item in index["items"]:
-            kind = "logo" if item["kind"] == "logo" else item["kind"]
-            art.setdefault(kind, []).append({"path": str(Path(labels_dir) / item["file"]),
+            art.setdefault(item["kind"], []).append({"path": str(Path(labels_dir) / item["file"]),
                                              "aspect": item["size"][0] / item["size"][1]})
     counts = {"logos": tuple(int(v) for v in decals["logos"]), "shipping_p": float(decals["shipping_p"]),
               "fragile": tuple(int(v) for v in decals["fragile"]), "fragile_p": float(decals["fragile_p"])}
@@ -127,7 +125,7 @@ def finish_look(look: dict, *, damaged: bool, texture: str | None, rest_mesh: st
             "size": size}
 
 
-def _rgba(path: str) -> np.ndarray:
+def read_rgba(path: str) -> np.ndarray:
     from PIL import Image
 
     try:
@@ -143,10 +141,10 @@ def compose(spec: dict) -> np.ndarray:
     rest = read_obj(look["uv_mesh"])
     if rest.face_uvs is None:
         raise Parcel3DError(look["uv_mesh"], "has no UVs to paint a texture on")
-    base = _rgba(target["texture"])[..., :3] if target["texture"] and look["kind"] == "original" else None
-    board = _rgba(look["cardboard"]["path"])[..., :3] if look["kind"] == "cardboard" else None
+    base = read_rgba(target["texture"])[..., :3] if target["texture"] and look["kind"] == "original" else None
+    board = read_rgba(look["cardboard"]["path"])[..., :3] if look["kind"] == "cardboard" else None
     decals = [Decal(face=d["face"], placement=Placement(tuple(d["centre"]), tuple(d["size"]), d["angle_deg"]),
-                    image=_rgba(d["artwork"])) for d in spec["decals"]]
+                    image=read_rgba(d["artwork"])) for d in spec["decals"]]
     texture, _ = paint(rest.vertices, rest.faces, rest.uvs, rest.face_uvs, np.asarray(look["box_to_file"], float),
                        look["extents"], tuple(look["size"]), base=base, cardboard=board, tile_m=look.get("cardboard", {}).get("tile_m", 0.6), decals=decals)
     return np.rint(texture * 255).astype(np.uint8)

@@ -1,10 +1,8 @@
-"""Every scene spec of a release, or one of them: the same sampling for the farm and the GUI."""
+"""Scene i of a release plan: the same sampling for the farm (every i) and the GUI (one i)."""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Callable
-
 from . import grouping
 from .errors import ConfigError
 from .parcel_look import LookPools
@@ -38,9 +36,8 @@ class ScenePlanner:
         self.targets = target_assets(catalog, variants_dir)
         self.damaged = damaged_assets(catalog, damaged_dir, variants_dir) if damaged_dir else []
         self.distractors = distractor_assets(catalog)
-        maps = env_maps(manifest["assets"]["hdri"])
+        self.maps = maps = env_maps(manifest["assets"]["hdri"])
         fractions = manifest["catalog"]["splits"]
-        self.maps = maps
         self.maps_by_split = {s: [m for m in maps if grouping.split_for(self.seed, "env:" + Path(m).name, fractions) == s]
                               for s in grouping.SPLITS}
         self.groups = sorted({a.group for a in self.targets})
@@ -60,14 +57,3 @@ class ScenePlanner:
                             render=self.manifest["render"], damaged=[a for a in self.damaged if a.group == group],
                             damaged_fraction=float(self.manifest["scenes"]["damaged_fraction"]), pools=self.pools)
 
-
-def plan_specs(catalog: dict, variants_dir: Path, manifest: dict, damaged_dir: Path | None = None,
-               look: LookPools | None = None, progress: Callable[[int], None] | None = None) -> list[dict]:
-    """All scene specs: ``scenes.per_group`` per group of picked models, indices in group order."""
-    planner = ScenePlanner(catalog, variants_dir, manifest, damaged_dir, look)
-    specs = []
-    for index in range(len(planner)):
-        specs.append(planner.scene(index))
-        if progress:
-            progress(1)
-    return specs

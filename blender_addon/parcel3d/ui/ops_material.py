@@ -67,12 +67,13 @@ class PARCEL3D_OT_add_decal(bpy.types.Operator):
         try:
             folder, labels = _label_set()
             kind = settings.decal_kind
-            art = [i for i in labels["items"] if i["kind"] == (kind if kind != "logo" else "logo")]
+            art = [i for i in labels["items"] if i["kind"] == kind]
             item = art[settings.decal_artwork % len(art)]
             box, extents = local_box(ob)
             face = active_face(ob, box)
             record = decal_record(kind, str(folder / item["file"]), item["size"][0] / item["size"][1], face, extents,
-                                  tuple(settings.decal_offset), settings.decal_rotation, settings.decal_scale)
+                                  tuple(settings.decal_offset), settings.decal_rotation, settings.decal_scale,
+                                  where=ob.name)
             add_decal(ob, record)
         except Parcel3DError as exc:
             self.report({"ERROR"}, str(exc))
