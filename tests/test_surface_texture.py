@@ -156,3 +156,30 @@ def test_spec_rejects_a_decal_on_no_face(specs):
     spec["texture"]["kind"] = "plastic"
     with pytest.raises(ConfigError, match="texture.kind"):
         validate_spec(spec, "s.jsonl:1")
+
+
+def test_decals_on_side_faces_stand_upright_within_their_tilt():
+    # each face's (u, v) axes as box-frame vectors, from this file's own face definition
+    axes = {f: (np.array(_face_point(f, 1, 0)) - _face_point(f, 0, 0), np.array(_face_point(f, 0, 1)) -
+                _face_point(f, 0, 0)) for f in ("+x", "-x", "+y", "-y", "+z", "-z")}
+    rng = np.random.default_rng(8)
+    art = {"shipping": [{"path": "/art/s.png", "aspect": 2 / 3}], "logo": [{"path": "/art/l.png", "aspect": 2.0}]}
+    pools = LookPools(decals=art, counts={"logos": (2, 3), "shipping_p": 1.0, "fragile": (0, 0), "fragile_p": 0.0})
+    checked = 0
+    for _ in range(200):
+        R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        box = np.eye(4)
+        box[:3, :3] = R
+        _, decals = sample_look(rng, has_uvs=True, box_to_world=box, extents=rng.uniform(0.2, 0.6, 3), pools=pools)
+        for d in decals:
+            u, v = axes[d["face"]]
+            normal = R @ np.cross(u, v)
+            if abs(normal[2]) > 0.5:  # a face looking up or down has no upright
+                continue
+            t = math.radians(d["angle_deg"])
+            top = R @ (-math.sin(t) * u + math.cos(t) * v)  # the decal's +v in the world
+            up_in_face = np.array([0, 0, 1.0]) - normal * normal[2]
+            cos = top @ up_in_face / np.linalg.norm(up_in_face)
+            assert cos >= math.cos(math.radians(25)) - 1e-9
+            checked += 1
+    assert checked > 100

@@ -34,11 +34,11 @@ def _inside_convex(points: np.ndarray, polygon: np.ndarray) -> bool:
 
 
 def place(rng: np.random.Generator, face_uv: np.ndarray, aspect: float, scale_range=(0.25, 0.6),
-          max_angle_deg: float = 25.0, tries: int = 200) -> Placement | None:
+          max_angle_deg: float = 25.0, tries: int = 200, base_angle_deg: float = 0.0) -> Placement | None:
     """A seeded placement inside the convex UV polygon ``face_uv`` (k, 2); None if none fits.
 
     ``aspect`` is the decal's width / height; its width is a fraction (``scale_range``) of the
-    face's shorter UV extent, and it is turned by up to ``max_angle_deg``.
+    face's shorter UV extent, and it is turned by ``base_angle_deg`` plus up to ``max_angle_deg``.
     """
     face_uv = np.asarray(face_uv, float)
     lo, hi = face_uv.min(0), face_uv.max(0)
@@ -46,7 +46,7 @@ def place(rng: np.random.Generator, face_uv: np.ndarray, aspect: float, scale_ra
     for _ in range(tries):
         width = rng.uniform(*scale_range) * short
         p = Placement(centre=tuple(rng.uniform(lo, hi)), size=(width, width / aspect),
-                      angle_deg=float(rng.uniform(-max_angle_deg, max_angle_deg)))
+                      angle_deg=float(base_angle_deg + rng.uniform(-max_angle_deg, max_angle_deg)))
         if _inside_convex(p.corners(), face_uv):
             return p
     return None

@@ -17,7 +17,7 @@ import numpy as np
 from .decals import Placement, decal_counts, place
 from .errors import Parcel3DError
 from .objio import read_obj
-from .surface_texture import FACES, Decal, face_extents, paint
+from .surface_texture import FACES, Decal, face_coordinates, face_extents, paint
 
 LOOK_STREAM = 5
 #: Physical decal widths (m): a 4x6" shipping label, handling stickers, printed logos.
@@ -69,6 +69,18 @@ def bottom_face(box_to_world: np.ndarray) -> str:
     return min(sorted(z), key=lambda n: z[n])
 
 
+def upright_angle_deg(box_to_world: np.ndarray, face: str) -> float:
+    """The decal rotation that puts its top towards world up on ``face`` (0 on faces facing up or down).
+
+    A decal's top is its local +v; turned by theta, +v points along (-sin theta, cos theta).
+    """
+    up = np.asarray(box_to_world, float)[:3, :3].T @ np.array([0.0, 0.0, 1.0])
+    up_face = face_coordinates(up[None, :], face)[0]
+    if np.linalg.norm(up_face) < 0.5:  # a face looking (mostly) up or down: no "up" on it
+        return 0.0
+    return float(np.degrees(np.arctan2(-up_face[0], up_face[1])))
+
+
 def _overlaps(a: Placement, placed: list[Placement]) -> bool:
     r = lambda p: 0.5 * float(np.hypot(*p.size))
     return any(np.hypot(*(np.subtract(a.centre, b.centre))) < 0.8 * (r(a) + r(b)) for b in placed)
@@ -97,7 +109,8 @@ def sample_look(rng: np.random.Generator, *, has_uvs: bool, box_to_world, extent
                 short = min(fw, fh)
                 lo, hi = (min(w / short, MAX_FACE_FRACTION) for w in WIDTH_M[kind])
                 rect = np.array([[-fw / 2, -fh / 2], [fw / 2, -fh / 2], [fw / 2, fh / 2], [-fw / 2, fh / 2]])
-                p = place(rng, rect, artwork["aspect"], scale_range=(min(lo, hi) * 0.9, hi), tries=40)
+                p = place(rng, rect, artwork["aspect"], scale_range=(min(lo, hi) * 0.9, hi), tries=40,
+                          base_angle_deg=upright_angle_deg(box_to_world, face))
                 if p is not None and not _overlaps(p, placed[face]):
                     placed[face].append(p)
                     decals.append({"kind": kind, "artwork": artwork["path"], "face": face,
