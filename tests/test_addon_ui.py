@@ -171,11 +171,19 @@ def _face_island(ob, polygon: int, size: int) -> np.ndarray:
     return np.asarray(img).astype(bool)
 
 
-def test_add_decal_paints_only_inside_the_active_face(blender, tmp_path):
+def _face_islands(ob, size: int) -> np.ndarray:
+    out = np.zeros((size, size), bool)
+    for k in range(len(ob.data.polygons)):
+        out |= _face_island(ob, k, size)
+    return out
+
+
+def test_add_decal_paints_only_inside_the_active_face_over_the_live_shader(blender, tmp_path):
     from parcel3d.bl.look_gui import PAINTED_SIZE
 
     ob = _cube(bpy)
     assert bpy.ops.parcel3d.apply_cardboard() == {"FINISHED"}
+    ob.active_material.node_tree.nodes["Cardboard"].inputs["Fibre Noise"].default_value = 0.9  # an artist's tweak
     top = max(range(len(ob.data.polygons)), key=lambda i: ob.data.polygons[i].normal.z)
     ob.data.polygons.active = top
     settings = bpy.context.scene.parcel3d
@@ -184,22 +192,24 @@ def test_add_decal_paints_only_inside_the_active_face(blender, tmp_path):
     assert bpy.ops.parcel3d.add_decal() == {"FINISHED"}
     record = json.loads(ob["parcel3d_decals"])[0]
     assert record["face"] == "+z" and record["kind"] == "shipping"
-    painted = ob.active_material.node_tree.nodes["Image Texture"].image
-    w, h = painted.size
+    nodes = ob.active_material.node_tree.nodes
+    assert nodes["Cardboard"].inputs["Fibre Noise"].default_value == pytest.approx(0.9)  # still live, tweak kept
+    layer = nodes["Decals"].image
+    w, h = layer.size
     assert (w, h) == (PAINTED_SIZE, PAINTED_SIZE)
     px = np.empty(w * h * 4, np.float32)
-    painted.pixels.foreach_get(px)
-    with_label = px.reshape(h, w, 4)[::-1, :, :3].copy()
-    assert bpy.ops.parcel3d.clear_decals() == {"FINISHED"}
-    bare = ob.active_material.node_tree.nodes["Image Texture"].image
-    bare.pixels.foreach_get(px)
-    changed = np.abs(with_label - px.reshape(h, w, 4)[::-1, :, :3]).max(-1) > 1e-3
+    layer.pixels.foreach_get(px)
+    alpha = px.reshape(h, w, 4)[::-1, :, 3]
     island = _face_island(ob, top, w)
     grown = np.zeros_like(island)  # one texel of slack for the island's edge
     for dy in (-1, 0, 1):
         for dx in (-1, 0, 1):
             grown |= np.roll(np.roll(island, dy, 0), dx, 1)
-    assert changed.sum() > 1000 and not (changed & ~grown).any()
+    covered = _face_islands(ob, w)
+    painted = (alpha > 0.5) & covered  # outside every island the layer is only fill
+    assert painted.sum() > 1000 and not (painted & ~grown).any()
+    assert bpy.ops.parcel3d.clear_decals() == {"FINISHED"}
+    assert "Decals" not in ob.active_material.node_tree.nodes
     # a decal that would cross the face's edge is refused with the reason
     settings.decal_scale, settings.decal_offset = 0.9, (0.45, 0.0)
     with pytest.raises(RuntimeError, match="cross the edge of face"):

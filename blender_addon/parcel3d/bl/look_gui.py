@@ -1,7 +1,8 @@
 """The cardboard look on the artist's own objects: live cardboard material, decals painted into UVs.
 
-Same shader, presets, placement rules and UV-space painting as the farm; decals are recorded on
-the object (``parcel3d_decals``, the spec's decal records) so repainting is exact.
+Same shader, presets, placement rules and UV-space painting as the farm. Decals are recorded on
+the object (``parcel3d_decals``, the spec's decal records) and painted into an RGBA layer mixed
+over the live material, so the shader's inputs stay editable after decals are added.
 """
 
 from __future__ import annotations
@@ -20,7 +21,6 @@ from .cardboard import cardboard_material
 from .mesh import object_triangles
 
 PAINTED_SIZE = 1024
-BOARD_SIZE = 512
 
 
 def apply_cardboard(ob: bpy.types.Object, params: dict, values: dict) -> bpy.types.Material:
@@ -85,53 +85,86 @@ def _base_image(ob: bpy.types.Object) -> bpy.types.Image | None:
     for slot in ob.material_slots:
         if slot.material and slot.material.node_tree:
             for node in slot.material.node_tree.nodes:
-                if node.type == "TEX_IMAGE" and node.image and not node.image.name.endswith(" painted"):
+                if node.type == "TEX_IMAGE" and node.image and node.name != "Decals":
                     ob["parcel3d_base_image"] = node.image.name
                     return node.image
     return None
 
 
-def repaint(ob: bpy.types.Object) -> bpy.types.Image:
-    """Paint the object's texture from its base (cardboard or original) and recorded decals."""
+def _decal_layer_node(mat: bpy.types.Material, image: bpy.types.Image) -> None:
+    """Put ``image`` (the decals, RGBA) over whatever feeds the material's base colour."""
+    nt = mat.node_tree
+    bsdf = next(n for n in nt.nodes if n.type == "BSDF_PRINCIPLED")
+    base = bsdf.inputs["Base Color"]
+    below = base.links[0].from_socket if base.is_linked else None
+    layer = nt.nodes.new("ShaderNodeTexImage")
+    layer.name = layer.label = "Decals"
+    layer.image = image
+    layer.interpolation = "Linear"
+    mix = nt.nodes.new("ShaderNodeMix")
+    mix.name = mix.label = "Decals Over"
+    mix.data_type, mix.clamp_factor = "RGBA", True
+    a, b = [sock for sock in mix.inputs if sock.type == "RGBA"][:2]
+    if below is not None:
+        nt.links.new(below, a)
+    else:
+        a.default_value = base.default_value
+    nt.links.new(layer.outputs["Color"], b)
+    nt.links.new(layer.outputs["Alpha"], mix.inputs["Factor"])
+    nt.links.new(next(sock for sock in mix.outputs if sock.type == "RGBA"), base)
+    layer.location, mix.location = (bsdf.location.x - 600, bsdf.location.y - 350), (bsdf.location.x - 250, bsdf.location.y - 200)
+
+
+def _current_inputs(ob: bpy.types.Object) -> dict | None:
+    """The live cardboard group's input values (the artist may have tweaked them)."""
+    mat = ob.active_material
+    node = mat.node_tree.nodes.get("Cardboard") if mat is not None and mat.node_tree else None
+    if node is None or node.type != "GROUP":
+        return None
+    return {sock.name: (tuple(sock.default_value) if hasattr(sock.default_value, "__len__") else sock.default_value)
+            for sock in node.inputs if sock.name != "Vector"}
+
+
+def repaint(ob: bpy.types.Object) -> bpy.types.Image | None:
+    """Rebuild the object's material: its base (live cardboard or original texture) with the
+    recorded decals painted into a UV-space RGBA layer over it. Returns the layer (None without decals)."""
+    from ..core.cardboard import node_inputs
     from ..core.parcel_look import read_rgba
-    from .bake import bake_pixels
     from .gso_import import textured_material
     from .scene import image_from_pixels
 
     me = ob.data
     if not me.uv_layers:
         raise Parcel3DError(ob.name, "has no UV map to paint decals into")
-    verts = np.empty(len(me.vertices) * 3)
-    me.vertices.foreach_get("co", verts)
-    me.calc_loop_triangles()
-    tris = np.empty(len(me.loop_triangles) * 3, np.int64)
-    me.loop_triangles.foreach_get("vertices", tris)
-    loops = np.empty(len(me.loop_triangles) * 3, np.int64)
-    me.loop_triangles.foreach_get("loops", loops)
-    uv = np.empty(len(me.loops) * 2)
-    me.uv_layers.active.data.foreach_get("uv", uv)
-    box, extents = local_box(ob)
-    board, base = None, None
     if "parcel3d_cardboard" in ob:
-        params = json.loads(ob["parcel3d_cardboard"])
-        board = bake_pixels(params, BOARD_SIZE)[..., :3].astype(np.float64)
-        tile = params["tile_m"]
+        values = _current_inputs(ob) or node_inputs(json.loads(ob["parcel3d_cardboard"]))
+        mat = cardboard_material(f"{ob.name} cardboard", values, coordinates="Object")
     else:
-        image = _base_image(ob)
-        base = _image_pixels(image) if image is not None else None
-        tile = 0.6
+        mat = textured_material(f"{ob.name} decals", None, _base_image(ob))
     decals = [Decal(d["face"], Placement(tuple(d["centre"]), tuple(d["size"]), d["angle_deg"]), read_rgba(d["artwork"]))
               for d in json.loads(ob.get("parcel3d_decals", "[]"))]
-    size = tuple(base.shape[1::-1]) if base is not None else (PAINTED_SIZE, PAINTED_SIZE)
-    texture, _ = paint(verts.reshape(-1, 3), tris.reshape(-1, 3), uv.reshape(-1, 2), loops.reshape(-1, 3), box,
-                       extents, size, base=base, cardboard=board, tile_m=tile, decals=decals)
-    name = f"{ob.name} painted"
+    name = f"{ob.name} decals"
     if name in bpy.data.images:
         bpy.data.images.remove(bpy.data.images[name])
-    image = image_from_pixels(name, np.rint(texture * 255).astype(np.uint8))
+    layer = None
+    if decals:
+        verts = np.empty(len(me.vertices) * 3)
+        me.vertices.foreach_get("co", verts)
+        me.calc_loop_triangles()
+        tris = np.empty(len(me.loop_triangles) * 3, np.int64)
+        me.loop_triangles.foreach_get("vertices", tris)
+        loops = np.empty(len(me.loop_triangles) * 3, np.int64)
+        me.loop_triangles.foreach_get("loops", loops)
+        uv = np.empty(len(me.loops) * 2)
+        me.uv_layers.active.data.foreach_get("uv", uv)
+        box, extents = local_box(ob)
+        pixels, _ = paint(verts.reshape(-1, 3), tris.reshape(-1, 3), uv.reshape(-1, 2), loops.reshape(-1, 3), box,
+                          extents, (PAINTED_SIZE, PAINTED_SIZE), decals=decals, transparent=True)
+        layer = image_from_pixels(name, np.rint(pixels * 255).astype(np.uint8))
+        _decal_layer_node(mat, layer)
     me.materials.clear()
-    me.materials.append(textured_material(f"{ob.name} painted", None, image))
-    return image
+    me.materials.append(mat)
+    return layer
 
 
 def add_decal(ob: bpy.types.Object, record: dict) -> bpy.types.Image:

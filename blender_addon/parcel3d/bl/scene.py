@@ -66,10 +66,13 @@ def _texture(path: str | None) -> Path | None:
 
 
 def image_from_pixels(name: str, pixels: np.ndarray) -> bpy.types.Image:
-    """A Blender image holding (h, w, 3) uint8 sRGB ``pixels`` (top row first)."""
+    """A Blender image holding (h, w, 3|4) uint8 sRGB(A) ``pixels`` (top row first)."""
     h, w = pixels.shape[:2]
-    image = bpy.data.images.new(name, w, h, alpha=False)
-    rgba = np.concatenate([pixels[::-1].astype(np.float32) / 255.0, np.ones((h, w, 1), np.float32)], axis=-1)
+    alpha = pixels.shape[2] == 4
+    image = bpy.data.images.new(name, w, h, alpha=alpha)
+    rgba = pixels[::-1].astype(np.float32) / 255.0
+    if not alpha:
+        rgba = np.concatenate([rgba, np.ones((h, w, 1), np.float32)], axis=-1)
     image.pixels.foreach_set(rgba.ravel())
     image.update()
     return image

@@ -119,7 +119,8 @@ def triangle_faces(vertices_box: np.ndarray, faces: np.ndarray, extents) -> np.n
 
 def paint(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, face_uvs: np.ndarray, box_to_file: np.ndarray,
           extents, size: tuple[int, int], base: np.ndarray | None = None, cardboard: np.ndarray | None = None,
-          tile_m: float = 0.6, decals: list[Decal] = (), fill: bool = True) -> tuple[np.ndarray, np.ndarray]:
+          tile_m: float = 0.6, decals: list[Decal] = (), fill: bool = True, transparent: bool = False
+          ) -> tuple[np.ndarray, np.ndarray]:
     """The parcel's texture.
 
     Parameters
@@ -130,10 +131,11 @@ def paint(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, face_uvs: np
     size : (width, height) of the texture
     base : (h, w, 3) float original texture in [0, 1] (resampled to ``size``) or None
     cardboard : (H, W, 3) float baked board covering ``tile_m`` metres, or None
+    transparent : no base at all: return the decals alone, as RGBA (a layer over a live material)
 
     Returns
     -------
-    texture : (h, w, 3) float in [0, 1]
+    texture : (h, w, 3) float in [0, 1], or (h, w, 4) RGBA (straight alpha) when ``transparent``
     covered : (h, w) bool, texels inside the UV islands
     """
     w, h = size
@@ -154,6 +156,7 @@ def paint(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, face_uvs: np
     else:
         texture = np.full((h, w, 3), 0.5)
     values = texture[covered]
+    opacity = np.full(len(values), 0.0 if transparent else 1.0)
     names = list(FACES)
     if cardboard is not None:
         # texels on no box face (rounded edges, GSO noise) use the face their normal points to most
@@ -182,10 +185,18 @@ def paint(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, face_uvs: np
             continue
         ih, iw = decal.image.shape[:2]
         rgba = sample_bilinear(decal.image, fx[inside] * iw, fy[inside] * ih)
-        alpha = rgba[:, 3:4]
+        alpha = rgba[:, 3]
         idx = np.nonzero(sel)[0][inside]
-        values[idx] = values[idx] * (1 - alpha) + rgba[:, :3] * alpha
+        over = alpha + opacity[idx] * (1 - alpha)  # "over" with straight alpha; 1 on an opaque base
+        values[idx] = (rgba[:, :3] * alpha[:, None] + values[idx] * (opacity[idx] * (1 - alpha))[:, None]) / \
+            np.maximum(over, 1e-12)[:, None]
+        opacity[idx] = over
     texture[covered] = values
+    if transparent:
+        layer = np.zeros((h, w, 4))
+        layer[..., :3] = texture
+        layer[covered, 3] = opacity
+        texture = layer
     if fill and covered.any():
         texture = fill_outside(texture, covered)
     return np.clip(texture, 0.0, 1.0), covered
