@@ -183,3 +183,15 @@ def test_decals_on_side_faces_stand_upright_within_their_tilt():
             assert cos >= math.cos(math.radians(25)) - 1e-9
             checked += 1
     assert checked > 100
+
+
+def test_malformed_pool_indexes_name_the_file(tmp_path):
+    from parcel3d.core.manifest import DEFAULTS
+    from parcel3d.core.parcel_look import load_pools
+
+    (tmp_path / "textures.json").write_text('{"items": [{"file": "board_0000.png"}]')
+    with pytest.raises(ConfigError, match="textures.json: not valid JSON"):
+        load_pools(tmp_path, None, DEFAULTS["textures"], DEFAULTS["decals"])
+    (tmp_path / "textures.json").write_text('{"items": [{"file": "board_0000.png"}]}')
+    with pytest.raises(ConfigError, match="textures.json: malformed index"):
+        load_pools(tmp_path, None, DEFAULTS["textures"], DEFAULTS["decals"])

@@ -8,14 +8,14 @@ decal pools never moves the camera or the layout of a scene. The spec records ev
 from __future__ import annotations
 
 import functools
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from .decals import Placement, decal_counts, place
-from .errors import Parcel3DError
+from .errors import ConfigError, Parcel3DError
+from .jsonfile import read_json_object
 from .objio import read_obj
 from .surface_texture import FACES, Decal, face_coordinates, face_extents, paint
 
@@ -40,15 +40,20 @@ class LookPools:
 def load_pools(textures_dir: Path | None, labels_dir: Path | None, textures: dict, decals: dict) -> LookPools:
     """Pools from a baked texture set (``textures.json``) and a label set (``labels.json``)."""
     boards = []
-    if textures_dir is not None and (Path(textures_dir) / "textures.json").is_file():
-        index = json.loads((Path(textures_dir) / "textures.json").read_text(encoding="utf-8"))
-        boards = [{"path": str(Path(textures_dir) / t["file"]), "tile_m": t["params"]["tile_m"]} for t in index["items"]]
     art: dict = {}
-    if labels_dir is not None and (Path(labels_dir) / "labels.json").is_file():
-        index = json.loads((Path(labels_dir) / "labels.json").read_text(encoding="utf-8"))
-        for item in index["items"]:
-            art.setdefault(item["kind"], []).append({"path": str(Path(labels_dir) / item["file"]),
-                                             "aspect": item["size"][0] / item["size"][1]})
+    index_path = Path(textures_dir or ".") / "textures.json"
+    try:
+        if textures_dir is not None and index_path.is_file():
+            index = read_json_object(index_path, "texture set index")
+            boards = [{"path": str(index_path.parent / t["file"]), "tile_m": float(t["params"]["tile_m"])}
+                      for t in index["items"]]
+        index_path = Path(labels_dir or ".") / "labels.json"
+        if labels_dir is not None and index_path.is_file():
+            for item in read_json_object(index_path, "label set index")["items"]:
+                art.setdefault(item["kind"], []).append({"path": str(index_path.parent / item["file"]),
+                                                         "aspect": item["size"][0] / item["size"][1]})
+    except (KeyError, TypeError, ValueError, ZeroDivisionError) as exc:
+        raise ConfigError(index_path, f"malformed index ({type(exc).__name__}: {exc}); delete it to rebuild") from None
     counts = {"logos": tuple(int(v) for v in decals["logos"]), "shipping_p": float(decals["shipping_p"]),
               "fragile": tuple(int(v) for v in decals["fragile"]), "fragile_p": float(decals["fragile_p"])}
     return LookPools(textures=boards, decals=art, cardboard_p=float(textures["cardboard_p"]), counts=counts,
