@@ -194,7 +194,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _render(args) -> int:
-    from .worker import read_specs
+    from .render.worker import read_specs
 
     shard = args.shard if args.shard is not None else shard_from_env()
     if not 0 <= shard < args.num_shards:
@@ -215,11 +215,11 @@ def _render(args) -> int:
     todo = [(f"{specs}:{n}", line) for n, line in read_specs(specs, shard, args.num_shards)]
     desc = f"render shard {shard}/{args.num_shards}"
     if args.backend == "ray":
-        from .ray_backend import run_ray
+        from .render.ray_backend import run_ray
 
         summary = run_ray(todo, args.out, args.workers, args.address, args.retries, desc)
     else:
-        from .pool import run_local
+        from .render.pool import run_local
 
         summary = run_local(todo, args.out, args.workers, args.retries, desc, args.blender)
     return 1 if summary["failed"] else 0
@@ -235,8 +235,8 @@ def shard_from_env() -> int:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if argv[:1] == ["worker"]:  # the bare worker, also what farm/blender_worker.py runs
-        from .worker import main as worker_main
+    if argv[:1] == ["worker"]:  # the bare worker, also what farm/render/blender_worker.py runs
+        from .render.worker import main as worker_main
 
         return worker_main(argv[1:])
     parser = build_parser()
@@ -256,12 +256,12 @@ def main(argv: list[str] | None = None) -> int:
 
 def _dispatch(args) -> int:
     if args.command == "samplepack":
-        from .samplepack import build_sample_pack
+        from .tools.samplepack import build_sample_pack
 
         build_sample_pack(args.out, force=args.force)
         return 0
     if args.command == "envmaps":
-        from .envmaps_cmd import run_envmaps
+        from .stages.envmaps import run_envmaps
 
         return 0 if len(run_envmaps(args.out, args.workers, samples=args.samples)) == 6 else 1
     if args.command == "labels":
@@ -271,12 +271,12 @@ def _dispatch(args) -> int:
         print(f"labels: {len(index['items'])} images in {args.out} (index: {args.out / 'labels.json'})")
         return 0
     if args.command == "addon":
-        from .addon_cmd import build_addon
+        from .tools.addon import build_addon
 
         build_addon(args.out, args.wheels, args.download)
         return 0
     if args.command == "bench":
-        from . import bench
+        from .tools import bench
 
         if args.what == "catalog":
             bench.bench_catalog(args.models, args.out, args.workers)
@@ -290,7 +290,7 @@ def _dispatch(args) -> int:
             bench.bench_render(args.out)
         return 0
     if args.command in ("merge", "validate", "preview", "release", "stats"):
-        from . import release_cmds
+        from .release import commands as release_cmds
 
         if args.command == "merge":
             return 0 if release_cmds.run_merge(args.out) else 1
@@ -307,7 +307,7 @@ def _dispatch(args) -> int:
         return _render(args)
     manifest = load_manifest(args.manifest, args.overrides)
     if args.command == "catalog":
-        from .catalog_cmd import run_catalog
+        from .stages.catalog import run_catalog
 
         roots = args.gso or manifest["assets"]["gso"]
         if not roots:
@@ -315,7 +315,7 @@ def _dispatch(args) -> int:
             return 2
         doc = run_catalog(roots, args.out, manifest, args.workers, args.verbose)
         if args.variants:
-            from .variants_cmd import run_variants
+            from .stages.variants import run_variants
 
             _, _, errors = run_variants(args.out, args.variants, manifest, args.workers)
             if errors:
@@ -324,7 +324,7 @@ def _dispatch(args) -> int:
             return 1
         return 0
     if args.command == "damage":
-        from .damage_cmd import run_damage
+        from .stages.damage import run_damage
 
         variants = args.variants or args.catalog.parent / "assets" / "scaled"
         summary = run_damage(args.catalog, variants, args.out, args.preset or manifest["damage"]["preset"],
@@ -332,13 +332,13 @@ def _dispatch(args) -> int:
                              args.workers, args.preview)
         return 1 if summary["failed"] else 0
     if args.command == "lookbook":
-        from .lookbook import run_lookbook
+        from .tools.lookbook import run_lookbook
 
         run_lookbook(args.release, args.out or args.release / "lookbook", manifest, args.workers, args.envmaps,
                      samples=args.samples)
         return 0
     if args.command == "textures":
-        from .textures_cmd import run_textures, write_sheet
+        from .stages.textures import run_textures, write_sheet
 
         t = manifest["textures"]
         summary = run_textures(args.out, t["count"] if args.count is None else args.count,
@@ -349,12 +349,12 @@ def _dispatch(args) -> int:
             print(f"sheet: {write_sheet(args.out)}")
         return 1 if summary["failed"] else 0
     if args.command == "plan":
-        from .plan_cmd import run_plan
+        from .stages.plan import run_plan
 
         run_plan(manifest, args.out, args.workers, max(1, args.num_shards))
         return 0
     if args.command == "variants":
-        from .variants_cmd import run_variants
+        from .stages.variants import run_variants
 
         _, _, errors = run_variants(args.catalog, args.out, manifest, args.workers)
         return 1 if errors else 0

@@ -32,7 +32,7 @@ def shared_dir() -> Path:
 
 @pytest.fixture(scope="session")
 def sample_pack(tmp_path_factory) -> Path:
-    from farm.samplepack import build_sample_pack
+    from farm.tools.samplepack import build_sample_pack
 
     return build_sample_pack(tmp_path_factory.mktemp("pack") / "sample_pack", quiet=True)
 
@@ -46,7 +46,7 @@ def demo_manifest() -> dict:
 
 @pytest.fixture(scope="session")
 def sample_catalog(sample_pack, demo_manifest, tmp_path_factory) -> tuple[Path, dict]:
-    from farm.catalog_cmd import run_catalog
+    from farm.stages.catalog import run_catalog
 
     out = tmp_path_factory.mktemp("catalog") / "catalog.json"
     doc = run_catalog([str(sample_pack)], out, demo_manifest, workers=2)
@@ -70,7 +70,7 @@ def blender():
 
 @pytest.fixture(scope="session")
 def sample_variants(sample_catalog, demo_manifest, tmp_path_factory) -> Path:
-    from farm.variants_cmd import run_variants
+    from farm.stages.variants import run_variants
 
     out = tmp_path_factory.mktemp("variants") / "scaled"
     run_variants(sample_catalog[0], out, demo_manifest, workers=2)
@@ -96,7 +96,7 @@ def rehash(spec: dict) -> dict:
 @pytest.fixture(scope="session")
 def specs(sample_catalog, sample_variants, demo_manifest):
     """One tiny scene spec per group (160x120, 4 samples)."""
-    from farm.plan_cmd import plan_specs
+    from farm.stages.plan import plan_specs
 
     m = tiny_manifest(demo_manifest, samples=4)
     m["scenes"]["per_group"] = 1
@@ -109,9 +109,9 @@ def release(specs, tmp_path_factory):
     import copy
 
     pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")
-    from farm.plan_cmd import write_specs
-    from farm.release_cmds import run_merge
-    from farm.worker import run_worker
+    from farm.stages.plan import write_specs
+    from farm.release.commands import run_merge
+    from farm.render.worker import run_worker
 
     out = tmp_path_factory.mktemp("release")
     chosen = [specs[0], specs[1], rehash({**copy.deepcopy(specs[2]), "distractors": []})]

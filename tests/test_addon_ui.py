@@ -282,7 +282,7 @@ def test_farm_job_bakes_a_texture_set_in_the_background(blender, output):
 def test_sample_scene_is_the_farms_scene(blender, output, sample_catalog, sample_variants, demo_manifest, tmp_path):
     from conftest import tiny_manifest
 
-    from farm.plan_cmd import plan_specs
+    from farm.stages.plan import plan_specs
 
     output.mkdir(parents=True)
     (output / "catalog.json").write_text(sample_catalog[0].read_text())

@@ -79,7 +79,7 @@ def test_classify_matches_the_catalog(blender, sample_pack, sample_catalog, demo
 
 
 def test_make_variants_uses_the_farms_factors(blender, sample_pack, sample_catalog, demo_manifest, tmp_path):
-    from farm.variants_cmd import run_variants
+    from farm.stages.variants import run_variants
     from parcel3d.core.objio import read_obj
 
     bpy = blender

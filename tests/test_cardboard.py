@@ -102,7 +102,7 @@ def test_bakes_are_deterministic_and_the_presets_read_as_their_board(blender):
 
 @pytest.mark.blender
 def test_texture_set_bakes_resumes_and_repeats_bytes(blender, tmp_path):
-    from farm.textures_cmd import run_textures, write_sheet
+    from farm.stages.textures import run_textures, write_sheet
 
     a = run_textures(tmp_path / "a", 3, 9, 32, 1, list(BOARDS), workers=1)
     assert a["baked"] == 3 and not a["failed"]

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from farm.catalog_cmd import run_catalog
-from farm.samplepack import expected_classes
+from farm.stages.catalog import run_catalog
+from farm.tools.samplepack import expected_classes
 from parcel3d.core.objio import read_obj
 
 REPO = Path(__file__).resolve().parent.parent
@@ -124,7 +124,7 @@ def test_bad_inputs_are_one_line_errors_and_the_batch_goes_on(sample_pack, tmp_p
 
 
 def test_variants_command_builds_resumes_and_matches_factors(sample_catalog, demo_manifest, tmp_path):
-    from farm.variants_cmd import run_variants
+    from farm.stages.variants import run_variants
     from parcel3d.core.variants import scale_factors
 
     catalog_path, doc = sample_catalog

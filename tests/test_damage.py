@@ -68,7 +68,7 @@ def test_frame_selection_takes_the_calmest_frame_in_the_window():
 @pytest.mark.blender
 def test_real_drop_lands_in_the_window_and_repeats_bytewise(sample_catalog, sample_variants, demo_manifest, tmp_path):
     pytest.importorskip("bpy", reason="bpy is not installed")
-    from farm.damage_cmd import damage_one, plan_items
+    from farm.stages.damage import damage_one, plan_items
 
     preset = check_preset(load_preset("damage", "paper"))
     preset["template"]["cells_longest"] = 10  # test resolution
@@ -117,7 +117,7 @@ def test_damage_command_isolates_failures(sample_catalog, sample_variants, tmp_p
 @pytest.fixture(scope="module")
 def damaged_dir(sample_catalog, sample_variants, tmp_path_factory):
     pytest.importorskip("bpy", reason="bpy is not installed")
-    from farm.damage_cmd import damage_one, plan_items
+    from farm.stages.damage import damage_one, plan_items
 
     preset = check_preset(load_preset("damage", "paper"))
     preset["template"]["cells_longest"] = 10
@@ -132,7 +132,7 @@ def test_damaged_scenes_face_the_impact_and_validate(sample_catalog, sample_vari
                                                      tmp_path):
     from conftest import tiny_manifest
 
-    from farm.plan_cmd import plan_specs
+    from farm.stages.plan import plan_specs
     from parcel3d.bl.render import render_spec
     from parcel3d.core.validate import check_record
 

@@ -7,7 +7,7 @@ import sys
 from conftest import REPO
 
 from farm.cli import shard_from_env
-from farm.worker import read_specs
+from farm.render.worker import read_specs
 
 
 def test_plan_command_is_deterministic_and_skips_when_up_to_date(sample_pack, tmp_path):

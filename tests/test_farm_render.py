@@ -14,7 +14,7 @@ import pytest
 from conftest import REPO, tiny_manifest
 from PIL import Image
 
-from farm.plan_cmd import plan_specs, write_specs
+from farm.stages.plan import plan_specs, write_specs
 from parcel3d.core import exr
 
 pytestmark = pytest.mark.blender

@@ -32,7 +32,7 @@ def look_dirs(tmp_path_factory):
 
 
 def _look_spec(specs, look_dirs, demo_manifest, sample_catalog, sample_variants):
-    from farm.plan_cmd import plan_specs
+    from farm.stages.plan import plan_specs
     from conftest import tiny_manifest
 
     m = tiny_manifest(demo_manifest, samples=4)
@@ -68,7 +68,7 @@ def test_cardboard_and_a_label_show_on_the_rendered_parcel(specs, look_dirs, dem
 
 def test_missing_decal_artwork_fails_the_scene_naming_the_file(specs, look_dirs, demo_manifest, sample_catalog,
                                                                sample_variants, tmp_path):
-    from farm.worker import render_line
+    from farm.render.worker import render_line
 
     spec = _look_spec(specs, look_dirs, demo_manifest, sample_catalog, sample_variants)
     spec["decals"][0]["artwork"] = str(tmp_path / "gone.png")

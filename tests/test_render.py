@@ -128,8 +128,8 @@ def test_worker_script_skips_done_scenes_and_isolates_a_corrupt_line(release, sp
     lines = (out / "specs/scenes.jsonl").read_text().splitlines()
     bad = tmp_path / "scenes.jsonl"
     bad.write_text("\n".join(lines[:2] + ['{"version": 1, "index": 99, "broken": tru'] + [json.dumps(specs[3])]) + "\n")
-    # the script a real Blender runs (blender -b --python farm/blender_worker.py -- ...), here under the bpy wheel
-    proc = subprocess.run([sys.executable, str(REPO / "farm/blender_worker.py"), "--", "--specs", str(bad),
+    # the script a real Blender runs (blender -b --python farm/render/blender_worker.py -- ...), here under the bpy wheel
+    proc = subprocess.run([sys.executable, str(REPO / "farm/render/blender_worker.py"), "--", "--specs", str(bad),
                            "--out", str(out)], capture_output=True, text=True, timeout=600, cwd=REPO)
     assert proc.returncode == 1
     assert "1 rendered, 2 already done, 1 failed" in proc.stdout

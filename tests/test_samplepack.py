@@ -1,7 +1,7 @@
 import hashlib
 from pathlib import Path
 
-from farm.samplepack import build_sample_pack, load_products, pbtxt_string
+from farm.tools.samplepack import build_sample_pack, load_products, pbtxt_string
 from parcel3d.core import pbtxt
 
 

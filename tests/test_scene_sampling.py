@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from conftest import tiny_manifest
 
-from farm.plan_cmd import plan_specs
+from farm.stages.plan import plan_specs
 from parcel3d.core.camera import intrinsics, project, world_to_omni
 from parcel3d.core.cuboid_frame import corners_object
 from parcel3d.core.errors import ConfigError

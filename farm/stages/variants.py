@@ -10,8 +10,8 @@ from parcel3d.core.errors import ConfigError
 from parcel3d.core.jsonfile import read_json_object
 from parcel3d.core.variants import VariantParams, build_model_variants
 
-from .progress import parallel_map
-from .report import error_line
+from ..progress import parallel_map
+from ..report import error_line
 
 
 def _one(entry: dict, *, out: str, seed: int, params: VariantParams):

@@ -1,7 +1,7 @@
 """A persistent render worker: one Blender session renders many scene specs.
 
 Runs under the ``bpy`` wheel (``python -m farm worker``) and inside a real Blender
-(``blender -b --factory-startup --python-exit-code 1 --python farm/blender_worker.py -- ...``).
+(``blender -b --factory-startup --python-exit-code 1 --python farm/render/blender_worker.py -- ...``).
 Finished scenes (``_complete.json`` present, same spec hash) are skipped; a failing spec is
 reported on one line and the others go on. ``--serve`` turns it into a pool member that takes
 spec lines on stdin and answers on a pipe (see :mod:`farm.pool`).
@@ -19,8 +19,8 @@ from parcel3d.core.errors import Parcel3DError
 from parcel3d.core.scene_outputs import scene_dir_rel
 from parcel3d.core.spec import parse_spec_line
 
-from .progress import bar
-from .report import error_line
+from ..progress import bar
+from ..report import error_line
 
 
 def read_specs(path: Path, shard: int = 0, num_shards: int = 1) -> list[tuple[int, str]]:

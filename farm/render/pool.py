@@ -18,8 +18,8 @@ import threading
 import time
 from pathlib import Path
 
-from .paths import REPO_ROOT
-from .progress import bar
+from ..paths import REPO_ROOT
+from ..progress import bar
 from .worker import print_summary, summarise
 
 
@@ -39,7 +39,7 @@ class WorkerProcess:
         args = ["--out", str(self.release), "--serve", str(write_fd)]
         if self.blender:  # a real Blender binary runs the same worker through its script
             cmd = [self.blender, "-b", "--factory-startup", "--python-exit-code", "1", "--python",
-                   str(REPO_ROOT / "farm" / "blender_worker.py"), "--"] + args
+                   str(REPO_ROOT / "farm" / "render" / "blender_worker.py"), "--"] + args
         else:
             cmd = [sys.executable, "-m", "farm", "worker"] + args
         self.proc = subprocess.Popen(cmd, cwd=REPO_ROOT, stdin=subprocess.PIPE,

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from .paths import ASSETS_DIR
+from ..paths import ASSETS_DIR
 from .samplepack_geometry import build
 
 PRODUCTS = ASSETS_DIR / "sample_pack" / "products.json"

@@ -1,6 +1,6 @@
 """Entry script for a real Blender:
 
-    blender -b --factory-startup --python-exit-code 1 --python farm/blender_worker.py -- --out OUT [...]
+    blender -b --factory-startup --python-exit-code 1 --python farm/render/blender_worker.py -- --out OUT [...]
 
 Puts the repository (and, when present, the project's .venv site-packages for trimesh, scipy,
 OpenEXR and pycocotools, which Blender does not bundle) on ``sys.path``, then runs the same
@@ -10,14 +10,14 @@ worker as ``python -m farm worker``.
 import sys
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 for site in sorted((REPO / ".venv" / "lib").glob("python3.*/site-packages")):
     if site.parent.name == f"python{sys.version_info.major}.{sys.version_info.minor}":
         sys.path.append(str(site))  # after Blender's own modules, so its bundled numpy wins
 
 import farm  # noqa: E402  (adds blender_addon/ to sys.path)
-from farm.worker import main  # noqa: E402
+from farm.render.worker import main  # noqa: E402
 
 argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
 code = main(argv)

@@ -13,7 +13,7 @@ import numpy as np
 
 from parcel3d.core.manifest import load_manifest
 
-from .paths import DEFAULT_MANIFEST
+from ..paths import DEFAULT_MANIFEST
 from .samplepack import build_sample_pack
 
 
@@ -53,7 +53,7 @@ def _peak_rss_mib() -> tuple[float, float]:
 
 
 def bench_catalog(models: int, out: Path, workers: int) -> None:
-    from .catalog_cmd import run_catalog
+    from ..stages.catalog import run_catalog
 
     os.environ.setdefault("PARCEL3D_NO_PROGRESS", "1")
     pack = build_sample_pack(out / "sample_pack", quiet=True)
@@ -86,7 +86,7 @@ def _bench_spec(out: Path, width: int, height: int, samples: int, threshold: flo
     """The first demo scene (with distractors, if any has them) at the given render settings."""
     import json as _json
 
-    from .plan_cmd import run_plan
+    from ..stages.plan import run_plan
 
     overrides = ["scenes.per_group=2", "scenes.preset=grounded"]
     if SHARED_HDRI.is_file():  # a real environment makes the benchmark scene realistic
@@ -149,7 +149,7 @@ def bench_render(out: Path, samples: int = 128, fast_samples: int = 32, fast_thr
 
 
 def _tiny_specs(out: Path, per_group: int, width: int, height: int, samples: int) -> Path:
-    from .plan_cmd import run_plan
+    from ..stages.plan import run_plan
 
     manifest = load_manifest(DEFAULT_MANIFEST, [f"scenes.per_group={per_group}", f"render.width={width}",
                                                 f"render.height={height}", f"render.samples={samples}"])
@@ -161,8 +161,8 @@ def bench_farm(out: Path) -> None:
     import subprocess
     import sys
 
-    from .paths import REPO_ROOT
-    from .pool import run_local
+    from ..paths import REPO_ROOT
+    from ..render.pool import run_local
 
     os.environ.setdefault("PARCEL3D_NO_PROGRESS", "1")
     out = Path(out) / "farm"
@@ -209,8 +209,8 @@ def bench_farm(out: Path) -> None:
 
 def bench_damage(out: Path, count: int = 24) -> None:
     """Seconds per damaged model at the default resolution and the first-try success rate."""
-    from .damage_cmd import run_damage
-    from .plan_cmd import run_plan
+    from ..stages.damage import run_damage
+    from ..stages.plan import run_plan
 
     os.environ.setdefault("PARCEL3D_NO_PROGRESS", "1")
     out = Path(out) / "damage"
@@ -245,8 +245,8 @@ def bench_look(out: Path, boards: int = 3, decals: int = 8) -> None:
     from parcel3d.core.scene_sampling import target_assets
     from parcel3d.core.surface_texture import Decal, face_extents, paint
 
-    from .plan_cmd import run_plan
-    from .textures_cmd import run_textures
+    from ..stages.plan import run_plan
+    from ..stages.textures import run_textures
 
     os.environ.setdefault("PARCEL3D_NO_PROGRESS", "1")
     out = Path(out) / "look"

@@ -13,8 +13,8 @@ from parcel3d.core.errors import Parcel3DError
 from parcel3d.core.gso import discover
 from parcel3d.core.objio import write_text_atomic
 
-from .progress import parallel_map
-from .report import error_line
+from ..progress import parallel_map
+from ..report import error_line
 
 
 def _score(source: Path, *, extract_root: str, params: CuboidParams, seed: int) -> dict:

@@ -22,8 +22,8 @@ from parcel3d.core.validate import DAMAGED_INSIDE_TOL
 from parcel3d.core.volume import signed_volume
 from parcel3d.core.variants import link_or_copy, stable_int
 
-from .progress import parallel_map
-from .report import error_line
+from ..progress import parallel_map
+from ..report import error_line
 
 
 class DamageError(Parcel3DError):
@@ -128,7 +128,7 @@ def damage_one(item: dict, *, out: str, preset: dict, window: tuple, max_retries
 
 def run_damage(catalog_path: Path, variants_dir: Path, out: Path, preset_name: str, count: int, seed: int,
                manifest: dict, workers: int, preview: bool = False) -> dict:
-    from .variants_cmd import load_catalog
+    from .variants import load_catalog
 
     catalog = load_catalog(catalog_path)
     preset = check_preset(load_preset("damage", preset_name), preset_name)

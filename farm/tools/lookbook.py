@@ -56,7 +56,7 @@ def run_lookbook(release: Path, out: Path, manifest: dict, workers: int, envmaps
     from parcel3d.core.preview import contact_sheet
     from parcel3d.core.spec import spec_hash
 
-    from .pool import run_local
+    from ..render.pool import run_local
 
     maps = env_maps(envmaps)
     if len(maps) < 2:

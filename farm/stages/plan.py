@@ -14,7 +14,7 @@ from parcel3d.core.presets import load_preset
 from parcel3d.core.scene_plan import ScenePlanner
 from parcel3d.core.spec import spec_hash
 
-from .progress import bar
+from ..progress import bar
 
 
 def plan_specs(catalog: dict, variants_dir: Path, manifest: dict, damaged_dir: Path | None = None,
@@ -59,7 +59,7 @@ def _look_assets(manifest: dict, assets: Path, workers: int) -> LookPools:
     t, d = manifest["textures"], manifest["decals"]
     textures_dir = labels_dir = None
     if t["count"] > 0 and t["cardboard_p"] > 0:
-        from .textures_cmd import run_textures
+        from .textures import run_textures
 
         textures_dir = assets / "textures"
         summary = run_textures(textures_dir, int(t["count"]), int(manifest["seed"]), int(t["size"]),
@@ -77,8 +77,8 @@ def _look_assets(manifest: dict, assets: Path, workers: int) -> LookPools:
 
 def run_plan(manifest: dict, out: Path, workers: int, num_shards: int = 1) -> Path:
     """Catalog and variants when missing, then ``OUT/specs/scenes.jsonl``."""
-    from .catalog_cmd import run_catalog
-    from .variants_cmd import run_variants
+    from .catalog import run_catalog
+    from .variants import run_variants
 
     catalog_path = out / "catalog.json"
     if not catalog_path.is_file():
@@ -87,7 +87,7 @@ def run_plan(manifest: dict, out: Path, workers: int, num_shards: int = 1) -> Pa
     run_variants(catalog_path, variants_dir, manifest, workers)
     damaged_dir = out / "assets" / "damaged"
     if manifest["scenes"]["damaged_fraction"] > 0 and manifest["damage"]["per_model"] > 0:
-        from .damage_cmd import run_damage
+        from .damage import run_damage
 
         count = manifest["damage"]["per_model"] * sum(m["class"] == "picked" for m in
                                                       json.loads(catalog_path.read_text())["models"])

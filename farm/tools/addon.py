@@ -17,7 +17,7 @@ from pathlib import Path
 
 from parcel3d.core.errors import Parcel3DError
 
-from .paths import ADDON_DIR, REPO_ROOT
+from ..paths import ADDON_DIR, REPO_ROOT
 
 #: Packages the add-on imports that Blender 5.0 does not ship (it ships numpy).
 WHEEL_PACKAGES = ("trimesh", "manifold3d", "scipy", "OpenEXR", "pycocotools", "pillow", "rtree")

@@ -12,8 +12,8 @@ import os
 import time
 from pathlib import Path
 
-from .paths import REPO_ROOT
-from .progress import bar
+from ..paths import REPO_ROOT
+from ..progress import bar
 from .worker import print_summary, summarise
 
 
@@ -47,7 +47,7 @@ def run_ray(todo: list[tuple[str, str]], release: Path, workers: int, address: s
             self.out = Path(out)
 
         def render(self, where: str, line: str) -> dict:
-            from farm.worker import render_line
+            from farm.render.worker import render_line
 
             return render_line(self.out, where, line)
 

@@ -11,8 +11,8 @@ from parcel3d.core.cardboard import check_preset, sample_parameters
 from parcel3d.core.objio import write_text_atomic
 from parcel3d.core.presets import load_preset
 
-from .progress import parallel_map
-from .report import error_line
+from ..progress import parallel_map
+from ..report import error_line
 
 
 def load_presets(names: list[str]) -> list[dict]:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import functools
 from pathlib import Path
 
-from .progress import parallel_map
-from .report import error_line
+from ..progress import parallel_map
+from ..report import error_line
 
 
 def _one(kind: str, *, out: str, size: tuple[int, int], samples: int) -> str:

@@ -1,0 +1,1 @@
+"""Release: merge, validate, preview, stats, datasheet, checksums."""

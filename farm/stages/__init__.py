@@ -1,0 +1,1 @@
+"""Pipeline stages: catalog, variants, damage, textures, envmaps, plan."""

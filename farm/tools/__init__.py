@@ -1,0 +1,1 @@
+"""Tools beside the pipeline: the sample pack, lookbook, benchmarks, the extension zip."""
