@@ -41,6 +41,25 @@ examples:
 """
 
 
+def _int_in(lo: int, hi: int | None = None):
+    """An argparse type: an integer within [lo, hi]."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value < lo or (hi is not None and value > hi):
+            raise argparse.ArgumentTypeError(f"{value} is not within [{lo}, {hi if hi is not None else 'inf'}]")
+        return value
+
+    parse.__name__ = "integer"
+    return parse
+
+
+COUNT, POSITIVE, SEED = _int_in(0, 1_000_000), _int_in(1, 100_000), _int_in(0, 2**32 - 1)
+
+
 def _manifest_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--manifest", type=Path, default=DEFAULT_MANIFEST if DEFAULT_MANIFEST.is_file() else None,
                    help="release recipe (default: the repository's manifest.json)")
@@ -49,7 +68,7 @@ def _manifest_args(p: argparse.ArgumentParser) -> None:
 
 
 def _workers_arg(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--workers", type=int, default=default_workers(),
+    p.add_argument("--workers", type=_int_in(1, 1024), default=default_workers(),
                    help="parallel worker processes (default: all %(default)s cores)")
 
 
@@ -95,8 +114,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--variants", type=Path, help="scaled variants (default: <catalog dir>/assets/scaled)")
     p.add_argument("--preset", default=None, help="damage preset name or JSON file (default: damage.preset: paper; "
                                                    "shipped: paper, corner_drop, flat_crush, soft_mailer)")
-    p.add_argument("--count", type=int, required=True, help="damaged models to make")
-    p.add_argument("--seed", type=int, default=None, help="seed (default: the manifest's)")
+    p.add_argument("--count", type=COUNT, required=True, help="damaged models to make")
+    p.add_argument("--seed", type=SEED, default=None, help="seed (default: the manifest's)")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--preview", action="store_true", help="also render each result small and write DIR/preview.png")
     _manifest_args(p)
@@ -107,10 +126,12 @@ def build_parser() -> argparse.ArgumentParser:
                                    "(board i depends on (seed, i) only) into DIR/board_NNNN.png + .json, and list "
                                    "them in DIR/textures.json. Parallel and resumable: finished boards are kept.")
     p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.add_argument("--count", type=int, default=None, help="boards to bake (default: textures.count, 230)")
-    p.add_argument("--seed", type=int, default=None, help="seed (default: the manifest's)")
-    p.add_argument("--size", type=int, default=None, help="pixels per side (default: textures.size, 1024)")
-    p.add_argument("--samples", type=int, default=None, help="bake samples per texel (default: textures.samples)")
+    p.add_argument("--count", type=COUNT, default=None, help="boards to bake (default: textures.count, 230)")
+    p.add_argument("--seed", type=SEED, default=None, help="seed (default: the manifest's)")
+    p.add_argument("--size", type=_int_in(16, 8192), default=None,
+                   help="pixels per side, 16-8192 (default: textures.size, 1024)")
+    p.add_argument("--samples", type=_int_in(1, 4096), default=None,
+                   help="bake samples per texel (default: textures.samples)")
     p.add_argument("--preset", action="append", default=None, metavar="NAME",
                    help="cardboard preset(s) to draw from, by weight (default: textures.presets; shipped: "
                         "brown_corrugated, white_mailer, grey_recycled); repeatable")
@@ -120,25 +141,25 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("lookbook", help="contact sheet: 12 baked boards and 6 decorated parcels under two env maps",
                        description="Render 6 parcels of a planned release (3 intact, 3 damaged; cardboard and "
-                                   "their own textures; every decal kind) close up under two environment maps and "
+                                   "their own textures; every decal kind) close up under the release's first two "
+                                   "environment maps and "
                                    "write OUT/lookbook.png with the first 12 baked boards above them.")
     p.add_argument("--release", type=Path, required=True, help="a planned release folder (catalog + assets)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default: RELEASE/lookbook)")
-    p.add_argument("--envmaps", nargs="+", default=["out/envmaps"], help="env map files or folders (first two used)")
-    p.add_argument("--samples", type=int, default=32, help="Cycles samples (default: %(default)s)")
+    p.add_argument("--samples", type=_int_in(1, 4096), default=32, help="Cycles samples (default: %(default)s)")
     _manifest_args(p)
     _workers_arg(p)
 
     p = sub.add_parser("labels", help="shipping labels (Code 128 / GS1-128), handling labels and logos (RGBA PNG)")
     p.add_argument("--out", type=Path, default=Path("out/labels"), help="folder (default: %(default)s)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--shipping", type=int, default=30)
-    p.add_argument("--fragile", type=int, default=16)
-    p.add_argument("--logos", type=int, default=50)
+    p.add_argument("--seed", type=SEED, default=0)
+    p.add_argument("--shipping", type=_int_in(0, 1000), default=30)
+    p.add_argument("--fragile", type=_int_in(0, 1000), default=16)
+    p.add_argument("--logos", type=_int_in(0, 1000), default=50)
 
     p = sub.add_parser("envmaps", help="authored HDR environment maps: six procedural rooms rendered as panoramas")
     p.add_argument("--out", type=Path, default=Path("out/envmaps"), help="folder (default: %(default)s)")
-    p.add_argument("--samples", type=int, default=8, help="Cycles samples, denoised (default: %(default)s)")
+    p.add_argument("--samples", type=_int_in(1, 4096), default=8, help="Cycles samples, denoised (default: %(default)s)")
     _workers_arg(p)
 
     p = sub.add_parser("plan", help="asset stages that are missing, then every scene spec",
@@ -146,7 +167,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "group with the scene preset (scenes.preset) into OUT/specs/scenes.jsonl. "
                                    "Scene i depends only on (seed, i) and the assets.")
     p.add_argument("--out", type=Path, required=True, help="release folder")
-    p.add_argument("--num-shards", type=int, default=1,
+    p.add_argument("--num-shards", type=POSITIVE, default=1,
                    help="also write specs/shard-KKKKK-of-NNNNN.jsonl, scene i in shard i %% N (default: 1)")
     _manifest_args(p)
     _workers_arg(p)
@@ -156,16 +177,20 @@ def build_parser() -> argparse.ArgumentParser:
                                    "persistent Blender session; finished scenes are skipped, failures reported.")
     p.add_argument("--out", type=Path, required=True, help="release folder (with specs/ from 'plan')")
     p.add_argument("--specs", type=Path, help="spec file (default: OUT/specs/scenes.jsonl)")
-    p.add_argument("--shard", type=int, default=None,
+    p.add_argument("--shard", type=_int_in(0, 100_000), default=None,
                    help="shard index (default: $SLURM_ARRAY_TASK_ID, $JOB_COMPLETION_INDEX, else 0)")
-    p.add_argument("--num-shards", type=int, default=1)
-    p.add_argument("--workers", type=int, default=default_render_workers(),
+    p.add_argument("--num-shards", type=POSITIVE, default=1, help="shards the plan is split into (default: 1)")
+    p.add_argument("--workers", type=_int_in(1, 1024), default=default_render_workers(),
                    help="persistent Blender worker processes; cores are split between them (default: one per 8 "
                         "cores, here %(default)s: Cycles itself scales well over threads, see make bench)")
     p.add_argument("--backend", choices=["local", "ray"], default="local", help="local processes or Ray actors")
     p.add_argument("--address", help="Ray cluster address (default: start a local Ray instance)")
-    p.add_argument("--retries", type=int, default=2, help="retries of a scene whose worker died (default: 2)")
+    p.add_argument("--retries", type=_int_in(0, 100), default=2,
+                   help="retries of a scene whose worker died (default: 2)")
     p.add_argument("--blender", metavar="PATH", help="run workers in this Blender binary instead of the bpy wheel")
+    p.add_argument("--wait", action="store_true", help="wait while another run renders this shard (default: exit)")
+    p.add_argument("--force-unlock", action="store_true",
+                   help="take the shard's lock even if it names a live run on another host")
 
     for name, text in (("merge", "per-scene annotations -> Parcel3D_<split>.json"),
                        ("validate", "check every record of a release"),
@@ -187,41 +212,55 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("bench", help="benchmarks (figures, not pass/fail)")
     p.add_argument("what", choices=["catalog", "render", "farm", "damage", "look"], help="which benchmark")
-    p.add_argument("--models", type=int, default=1030, help="synthetic catalog size (default: %(default)s)")
+    p.add_argument("--models", type=_int_in(1, 1_000_000), default=1030,
+                   help="synthetic catalog size (default: %(default)s)")
     p.add_argument("--out", type=Path, default=Path("out/bench"), help="scratch folder (default: %(default)s)")
     _workers_arg(p)
     return parser
 
 
 def _render(args) -> int:
-    from .render.worker import read_specs
+    from parcel3d.core.layout import LOGS, SCENES_JSONL
+
+    from .locks import exclusive, held_by_other
+    from .render.worker import shard_todo
 
     shard = args.shard if args.shard is not None else shard_from_env()
     if not 0 <= shard < args.num_shards:
         print(f"error: shard {shard} is not in [0, {args.num_shards})", file=sys.stderr)
         return 2
-    specs = args.specs or args.out / "specs" / "scenes.jsonl"
+    specs = args.specs or args.out / SCENES_JSONL
     if not specs.is_file():
         print(f"error: {specs}: no such spec file (run 'python -m farm plan' first)", file=sys.stderr)
         return 2
     try:
-        args.out.joinpath("logs").mkdir(parents=True, exist_ok=True)
-        probe = args.out / "logs" / f".write-test-{os.getpid()}"
+        args.out.joinpath(LOGS).mkdir(parents=True, exist_ok=True)
+        probe = args.out / LOGS / f".write-test-{os.getpid()}"
         probe.write_bytes(b"ok")
         probe.unlink()
     except OSError as exc:
         print(f"error: {args.out}: output folder is not writable: {exc.strerror or exc}", file=sys.stderr)
         return 1
-    todo = [(f"{specs}:{n}", line) for n, line in read_specs(specs, shard, args.num_shards)]
-    desc = f"render shard {shard}/{args.num_shards}"
-    if args.backend == "ray":
-        from .render.ray_backend import run_ray
+    planner = held_by_other(args.out, "plan")
+    if planner:
+        print(f"error: {args.out}: a plan is running (pid {planner.get('pid')} on {planner.get('host')}); render "
+              "after it finishes", file=sys.stderr)
+        return 1
+    name = f"render-shard-{shard:05d}-of-{args.num_shards:05d}"
+    with exclusive(args.out, name, f"render of shard {shard}/{args.num_shards} in {args.out}", wait=args.wait,
+                   force=args.force_unlock):
+        todo, refused = shard_todo(specs, shard, args.num_shards)
+        desc = f"render shard {shard}/{args.num_shards}"
+        if args.backend == "ray":
+            from .render.ray_backend import run_ray
 
-        summary = run_ray(todo, args.out, args.workers, args.address, args.retries, desc)
-    else:
-        from .render.pool import run_local
+            summary = run_ray(todo, args.out, args.workers, args.address, args.retries, desc, pre_failed=refused)
+        else:
+            from .render.pool import run_local
 
-        summary = run_local(todo, args.out, args.workers, args.retries, desc, args.blender)
+            summary = run_local(todo, args.out, args.workers, args.retries, desc, args.blender, pre_failed=refused)
+    if summary["failed"]:
+        print(f"full tracebacks: {args.out / LOGS / 'render-failures.log'}")
     return 1 if summary["failed"] else 0
 
 
@@ -309,32 +348,36 @@ def _dispatch(args) -> int:
     if args.command == "catalog":
         from .stages.catalog import run_catalog
 
-        roots = args.gso or manifest["assets"]["gso"]
-        if not roots:
-            print("error: no GSO roots: pass --gso DIR or set assets.gso in the manifest", file=sys.stderr)
-            return 2
+        roots = [str(Path(r).resolve()) for r in args.gso] or manifest["assets"]["gso"]
         doc = run_catalog(roots, args.out, manifest, args.workers, args.verbose)
+        if not doc["models"]:
+            print(f"error: no usable model under {', '.join(roots)}", file=sys.stderr)
+            return 1
         if args.variants:
             from .stages.variants import run_variants
 
-            _, _, errors = run_variants(args.out, args.variants, manifest, args.workers)
-            if errors:
+            if run_variants(args.out, args.variants, {**manifest, "assets": {**manifest["assets"], "gso": roots}},
+                            args.workers)["failed"]:
                 return 1
-        if not doc["models"] or (args.strict and doc["skipped"]):
-            return 1
-        return 0
+        return 1 if args.strict and doc["skipped"] else 0
     if args.command == "damage":
         from .stages.damage import run_damage
 
-        variants = args.variants or args.catalog.parent / "assets" / "scaled"
+        from parcel3d.core.layout import SCALED
+
+        variants = args.variants or args.catalog.parent / SCALED
+        if not variants.is_dir():
+            print(f"error: {variants}: no scaled variants (run 'python -m farm variants' or pass --variants DIR)",
+                  file=sys.stderr)
+            return 1
         summary = run_damage(args.catalog, variants, args.out, args.preset or manifest["damage"]["preset"],
                              args.count, manifest["seed"] if args.seed is None else args.seed, manifest,
-                             args.workers, args.preview)
+                             args.workers, args.preview, allow_file=bool(args.preset))
         return 1 if summary["failed"] else 0
     if args.command == "lookbook":
         from .tools.lookbook import run_lookbook
 
-        run_lookbook(args.release, args.out or args.release / "lookbook", manifest, args.workers, args.envmaps,
+        run_lookbook(args.release, args.out or args.release / "lookbook", manifest, args.workers,
                      samples=args.samples)
         return 0
     if args.command == "textures":
@@ -343,19 +386,23 @@ def _dispatch(args) -> int:
         t = manifest["textures"]
         summary = run_textures(args.out, t["count"] if args.count is None else args.count,
                                manifest["seed"] if args.seed is None else args.seed,
-                               args.size or t["size"], args.samples or t["samples"], args.preset or t["presets"],
-                               args.workers)
+                               t["size"] if args.size is None else args.size,
+                               t["samples"] if args.samples is None else args.samples, args.preset or t["presets"],
+                               args.workers, allow_file=bool(args.preset))
         if args.sheet:
             print(f"sheet: {write_sheet(args.out)}")
         return 1 if summary["failed"] else 0
     if args.command == "plan":
         from .stages.plan import run_plan
 
-        run_plan(manifest, args.out, args.workers, max(1, args.num_shards))
+        run_plan(manifest, args.out, args.workers, args.num_shards)
         return 0
     if args.command == "variants":
         from .stages.variants import run_variants
 
-        _, _, errors = run_variants(args.catalog, args.out, manifest, args.workers)
-        return 1 if errors else 0
+        summary = run_variants(args.catalog, args.out, manifest, args.workers)
+        if not summary["total"]:
+            print(f"error: {args.catalog}: no picked models to make variants of", file=sys.stderr)
+            return 1
+        return 1 if summary["failed"] else 0
     raise AssertionError(args.command)

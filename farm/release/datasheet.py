@@ -8,7 +8,9 @@ from importlib import metadata
 from pathlib import Path
 
 from parcel3d import __version__
-from parcel3d.core.objio import write_text_atomic
+from parcel3d.core import layout
+from parcel3d.core.atomic import write_text_atomic
+from parcel3d.core.jsonfile import read_json_object
 
 PACKAGES = ("bpy", "numpy", "scipy", "trimesh", "manifold3d", "OpenEXR", "pycocotools", "pillow", "matplotlib")
 GSO_ATTRIBUTION = ("Google Scanned Objects, Google LLC (Downs et al., \"Google Scanned Objects: A High-Quality "
@@ -26,17 +28,20 @@ def _versions() -> list[str]:
     return out
 
 
-def write_datasheet(release: Path, records: list[dict]) -> Path:
+def write_datasheet(release: Path, records: list[dict], into: Path | None = None) -> Path:
     release = Path(release)
     specs = [r["spec"] for r in records]
     counts = Counter((s["split"], s["category"]) for s in specs)
     splits = sorted({s["split"] for s in specs}, key=["train", "validation", "test"].index)
-    manifest_path = release / "specs" / "manifest.json"
-    manifest = json.loads(manifest_path.read_text()) if manifest_path.is_file() else {}
-    catalog_path = release / "catalog.json"
-    catalog = {m["name"]: m for m in json.loads(catalog_path.read_text())["models"]} if catalog_path.is_file() else {}
+    manifest_path = release / layout.RESOLVED_MANIFEST
+    manifest = read_json_object(manifest_path, "resolved manifest") if manifest_path.is_file() else {}
+    catalog_path = release / layout.CATALOG
+    catalog = {m["name"]: m for m in read_json_object(catalog_path, "catalog")["models"]} \
+        if catalog_path.is_file() else {}
     used = sorted({s["target"]["model"] for s in specs} | {d["model"] for s in specs for d in s["distractors"]})
-    blender = sorted({json.loads(p.read_text()).get("blender", "") for p in (release / "scenes").glob("*/*/_complete.json")})
+    blender = sorted({read_json_object(release / layout.scene_dir_rel(s) / layout.COMPLETE, "marker").get("blender", "")
+                      for s in specs})
+    devices = sorted({r["annotations"][0].get("render_device", "cpu") for r in records})
     lines = [
         f"# Datasheet: {manifest.get('name', release.name)}",
         "",
@@ -62,12 +67,20 @@ def write_datasheet(release: Path, records: list[dict]) -> Path:
     for m in used:
         e = catalog.get(m, {})
         lines.append(f"| {m} | {e.get('class', '?')} | {e.get('license', '?') or '-'} | {e.get('copyright', '?') or '-'} |")
-    envs = sorted({s["environment"].get("path", "procedural sky") for s in specs})
-    lines += ["", "Environment maps: " + ", ".join(Path(e).name for e in envs), "",
-              "## Software", "", f"Blender: {', '.join(b for b in blender if b) or 'unknown'}", "",
+    envs = sorted({s["environment"].get("asset", "procedural sky") for s in specs})
+    shared = manifest.get("assets", {}).get("shared_across_splits", [])
+    lines += ["", "Environment maps: " + ", ".join(e.removeprefix("env:") for e in envs), "",
+              "## Splits", "",
+              "Every asset kind (model groups, distractors, environment maps, cardboard boards, labels and logos) "
+              "is split train / validation / test "
+              f"({' / '.join(str(v) for v in manifest.get('catalog', {}).get('splits', {}).values())}); "
+              "a scene of a split uses only assets of that split"
+              + (f", except these kinds, shared across splits on purpose: {', '.join(shared)}." if shared else "."),
+              "", "## Software", "", f"Blender: {', '.join(b for b in blender if b) or 'unknown'}; "
+              f"render device: {', '.join(devices)} (images are pixel-identical per device kind)", "",
               "| package | version |", "| --- | --- |", *_versions(), "",
               "## Parameters", "", "The resolved manifest (paper defaults plus this release's changes):", "",
               "```json", json.dumps({k: v for k, v in manifest.items() if k != "_source"}, indent=1), "```", ""]
-    path = release / "DATASHEET.md"
+    path = Path(into or release) / layout.DATASHEET
     write_text_atomic(path, "\n".join(lines) + "\n")
     return path

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from parcel3d.core.objio import write_bytes_atomic
+from parcel3d.core.atomic import write_bytes_atomic
 
 
 def _values(records: list[dict]) -> dict[str, tuple[np.ndarray, tuple | None, str]]:

@@ -16,7 +16,6 @@ for site in sorted((REPO / ".venv" / "lib").glob("python3.*/site-packages")):
     if site.parent.name == f"python{sys.version_info.major}.{sys.version_info.minor}":
         sys.path.append(str(site))  # after Blender's own modules, so its bundled numpy wins
 
-import farm  # noqa: E402  (adds blender_addon/ to sys.path)
 from farm.render.worker import main  # noqa: E402
 
 argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []

@@ -24,8 +24,8 @@ from .worker import print_summary, summarise
 
 
 class WorkerProcess:
-    def __init__(self, release: Path, slot: int, threads: int, blender: str | None = None):
-        self.release, self.slot, self.threads, self.blender = release, slot, threads, blender
+    def __init__(self, release: Path, slot: int, threads: int, blender: str | None = None, scenes: Path | None = None):
+        self.release, self.slot, self.threads, self.blender, self.scenes = release, slot, threads, blender, scenes
         self.proc = None
         self.reply = None
         self.start()
@@ -37,6 +37,8 @@ class WorkerProcess:
         env = {**os.environ, "PARCEL3D_THREADS": str(self.threads), "PARCEL3D_NO_PROGRESS": "1"}
         log = open(logs / f"worker-{self.slot}.log", "ab")
         args = ["--out", str(self.release), "--serve", str(write_fd)]
+        if self.scenes is not None:
+            args += ["--scenes", str(self.scenes)]
         if self.blender:  # a real Blender binary runs the same worker through its script
             cmd = [self.blender, "-b", "--factory-startup", "--python-exit-code", "1", "--python",
                    str(REPO_ROOT / "farm" / "render" / "blender_worker.py"), "--"] + args
@@ -83,15 +85,19 @@ class WorkerProcess:
 
 
 def run_local(todo: list[tuple[str, str]], release: Path, workers: int, retries: int = 2,
-              desc: str = "render", blender: str | None = None) -> dict:
-    """Render ``todo`` [(where, spec line)] with ``workers`` persistent processes."""
+              desc: str = "render", blender: str | None = None, pre_failed: list[dict] = (),
+              scenes: Path | None = None) -> dict:
+    """Render ``todo`` [(where, spec line)] with ``workers`` persistent processes.
+
+    ``pre_failed``: results of lines refused before rendering (duplicates), counted in the summary.
+    """
     release = Path(release)
     total_threads = os.cpu_count() or 1
     threads = max(1, total_threads // max(1, workers))
     jobs: queue.Queue = queue.Queue()
     for item in todo:
         jobs.put(item)
-    results: list[dict] = []
+    results: list[dict] = list(pre_failed)
     lock = threading.Lock()
     start = time.perf_counter()
     progress = bar(len(todo), desc, unit="scene")
@@ -130,10 +136,11 @@ def run_local(todo: list[tuple[str, str]], release: Path, workers: int, retries:
             worker.stop()
 
     try:
-        pool = [WorkerProcess(release, k, threads, blender) for k in range(max(1, workers))] if todo else []
+        pool = [WorkerProcess(release, k, threads, blender, scenes) for k in range(max(1, workers))] if todo else []
     except (RuntimeError, OSError) as exc:  # e.g. a wrong --blender path: fail every scene, loudly
         progress.close()
-        summary = summarise([failed(w, f"no render worker: {exc}") for w, _ in todo], time.perf_counter() - start)
+        summary = summarise(results + [failed(w, f"no render worker: {exc}") for w, _ in todo],
+                            time.perf_counter() - start)
         print_summary(summary)
         return summary
     threads_list = [threading.Thread(target=slot_loop, args=(w,), daemon=True) for w in pool]

@@ -3,7 +3,9 @@
 ``python -m farm render --backend ray [--address ray://head:10001 | auto]`` runs on an existing
 cluster; without ``--address`` a local Ray instance is started (what the tests do). Actors are
 restarted by Ray when their process dies and the scene is retried (``max_task_retries``).
-Every node needs this repository at the same path and the same ``.venv``.
+The code ships to every node with Ray's ``runtime_env`` (``working_dir`` = this repository, without
+``out/`` and ``.venv``); every node needs the pinned packages (requirements.txt, e.g. one image) and
+the release folder on a shared file system at the path the driver uses.
 """
 
 from __future__ import annotations
@@ -26,14 +28,15 @@ def _ray():
 
 
 def run_ray(todo: list[tuple[str, str]], release: Path, workers: int, address: str | None = None,
-            retries: int = 2, desc: str = "render (ray)") -> dict:
+            retries: int = 2, desc: str = "render (ray)", pre_failed: list[dict] = ()) -> dict:
     ray = _ray()
     release = Path(release).resolve()
     threads = max(1, (os.cpu_count() or 1) // max(1, workers))
     started_here = not ray.is_initialized()
     if started_here:
-        env = {"env_vars": {"PARCEL3D_THREADS": str(threads), "PARCEL3D_NO_PROGRESS": "1",
-                            "PYTHONPATH": os.pathsep.join([str(REPO_ROOT), os.environ.get("PYTHONPATH", "")])}}
+        env = {"env_vars": {"PARCEL3D_THREADS": str(threads), "PARCEL3D_NO_PROGRESS": "1"},
+               "working_dir": str(REPO_ROOT),
+               "excludes": ["/out/", "/.venv/", "/.git/", "/tests/", "__pycache__/", "*.pyc"]}
         kwargs = {"address": address} if address else {"num_cpus": max(workers, 1), "include_dashboard": False}
         ray.init(log_to_driver=False, runtime_env=env, **kwargs)
 
@@ -54,7 +57,7 @@ def run_ray(todo: list[tuple[str, str]], release: Path, workers: int, address: s
     try:
         actors = [BlenderActor.remote(str(release)) for _ in range(max(1, workers))]
         pool = ray.util.ActorPool(actors)
-        results = []
+        results = list(pre_failed)
         start = time.perf_counter()
         with bar(len(todo), desc, unit="scene") as progress:
             for answer in pool.map_unordered(lambda a, item: a.render.remote(*item), todo):

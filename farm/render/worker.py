@@ -15,29 +15,78 @@ import sys
 import time
 from pathlib import Path
 
-from parcel3d.core.errors import Parcel3DError
-from parcel3d.core.scene_outputs import scene_dir_rel
+from parcel3d.core.atomic import write_json_atomic
+from parcel3d.core.errors import ConfigError, Parcel3DError
+from parcel3d.core.hashing import sha256_file
+from parcel3d.core.jsonfile import read_json_object
+from parcel3d.core.layout import ANNOTATIONS, COMPLETE, LOGS, SCENES_JSONL, scene_dir_rel
+from parcel3d.core.limits import MAX_SPECS_BYTES
+from parcel3d.core.safeio import read_bytes
 from parcel3d.core.spec import parse_spec_line
 
 from ..progress import bar
-from ..report import error_line
+from ..report import error_line, log_failure
 
 
 def read_specs(path: Path, shard: int = 0, num_shards: int = 1) -> list[tuple[int, str]]:
-    """(line number, text) of this shard's spec lines: scene line i goes to shard i % num_shards."""
-    lines = Path(path).read_text(encoding="utf-8").splitlines()
-    return [(i + 1, line) for i, line in enumerate(lines) if line.strip() and i % num_shards == shard]
+    """(line number, text) of this shard's spec lines: scene line i goes to shard i % num_shards.
+
+    Lines are decoded one by one: a line that is not UTF-8 comes back as text that fails to
+    parse (naming its line), and the other lines render.
+    """
+    raw = read_bytes(path, max_bytes=MAX_SPECS_BYTES, what="spec file")
+    out = []
+    for i, line in enumerate(raw.split(b"\n")):
+        if i % num_shards != shard or not line.strip():
+            continue
+        out.append((i + 1, line.decode("utf-8", errors="replace") if _utf8(line) else _NOT_UTF8))
+    return out
+
+
+_NOT_UTF8 = "\x00not-utf-8"
+
+
+def _utf8(line: bytes) -> bool:
+    try:
+        line.decode("utf-8")
+    except UnicodeDecodeError:
+        return False
+    return True
+
+
+def parse_line(where: str, line: str) -> dict:
+    if line == _NOT_UTF8:
+        raise ConfigError(where, "spec line is not UTF-8 text")
+    return parse_spec_line(line, where)
 
 
 def is_complete(release: Path, spec: dict) -> bool:
+    """Finished: the marker exists, records this spec's hash, and the annotations it lists are intact.
+
+    (The spec's own hash was recomputed when it was parsed.)"""
     folder = Path(release) / scene_dir_rel(spec)
-    if not (folder / "_complete.json").is_file():
-        return False
     try:
-        record = json.loads((folder / "annotations.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        marker = read_json_object(folder / COMPLETE, "scene marker")
+        if marker.get("spec_hash") != spec["hash"]:
+            return False
+        return sha256_file(folder / ANNOTATIONS) == marker["sha256"][ANNOTATIONS]
+    except (Parcel3DError, KeyError, TypeError, OSError):
         return False
-    return record.get("spec", {}).get("hash") == spec.get("hash")
+
+
+def duplicates(todo: list[tuple[str, str]]) -> dict[str, str]:
+    """where -> one-line error for every spec line whose scene id an earlier line already has."""
+    seen, out = {}, {}
+    for where, line in todo:
+        try:
+            sid = parse_line(where, line)["scene_id"]
+        except Parcel3DError:
+            continue  # reported when it is rendered
+        if sid in seen:
+            out[where] = f"{where}: duplicate scene_id {sid!r} (first at {seen[sid]}); nothing rendered for it"
+        else:
+            seen[sid] = where
+    return out
 
 
 def rss_mib() -> float:
@@ -51,23 +100,32 @@ def rss_mib() -> float:
         return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def render_line(release: Path, where: str, line: str) -> dict:
-    """Render one spec line (unless finished). Never raises for a bad scene: the result says."""
+def render_line(release: Path, where: str, line: str, scenes: Path | None = None) -> dict:
+    """Render one spec line (unless finished). Never raises for a bad scene: the result says.
+
+    Failures keep their full traceback in ``OUT/logs/render-failures.log`` (named in the error).
+    ``scenes``: a folder to write scene folders to instead of the release (the lookbook's).
+    """
     from parcel3d.bl.render import render_spec
 
     result = {"where": where, "status": "failed", "error": None, "timings": None, "scene": None}
     try:
-        spec = parse_spec_line(line, where)
+        spec = parse_line(where, line)
         result["scene"] = scene_dir_rel(spec)
-        if is_complete(release, spec):
+        root = Path(scenes or release)
+        if is_complete(root, spec):
             result["status"] = "skipped"
         else:
-            _, result["timings"] = render_spec(spec, Path(release))
+            _, result["timings"] = render_spec(spec, Path(release), source=where,
+                                               folder=root / scene_dir_rel(spec) if scenes else None)
             result["status"] = "rendered"
+            write_json_atomic(Path(release) / LOGS / "timings" / f"{spec['scene_id']}.json", result["timings"])
     except Parcel3DError as exc:
         result["error"] = str(exc) if str(exc).startswith(where) else f"{where}: {exc}"
+        log_failure(release, "render", where, exc)
     except Exception as exc:  # one bad scene never stops the worker
-        result["error"] = f"{where}: {error_line(result['scene'] or where, exc)}"
+        log = log_failure(release, "render", where, exc)
+        result["error"] = f"{where}: {error_line(result['scene'] or where, exc)} (traceback: {log})"
     result["rss_mib"] = round(rss_mib(), 1)
     return result
 
@@ -91,14 +149,21 @@ def print_summary(summary: dict) -> None:
         print(f"  {f}")
 
 
+def shard_todo(specs_path: Path, shard: int, num_shards: int) -> tuple[list[tuple[str, str]], list[dict]]:
+    """This shard's (where, spec line) pairs to render, and the failed results of duplicate lines."""
+    todo = [(f"{specs_path}:{n}", line) for n, line in read_specs(specs_path, shard, num_shards)]
+    dupes = duplicates(todo)
+    failed = [{"where": w, "status": "failed", "error": e, "timings": None, "scene": None} for w, e in dupes.items()]
+    return [(w, line) for w, line in todo if w not in dupes], failed
+
+
 def run_worker(specs_path: Path, release: Path, shard: int = 0, num_shards: int = 1) -> dict:
     """Render this shard's specs in this process; returns the summary."""
-    todo = read_specs(specs_path, shard, num_shards)
-    results = []
+    todo, results = shard_todo(specs_path, shard, num_shards)
     start = time.perf_counter()
     with bar(len(todo), f"render shard {shard}/{num_shards}", unit="scene") as progress:
-        for lineno, line in todo:
-            results.append(render_line(Path(release), f"{specs_path}:{lineno}", line))
+        for where, line in todo:
+            results.append(render_line(Path(release), where, line))
             progress.update(1)
             done = sum(r["status"] == "rendered" for r in results)
             if done:
@@ -108,7 +173,7 @@ def run_worker(specs_path: Path, release: Path, shard: int = 0, num_shards: int 
     return summary
 
 
-def serve(release: Path, reply_fd: int) -> int:
+def serve(release: Path, reply_fd: int, scenes: Path | None = None) -> int:
     """Pool member: one JSON request per stdin line, one JSON answer per line on ``reply_fd``."""
     with os.fdopen(reply_fd, "w", buffering=1) as reply:
         reply.write(json.dumps({"ready": True, "pid": os.getpid(), "rss_mib": round(rss_mib(), 1)}) + "\n")
@@ -116,7 +181,7 @@ def serve(release: Path, reply_fd: int) -> int:
             if not raw.strip():
                 continue
             request = json.loads(raw)
-            reply.write(json.dumps(render_line(release, request["where"], request["line"])) + "\n")
+            reply.write(json.dumps(render_line(release, request["where"], request["line"], scenes)) + "\n")
     return 0
 
 
@@ -129,12 +194,17 @@ def main(argv: list[str]) -> int:
     p.add_argument("--shard", type=int, default=0)
     p.add_argument("--num-shards", type=int, default=1)
     p.add_argument("--serve", type=int, metavar="FD", help="pool mode: answer on this file descriptor")
+    p.add_argument("--scenes", type=Path, help="write scene folders here instead of into OUT (assets still from OUT)")
     args = p.parse_args(argv)
     if args.serve is not None:
-        return serve(args.out, args.serve)
-    specs = args.specs or args.out / "specs" / "scenes.jsonl"
+        return serve(args.out, args.serve, args.scenes)
+    specs = args.specs or args.out / SCENES_JSONL
     if not specs.is_file():
         print(f"error: {specs}: no such spec file (run 'python -m farm plan' first)", file=sys.stderr)
         return 2
-    summary = run_worker(specs, args.out, args.shard, args.num_shards)
+    try:
+        summary = run_worker(specs, args.out, args.shard, args.num_shards)
+    except Parcel3DError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     return 1 if summary["failed"] else 0

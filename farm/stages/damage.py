@@ -9,41 +9,68 @@ from pathlib import Path
 
 import numpy as np
 
+from parcel3d.core.atomic import link_or_copy, write_json_atomic, write_text_atomic
 from parcel3d.core.catalog import picked
 from parcel3d.core.damage import analyse, check_preset, drop_parameters, select_frame, volume
-from parcel3d.core.errors import Parcel3DError
+from parcel3d.core.errors import ConfigError, Parcel3DError
+from parcel3d.core.hashing import content_key, stable_int
+from parcel3d.core.jsonfile import read_json_object
 from parcel3d.core.mesh import checked_trimesh
-from parcel3d.core.objio import read_obj, write_obj, write_text_atomic
+from parcel3d.core.objio import read_obj, write_obj
 from parcel3d.core.presets import load_preset
 from parcel3d.core.preview import contact_sheet
+from parcel3d.core.records import current_record, write_record
 from parcel3d.core.sim_mesh import box_template, map_to_surface, transfer_uvs
 from parcel3d.core.spec import spec_hash
 from parcel3d.core.validate import DAMAGED_INSIDE_TOL
 from parcel3d.core.volume import signed_volume
-from parcel3d.core.variants import link_or_copy, stable_int
 
 from ..progress import parallel_map
-from ..report import error_line
+from ..report import error_line, log_failure
 
 
 class DamageError(Parcel3DError):
     """No simulated frame reached the volume window."""
 
 
+#: Bump when a damaged model's files change for the same inputs.
+DAMAGE_STAGE = 2
+
+
 def plan_items(catalog: dict, variants_dir: Path, count: int, seed: int) -> list[dict]:
-    """``count`` (model, variant) pairs: models round-robin, the variant by a stable hash."""
+    """``count`` (model, variant) pairs: models round-robin, the variant by a stable hash.
+
+    Every picked model must have its finished variants (``variants.json``): a missing one is a
+    one-line error, never a silently shorter list.
+    """
     models = sorted(picked(catalog), key=lambda m: m["name"])
+    if count and not models:
+        raise ConfigError(None, "the catalog has no picked models to damage")
     items = []
-    for k in range(count if models else 0):
+    records = {}
+    for k in range(count):
         m = models[k % len(models)]
-        record_path = Path(variants_dir) / m["name"] / "variants.json"
-        if not record_path.is_file():
-            continue
-        record = json.loads(record_path.read_text())
+        if m["name"] not in records:
+            record_path = Path(variants_dir) / m["name"] / "variants.json"
+            if not record_path.is_file():
+                raise ConfigError(record_path, "missing: run 'python -m farm variants' first (or plan)")
+            records[m["name"]] = read_json_object(record_path, "variants record")
+        record = records[m["name"]]
         variant = record["variants"][stable_int(f"{seed}:{m['name']}:{k}") % len(record["variants"])]
-        items.append({"k": k, "model": m["name"], "entry": m, "variant": variant, "folder": str(record_path.parent),
-                      "texture": record.get("texture")})
+        folder = Path(variants_dir) / m["name"]
+        items.append({"k": k, "model": m["name"], "entry": m, "variant": variant, "folder": str(folder),
+                      "texture": record.get("texture"),
+                      "variant_sha256": record["outputs"][variant["file"]],
+                      "texture_sha256": record["outputs"].get(record.get("texture") or "", None)})
     return items
+
+
+def damage_key(item: dict, preset: dict, window: tuple, seed: int) -> str:
+    """What a damaged model depends on: its variant's content, the preset, the window, the seed."""
+    return content_key({"stage": DAMAGE_STAGE, "model": item["model"], "k": item["k"], "seed": int(seed),
+                        "variant": item["variant"]["file"], "variant_sha256": item["variant_sha256"],
+                        "texture_sha256": item["texture_sha256"], "preset": spec_hash(preset),
+                        "window": list(window)})
 
 
 def damage_one(item: dict, *, out: str, preset: dict, window: tuple, max_retries: int, seed: int,
@@ -52,13 +79,11 @@ def damage_one(item: dict, *, out: str, preset: dict, window: tuple, max_retries
     from parcel3d.bl.damage import render_preview, simulate_drop
 
     folder = Path(out) / item["model"] / f"{item['k']:04d}"
-    key = {"model": item["model"], "variant": item["variant"]["index"], "seed": seed, "k": item["k"],
-           "preset": preset["_name"], "preset_hash": spec_hash(preset), "window": list(window)}
+    key = damage_key(item, preset, window, seed)
     record_path = folder / "damage.json"
-    if record_path.is_file():
-        old = json.loads(record_path.read_text())
-        if {k: old.get(k) for k in key} == key and (not preview or (folder / "preview.png").is_file()):
-            return {**old, "skipped": True}
+    old = current_record(record_path, key)
+    if old is not None and (not preview or (folder / "preview.png").is_file()):
+        return {**old, "skipped": True}
     t0 = time.perf_counter()
     extents = np.asarray(item["variant"]["extents_m"], float)
     obb = np.asarray(item["entry"]["obb"]["transform"], float)
@@ -114,24 +139,30 @@ def damage_one(item: dict, *, out: str, preset: dict, window: tuple, max_retries
               header="Parcel3D damaged parcel in the variant's frame; its original cuboid is the variant's box")
     if preview:
         render_preview(result["vertices"], faces, str(folder / "preview.png"))
-    record = {**key, "variant_file": item["variant"]["file"], "frame": selection.frame,
+    record = {"key": key, "model": item["model"], "variant": item["variant"]["index"], "k": item["k"], "seed": seed,
+              "preset": preset["_name"], "window": list(window), "variant_file": item["variant"]["file"],
+              "frame": selection.frame,
               "volume_ratio_frame": round(selection.ratio, 6), "volume_ratio": result["volume_ratio"],
               "pose": result["pose"], "inlier_ratio": result["inlier_ratio"], "residual_m": result["residual_m"],
               "impact": result["impact"], "max_bulge": result["max_bulge"], "params": params, "attempts": attempts, "extents_m": extents.tolist(),
               "obb": item["entry"]["obb"], "template": {"vertices": len(template), "faces": len(faces)}}
     # seconds go to a sidecar: model.obj and damage.json are byte-identical for the same input and seed
     seconds = round(time.perf_counter() - t0, 3)
-    write_text_atomic(folder / "timing.json", json.dumps({"seconds": seconds}) + "\n")
-    write_text_atomic(record_path, json.dumps(record, indent=1, sort_keys=True) + "\n")
+    write_json_atomic(folder / "timing.json", {"seconds": seconds})
+    outputs = ["model.obj", "model.mtl"] + ([texture] if texture else [])
+    record = write_record(record_path, record, outputs)
     return {**record, "timing_s": seconds}
 
 
 def run_damage(catalog_path: Path, variants_dir: Path, out: Path, preset_name: str, count: int, seed: int,
-               manifest: dict, workers: int, preview: bool = False) -> dict:
-    from .variants import load_catalog
+               manifest: dict, workers: int, preview: bool = False, allow_file: bool = False,
+               logs: Path | None = None) -> dict:
+    """Make ``count`` damaged models. Returns ``{"built", "skipped", "failed", "records", ...}``;
+    ``records`` lists the finished items' records in item order."""
+    from .catalog import load_catalog
 
     catalog = load_catalog(catalog_path)
-    preset = check_preset(load_preset("damage", preset_name), preset_name)
+    preset = check_preset(load_preset("damage", preset_name, allow_file=allow_file), preset_name)
     d = manifest["damage"]
     items = plan_items(catalog, variants_dir, count, seed)
     fn = functools.partial(damage_one, out=str(out), preset=preset, window=(d["volume_min"], d["volume_max"]),
@@ -139,14 +170,16 @@ def run_damage(catalog_path: Path, variants_dir: Path, out: Path, preset_name: s
     done, failed, first_try, times = [], [], 0, []
     for item, record, err in parallel_map(fn, items, workers=workers, desc="damage"):
         if err is not None:
-            failed.append(error_line(item["model"], err))
+            log = log_failure(logs or out, "damage", f"{item['model']}/{item['k']:04d}", err)
+            failed.append(f"{error_line(item['model'], err)} (log: {log})")
             continue
         done.append(record)
         if not record.get("skipped"):
             times.append(record["timing_s"])
             first_try += len(record["attempts"]) == 1
     summary = {"built": len(times), "skipped": len(done) - len(times), "failed": failed,
-               "first_try": first_try, "seconds": times}
+               "first_try": first_try, "seconds": times, "total": len(items),
+               "records": sorted(done, key=lambda r: r["k"])}
     print(f"damage: {summary['built']} built, {summary['skipped']} already done, {len(failed)} failed "
           f"(preset {preset['_name']}, volume window [{d['volume_min']}, {d['volume_max']}]) in {out}")
     for f in failed:

@@ -1,26 +1,37 @@
-"""``python -m farm plan``: asset stages that are missing, then every scene spec of the release."""
+"""``python -m farm plan``: every asset stage (each keyed by content), the registry, then the specs.
+
+Stages rerun exactly when their inputs' content or their parameters change: the catalog per
+model, variants per model, damage per drop, boards per board, the artwork as a set, imports per
+file. The registry then lists every asset with its split and hash, and the specs are sampled
+from it alone; they are rewritten only when the registry, the manifest or the preset changed.
+"""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
-from parcel3d.core import grouping
+from parcel3d.core import layout
+from parcel3d.core import registry as reg
+from parcel3d.core.atomic import write_json_atomic, write_text_atomic
 from parcel3d.core.errors import ConfigError
-from parcel3d.core.gso import sha256_file
-from parcel3d.core.objio import write_text_atomic
-from parcel3d.core.parcel_look import LookPools, load_pools
+from parcel3d.core.hashing import content_key, sha256_file
+from parcel3d.core.manifest import release_manifest
+from parcel3d.core.names import SPLITS
 from parcel3d.core.presets import load_preset
+from parcel3d.core.roots import Roots
 from parcel3d.core.scene_plan import ScenePlanner
-from parcel3d.core.spec import spec_hash
+from parcel3d.core.spec import spec_line
 
+from ..locks import exclusive
 from ..progress import bar
 
+#: Bump when the planning logic changes the specs for the same registry and manifest.
+PLAN_STAGE = 2
 
-def plan_specs(catalog: dict, variants_dir: Path, manifest: dict, damaged_dir: Path | None = None,
-               look: LookPools | None = None) -> list[dict]:
-    """All scene specs (core.scene_plan), with a progress bar."""
-    planner = ScenePlanner(catalog, variants_dir, manifest, damaged_dir, look)
+
+def plan_specs(planner: ScenePlanner) -> list[dict]:
+    """All scene specs of a planner, with a progress bar."""
     specs = []
     with bar(len(planner), "plan", unit="scene") as progress:
         for index in range(len(planner)):
@@ -30,89 +41,129 @@ def plan_specs(catalog: dict, variants_dir: Path, manifest: dict, damaged_dir: P
 
 
 def write_specs(specs: list[dict], path: Path) -> None:
-    write_text_atomic(path, "".join(json.dumps(s, sort_keys=True) + "\n" for s in specs))
+    write_text_atomic(path, "".join(spec_line(s) for s in specs))
 
 
-def _variants_digest(folder: Path, pattern: str = "*/variants.json") -> str:
-    import hashlib
-
-    h = hashlib.sha256()
-    for record in sorted(Path(folder).glob(pattern)):
-        h.update(record.read_bytes())
-    return h.hexdigest()
-
-
-def write_shards(specs: list[dict], folder: Path, num_shards: int) -> list[Path]:
+def write_shards(specs: list[dict], out: Path, num_shards: int) -> list[Path]:
     """``shard-KKKKK-of-NNNNN.jsonl``: scene i goes to shard i % N (the rule ``render --shard`` uses)."""
-    for old in folder.glob("shard-*-of-*.jsonl"):
+    for old in (out / layout.SPECS).glob("shard-*-of-*.jsonl"):
         old.unlink()
     paths = []
     for k in range(num_shards):
-        path = folder / f"shard-{k:05d}-of-{num_shards:05d}.jsonl"
+        path = out / layout.shard_name(k, num_shards)
         write_specs(specs[k::num_shards], path)
         paths.append(path)
     return paths
 
 
-def _look_assets(manifest: dict, assets: Path, workers: int) -> LookPools:
-    """Bake the cardboard set and draw the decal artwork where the manifest asks for them and they are missing."""
-    t, d = manifest["textures"], manifest["decals"]
-    textures_dir = labels_dir = None
-    if t["count"] > 0 and t["cardboard_p"] > 0:
-        from .textures import run_textures
-
-        textures_dir = assets / "textures"
-        summary = run_textures(textures_dir, int(t["count"]), int(manifest["seed"]), int(t["size"]),
-                               int(t["samples"]), t["presets"], workers)
-        if summary["failed"]:
-            raise ConfigError(textures_dir, f"{len(summary['failed'])} cardboard boards failed to bake: "
-                                            f"{summary['failed'][0]}")
-    if d["logos"][1] > 0 or d["shipping_p"] > 0 or (d["fragile"][1] > 0 and d["fragile_p"] > 0):
-        from parcel3d.core.labels import write_label_set
-
-        labels_dir = assets / "labels"
-        write_label_set(labels_dir, int(manifest["seed"]))
-    return load_pools(textures_dir, labels_dir, t, d)
+def _check_failures(stage: str, failed: list[str], total: int, manifest: dict) -> None:
+    """Stop when a stage failed for more than ``plan.max_failed_fraction`` of its items."""
+    limit = float(manifest["plan"]["max_failed_fraction"])
+    if failed and len(failed) > limit * total:
+        raise ConfigError("plan", f"{stage}: {len(failed)} of {total} failed (plan.max_failed_fraction "
+                                  f"{limit:g}); first: {failed[0]}")
 
 
-def run_plan(manifest: dict, out: Path, workers: int, num_shards: int = 1) -> Path:
-    """Catalog and variants when missing, then ``OUT/specs/scenes.jsonl``."""
+def _assets(manifest: dict, out: Path, workers: int) -> tuple[dict, dict]:
+    """Run every asset stage; returns (registry document, per-stage counts)."""
     from .catalog import run_catalog
+    from .imports import import_envmaps, import_models
     from .variants import run_variants
 
-    catalog_path = out / "catalog.json"
-    if not catalog_path.is_file():
-        run_catalog(manifest["assets"]["gso"], catalog_path, manifest, workers)
-    variants_dir = out / "assets" / "scaled"
-    run_variants(catalog_path, variants_dir, manifest, workers)
-    damaged_dir = out / "assets" / "damaged"
+    stats = {}
+    catalog = run_catalog(manifest["assets"]["gso"], out / layout.CATALOG, manifest, workers)
+    stats["catalog"] = catalog.pop("_stats")
+    if not catalog["models"]:
+        raise ConfigError("assets.gso", f"no usable model in the GSO roots ({len(catalog['skipped'])} skipped)")
+    if not catalog["summary"]["classes"]["picked"]:
+        raise ConfigError("assets.gso", "no model is box-like enough to be picked (see the catalog table)")
+    variants = run_variants(out / layout.CATALOG, out / layout.SCALED, manifest, workers, logs=out)
+    _check_failures("variants", variants["failed"], variants["total"], manifest)
+    stats["variants"] = {"built": variants["built"], "reused": variants["reused"], "failed": len(variants["failed"])}
+    damaged = []
     if manifest["scenes"]["damaged_fraction"] > 0 and manifest["damage"]["per_model"] > 0:
         from .damage import run_damage
 
-        count = manifest["damage"]["per_model"] * sum(m["class"] == "picked" for m in
-                                                      json.loads(catalog_path.read_text())["models"])
-        run_damage(catalog_path, variants_dir, damaged_dir, manifest["damage"]["preset"], count,
-                   int(manifest["seed"]), manifest, workers)
-    look = _look_assets(manifest, out / "assets", workers)
-    path = out / "specs" / "scenes.jsonl"
-    stamp_path = out / "specs" / "plan_stamp.json"
-    stamp = {"manifest": spec_hash({k: v for k, v in manifest.items() if k != "_source"}), "num_shards": num_shards,
-             "preset": spec_hash(load_preset("scenes", manifest["scenes"]["preset"])),
-             "catalog_sha256": sha256_file(catalog_path), "variants_sha256": _variants_digest(variants_dir),
-             "damaged_sha256": _variants_digest(damaged_dir, "*/*/damage.json"),
-             "textures_sha256": _variants_digest(out / "assets", "textures/textures.json"),
-             "labels_sha256": _variants_digest(out / "assets", "labels/labels.json")}
-    if path.is_file() and stamp_path.is_file() and json.loads(stamp_path.read_text()) == stamp:
-        print(f"plan: up to date ({path})")
-        return path
-    catalog = json.loads(catalog_path.read_text(encoding="utf-8"))
-    specs = plan_specs(catalog, variants_dir, manifest, damaged_dir, look)
-    write_specs(specs, path)
-    write_shards(specs, path.parent, num_shards)
-    resolved = {k: v for k, v in manifest.items() if k != "_source"}
-    resolved["scene_preset"] = load_preset("scenes", manifest["scenes"]["preset"])
-    write_text_atomic(out / "specs" / "manifest.json", json.dumps(resolved, indent=1, sort_keys=True) + "\n")
-    write_text_atomic(stamp_path, json.dumps(stamp, indent=1) + "\n")
-    splits = {s: sum(x["split"] == s for x in specs) for s in grouping.SPLITS}
-    print(f"plan: {len(specs)} scenes ({', '.join(f'{k} {v}' for k, v in splits.items())}) -> {path}")
-    return path
+        count = manifest["damage"]["per_model"] * catalog["summary"]["classes"]["picked"]
+        summary = run_damage(out / layout.CATALOG, out / layout.SCALED, out / layout.DAMAGED,
+                             manifest["damage"]["preset"], count, int(manifest["seed"]), manifest, workers, logs=out)
+        _check_failures("damage", summary["failed"], summary["total"], manifest)
+        damaged = [{k: v for k, v in r.items() if k not in ("skipped", "timing_s")} for r in summary["records"]]
+        stats["damage"] = {"built": summary["built"], "reused": summary["skipped"], "failed": len(summary["failed"])}
+    roots = Roots(manifest["assets"]["gso"], out)
+    models, failed = import_models(catalog, roots, out / layout.MODELS)
+    _check_failures("distractor import", failed, catalog["summary"]["classes"]["distractor"], manifest)
+    envmaps, failed = import_envmaps(manifest["assets"]["hdri"], out / layout.ENVMAPS)
+    if failed:  # a broken map is never skipped quietly: the split it was meant for would lose it
+        raise ConfigError("assets.hdri", f"{len(failed)} environment map(s) cannot be used: {failed[0]}")
+    boards, labels = _look_assets(manifest, out, workers, stats)
+    doc = reg.build(catalog=catalog, variants=variants["records"], damaged=damaged, models=models, boards=boards,
+                    labels=labels, envmaps=envmaps, seed=int(manifest["seed"]),
+                    fractions=manifest["catalog"]["splits"], shared=manifest["assets"]["shared_across_splits"])
+    return doc, stats
+
+
+def _look_assets(manifest: dict, out: Path, workers: int, stats: dict) -> tuple[list[dict], dict | None]:
+    """Bake the cardboard set and draw the decal artwork where the manifest asks for them."""
+    t, d = manifest["textures"], manifest["decals"]
+    boards, labels = [], None
+    if t["count"] > 0 and t["cardboard_p"] > 0:
+        from .textures import run_textures
+
+        summary = run_textures(out / layout.TEXTURES, int(t["count"]), int(manifest["seed"]), int(t["size"]),
+                               int(t["samples"]), t["presets"], workers, logs=out)
+        _check_failures("textures", summary["failed"], summary["total"], manifest)
+        boards = summary["items"]
+        stats["textures"] = {"built": summary["baked"], "reused": summary["done"] - summary["baked"],
+                             "failed": len(summary["failed"])}
+    if d["logos"][1] > 0 or d["shipping_p"] > 0 or (d["fragile"][1] > 0 and d["fragile_p"] > 0):
+        from parcel3d.core.labels import write_label_set
+
+        labels = write_label_set(out / layout.LABELS, int(manifest["seed"]))
+    return boards, labels
+
+
+def run_plan(manifest: dict, out: Path, workers: int, num_shards: int = 1) -> dict:
+    """Asset stages, the registry, then ``OUT/specs/scenes.jsonl`` (and shard files).
+
+    Returns the per-stage counts (``built``/``reused``/``failed``) and whether specs were written.
+    """
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(out, f"cannot create the release folder: {exc.strerror or exc}") from None
+    with exclusive(out, "plan", f"plan of {out}"):
+        doc, stats = _assets(manifest, out, workers)
+        registry = reg.Registry(out, doc, out / layout.REGISTRY)
+        preset = load_preset("scenes", manifest["scenes"]["preset"])
+        recipe = release_manifest(manifest)
+        planner = ScenePlanner(registry, recipe, preset)  # checks every split's pools before anything is written
+        write_json_atomic(out / layout.REGISTRY, doc)
+        stamp = {"stage": PLAN_STAGE, "manifest": content_key(recipe), "preset": content_key(preset),
+                 "registry": sha256_file(out / layout.REGISTRY), "num_shards": num_shards}
+        path = out / layout.SCENES_JSONL
+        stamp_path = out / layout.PLAN_STAMP
+        old = _read_stamp(stamp_path)
+        if path.is_file() and old.get("stamp") == stamp and old.get("scenes_sha256") == sha256_file(path):
+            print(f"plan: up to date ({path})")
+            stats["specs"] = {"built": 0, "reused": len(planner)}
+            return stats
+        specs = plan_specs(planner)
+        write_specs(specs, path)
+        write_shards(specs, out, num_shards)
+        write_json_atomic(out / layout.RESOLVED_MANIFEST, recipe)
+        write_json_atomic(out / layout.SCENE_PRESET, preset)
+        write_json_atomic(stamp_path, {"stamp": stamp, "scenes_sha256": sha256_file(path)})
+        per_split = {s: sum(x["split"] == s for x in specs) for s in SPLITS}
+        print(f"plan: {len(specs)} scenes ({', '.join(f'{k} {v}' for k, v in per_split.items())}) -> {path}")
+        stats["specs"] = {"built": len(specs), "reused": 0}
+        return stats
+
+
+def _read_stamp(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+

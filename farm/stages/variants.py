@@ -5,43 +5,45 @@ from __future__ import annotations
 import functools
 from pathlib import Path
 
-from parcel3d.core.catalog import picked
-from parcel3d.core.errors import ConfigError
-from parcel3d.core.jsonfile import read_json_object
+from parcel3d.core.catalog import picked, resolved_files
+from parcel3d.core.roots import Roots
 from parcel3d.core.variants import VariantParams, build_model_variants
 
 from ..progress import parallel_map
-from ..report import error_line
+from ..report import error_line, log_failure
+from .catalog import load_catalog
 
 
-def _one(entry: dict, *, out: str, seed: int, params: VariantParams):
-    return build_model_variants(entry, out, seed, params)
+def _one(entry: dict, *, out: str, seed: int, params: VariantParams, roots: Roots):
+    return build_model_variants(entry, resolved_files(entry, roots), out, seed, params)
 
 
-def load_catalog(path: Path) -> dict:
-    doc = read_json_object(path, "catalog")
-    if not isinstance(doc.get("models"), list):
-        raise ConfigError(path, "not a catalog (no 'models' list)")
-    return doc
+def run_variants(catalog_path: Path, out: Path, manifest: dict, workers: int, logs: Path | None = None) -> dict:
+    """Build variants for every picked model of the catalog; the GSO roots are the manifest's.
 
-
-def run_variants(catalog_path: Path, out: Path, manifest: dict, workers: int) -> tuple[int, int, list[str]]:
-    """Build variants for every picked model. Returns (built, skipped_as_done, errors)."""
+    Returns ``{"built", "reused", "failed": [one line each], "records": {model: record}}``.
+    """
+    catalog_path = Path(catalog_path)
     doc = load_catalog(catalog_path)
+    models = picked(doc)
     params = VariantParams.from_dict(manifest["variants"])
-    fn = functools.partial(_one, out=str(out), seed=int(manifest["seed"]), params=params)
-    built = done = 0
-    errors = []
-    for entry, result, err in parallel_map(fn, picked(doc), workers=workers, desc="variants"):
+    roots = Roots(manifest["assets"]["gso"], catalog_path.parent)
+    fn = functools.partial(_one, out=str(out), seed=int(manifest["seed"]), params=params, roots=roots)
+    built = reused = 0
+    failed, records = [], {}
+    for entry, result, err in parallel_map(fn, models, workers=workers, desc="variants"):
         if err is not None:
-            errors.append(error_line(entry["name"], err))
-        elif result[1]:
-            done += 1
-        else:
-            built += 1
-    print(f"variants: {built} models built, {done} already done, {len(errors)} failed "
+            line = error_line(entry["name"], err)
+            log = log_failure(logs or catalog_path.parent, "variants", entry["name"], err)
+            failed.append(f"{line} (log: {log})")
+            continue
+        record, was_skipped = result
+        records[entry["name"]] = record
+        reused += was_skipped
+        built += not was_skipped
+    print(f"variants: {built} models built, {reused} unchanged, {len(failed)} failed "
           f"({params.per_model} per model, factors ~ triangular({params.scale_low:g}, {params.scale_mode:g}, "
           f"{params.scale_high:g})) in {out}")
-    for e in errors:
+    for e in failed:
         print(f"  {e}")
-    return built, done, errors
+    return {"built": built, "reused": reused, "failed": failed, "records": records, "total": len(models)}

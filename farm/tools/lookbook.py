@@ -11,22 +11,28 @@ import copy
 import json
 from pathlib import Path
 
-from parcel3d.core.parcel_look import load_pools
+from parcel3d.core.errors import ConfigError
+from parcel3d.core.parcel_look import pools_from_registry
 from parcel3d.core.presets import load_preset
-from parcel3d.core.scene_plan import env_maps
+from parcel3d.core.registry import Registry
 from parcel3d.core.scene_sampling import damaged_assets, sample_scene, target_assets
+from parcel3d.core.spec import spec_line
 
 
 #: Every decal kind on every lookbook parcel.
 FORCED_DECALS = {"logos": [1, 2], "shipping_p": 1.0, "fragile": [1, 1], "fragile_p": 1.0}
 
 
-def lookbook_specs(release: Path, manifest: dict, maps: list[str], width: int, height: int, samples: int
-                   ) -> list[dict]:
-    catalog = json.loads((release / "catalog.json").read_text(encoding="utf-8"))
-    assets = release / "assets"
-    intact = target_assets(catalog, assets / "scaled")
-    damaged = damaged_assets(catalog, assets / "damaged", assets / "scaled")
+def lookbook_specs(release: Path, manifest: dict, width: int, height: int, samples: int) -> list[dict]:
+    """Specs of the six lookbook parcels, under the release's first two environment maps."""
+    registry = Registry.load(release)
+    maps = registry.ids("env")[:2]
+    if len(maps) < 2:
+        raise ConfigError(release, f"the lookbook needs two environment maps in the release, found {len(maps)} "
+                                   "(plan with assets.hdri)")
+    hashes = {i: a["sha256"] for i, a in registry.assets.items()}
+    intact = target_assets(registry)
+    damaged = damaged_assets(registry)
     preset = copy.deepcopy(load_preset("scenes", "paper"))
     preset["distractors"].update(min=0, max=0)
     preset["camera"].update(elevation_deg=[22.0, 38.0], fill=[0.62, 0.7], focal_mm=[45.0, 50.0], jitter=0.0)
@@ -37,39 +43,50 @@ def lookbook_specs(release: Path, manifest: dict, maps: list[str], width: int, h
     picks += [("damaged", [d]) for d in damaged[:: max(1, len(damaged) // 3)][:3]]
     specs = []
     for k, (kind, pool) in enumerate(picks):
-        for m, env in enumerate(maps[:2]):
+        for m, env in enumerate(maps):
             textures = {**manifest["textures"], "cardboard_p": 1.0 if k % 2 == 0 else 0.0}
-            pools = load_pools(assets / "textures", assets / "labels", textures, FORCED_DECALS)
-            spec = sample_scene(index=k, seed=int(manifest["seed"]), split=pool[0].split, targets=pool,
-                                distractors=[], envmaps=[env], preset=preset, render=render,
-                                damaged=pool if kind == "damaged" else [],
+            # the look's art comes from any split: the lookbook is for the eye, not for training
+            pools = pools_from_registry(_all_splits(registry), pool[0].split, textures, FORCED_DECALS)
+            spec = sample_scene(index=LOOK_INDEX + 2 * k + m, seed=int(manifest["seed"]), split=pool[0].split,
+                                targets=pool, distractors=[], envmaps=[env], preset=preset, render=render,
+                                hashes=hashes, damaged=pool if kind == "damaged" else [],
                                 damaged_fraction=1.0 if kind == "damaged" else 0.0, pools=pools)
-            spec["scene_id"] = f"look_{k}_{m}"
             specs.append(spec)
     return specs
 
 
-def run_lookbook(release: Path, out: Path, manifest: dict, workers: int, envmaps: list[str],
-                 size=(384, 288), samples: int = 32) -> Path:
+#: Lookbook scenes get indices no plan reaches, so their folders never collide with a release's.
+LOOK_INDEX = 900_000
+
+
+class _all_splits:
+    """A registry view in which every asset is shared across splits."""
+
+    def __init__(self, registry):
+        self._r = registry
+
+    def ids(self, kind, split=None):
+        return self._r.ids(kind)
+
+    def get(self, asset_id):
+        return self._r.get(asset_id)
+
+
+def run_lookbook(release: Path, out: Path, manifest: dict, workers: int, size=(384, 288), samples: int = 32) -> Path:
     from PIL import Image
 
     from parcel3d.core.preview import contact_sheet
-    from parcel3d.core.spec import spec_hash
 
     from ..render.pool import run_local
 
-    maps = env_maps(envmaps)
-    if len(maps) < 2:
-        raise SystemExit(f"lookbook: needs two environment maps, found {len(maps)} in {envmaps}")
     if not (release / "assets" / "textures" / "textures.json").is_file():
-        raise SystemExit(f"lookbook: {release}/assets/textures has no baked boards; run 'python -m farm plan' first")
-    specs = lookbook_specs(release, manifest, maps, *size, samples)
-    for s in specs:
-        s["hash"] = spec_hash(s)
+        raise ConfigError(release, "has no baked boards in assets/textures; run 'python -m farm plan' first")
+    specs = lookbook_specs(release, manifest, *size, samples)
     (out / "specs").mkdir(parents=True, exist_ok=True)
-    lines = [json.dumps(s, sort_keys=True) for s in specs]
-    (out / "specs" / "lookbook.jsonl").write_text("\n".join(lines) + "\n", encoding="utf-8")
-    run_local([(f"lookbook:{i}", line) for i, line in enumerate(lines)], out, workers, desc="lookbook")
+    lines = [spec_line(s) for s in specs]
+    (out / "specs" / "lookbook.jsonl").write_text("".join(lines), encoding="utf-8")
+    run_local([(f"lookbook:{i}", line) for i, line in enumerate(lines)], release, workers, desc="lookbook",
+              scenes=out)
     boards = json.loads((release / "assets" / "textures" / "textures.json").read_text())["items"][:12]
     cells = []
     for b in boards:  # a 4:3 crop of each board, at the renders' scale
@@ -79,7 +96,7 @@ def run_lookbook(release: Path, out: Path, manifest: dict, workers: int, envmaps
     for s in specs:
         cells.append(Image.open(out / "scenes" / s["split"] / s["scene_id"] / "rgb.png"))
         labels.append(f"{s['category'].split()[0]} {s['texture']['kind']} {len(s['decals'])} decals, "
-                      f"{Path(s['environment']['path']).stem}")
+                      f"{s['environment']['asset'].removeprefix('env:')}")
     path = out / "lookbook.png"
     contact_sheet(cells, columns=6, cell_width=size[0], labels=labels).save(path)
     print(f"lookbook: {path}")

@@ -91,7 +91,7 @@ def bake_texture(params: dict, size: int, path: str | Path, samples: int = 4) ->
     """Bake and write an 8-bit RGB PNG at ``path`` (atomically)."""
     from PIL import Image
 
-    from ..core.objio import write_bytes_atomic
+    from ..core.atomic import write_bytes_atomic
 
     pixels = bake_pixels(params, size, samples)
     rgb8 = np.rint(pixels[..., :3] * 255).astype(np.uint8)

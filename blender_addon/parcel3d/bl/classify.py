@@ -6,7 +6,7 @@ import bpy
 
 from ..core.cuboid import CuboidParams, classify, score_cuboid
 from ..core.mesh import checked_trimesh
-from ..core.variants import stable_int
+from ..core.hashing import stable_int
 from .mesh import object_triangles
 
 

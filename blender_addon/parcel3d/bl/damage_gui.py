@@ -12,7 +12,7 @@ from mathutils import Matrix
 from ..core.damage import analyse, drop_parameters, select_frame, volume
 from ..core.errors import Parcel3DError
 from ..core.sim_mesh import box_template
-from ..core.variants import stable_int
+from ..core.hashing import stable_int
 from .classify import classify_object, model_name
 from .damage import _ground, setup_drop, world_vertices_at
 from .mesh import new_mesh

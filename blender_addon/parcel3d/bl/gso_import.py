@@ -6,11 +6,24 @@ from pathlib import Path
 
 import bpy
 
+from ..core.errors import Parcel3DError
 from ..core.gso import GsoModel, load_model
 from ..core.mesh import checked_trimesh
 from ..core.objio import read_obj
 from .mesh import new_mesh
 from .paths import user_dir
+
+
+def load_image(path: str | Path, what: str = "image") -> bpy.types.Image:
+    """An image Blender has really decoded: a file it cannot read would render as magenta."""
+    try:
+        image = bpy.data.images.load(str(path), check_existing=True)
+        width, height = image.size  # acquires the image buffer, i.e. decodes the file now
+    except RuntimeError as exc:
+        raise Parcel3DError(path, f"Blender cannot load the {what}: {' '.join(str(exc).split())}") from None
+    if width < 1 or height < 1 or not image.has_data:
+        raise Parcel3DError(path, f"Blender cannot decode the {what} (it would render as missing-texture magenta)")
+    return image
 
 
 def textured_material(name: str, texture: Path | None, image: bpy.types.Image | None = None) -> bpy.types.Material:
@@ -20,7 +33,7 @@ def textured_material(name: str, texture: Path | None, image: bpy.types.Image | 
     bsdf.inputs["Roughness"].default_value = 0.6
     if texture is not None or image is not None:
         if image is None:
-            image = bpy.data.images.load(str(texture), check_existing=True)
+            image = load_image(texture, "texture")
         node = mat.node_tree.nodes.new("ShaderNodeTexImage")
         node.image = image
         node.location = (-400, 200)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import shutil
 import time
 from pathlib import Path
@@ -11,7 +10,12 @@ import bpy
 import numpy as np
 
 from ..core import exr
-from ..core.scene_outputs import finalize_rgb, finish_scene, scene_dir_rel, write_complete_marker
+from ..core.atomic import replace_dir, temp_suffix
+from ..core.layout import scene_dir_rel
+from ..core.procs import host, pid_alive
+from ..core.registry import Registry
+from ..core.scene_outputs import finalize_rgb, finish_scene, write_complete_marker
+from ..core.spec_files import resolve
 from .scene import FULL_LAYER, TARGET_LAYER, build_scene, new_scene, remove_scene
 
 
@@ -40,7 +44,17 @@ def _save_passes(folder: Path, scene: bpy.types.Scene) -> tuple[np.ndarray, np.n
     return full, alone, ch[f"{FULL_LAYER}.Depth.Z"].astype(np.float32)
 
 
-def render_spec(spec: dict, release_root: Path, in_file: bool = False) -> tuple[dict, dict]:
+def _clear_stale_partials(final: Path) -> None:
+    """Remove temp folders of killed renders of this scene (never those of a live process)."""
+    me = host()
+    for stale in final.parent.glob(f".{final.name}.partial-*"):
+        owner, _, pid = stale.name.split(".partial-", 1)[1].rpartition("-")
+        if owner == me and pid.isdigit() and not pid_alive(int(pid)):
+            shutil.rmtree(stale, ignore_errors=True)
+
+
+def render_spec(spec: dict, release_root: Path, in_file: bool = False, source=None, folder: Path | None = None
+                ) -> tuple[dict, dict]:
     """Render ``spec`` into ``release_root/scenes/<split>/<scene_id>/``; return (record, timings).
 
     Output goes to a hidden temp folder renamed into place at the end, so a killed render never
@@ -49,13 +63,15 @@ def render_spec(spec: dict, release_root: Path, in_file: bool = False) -> tuple[
     (recorded in the annotation), up to ``occlusion.render_resamples`` times.
 
     ``in_file``: build into a scene of its own beside the open file's (the GUI) instead of
-    resetting the session (the farm); the pixels are the same.
+    resetting the session (the farm); the pixels are the same. ``folder``: write there instead of
+    the release's scene folder (the GUI's previews); the assets still come from the release.
     """
-    final = Path(release_root) / scene_dir_rel(spec)
+    files = resolve(spec, Registry.load(release_root), source)
+    final = Path(folder) if folder is not None else Path(release_root) / scene_dir_rel(spec)
     final.parent.mkdir(parents=True, exist_ok=True)
-    for stale in final.parent.glob(f".{final.name}.partial-*"):  # left by a killed worker
-        shutil.rmtree(stale, ignore_errors=True)
-    tmp = final.with_name(f".{final.name}.partial-{os.getpid()}")
+    _clear_stale_partials(final)
+    tmp = final.with_name(f".{final.name}.partial-{temp_suffix()}")
+    shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
     timings = {"build": 0.0, "render": 0.0, "write": 0.0, "annotate": 0.0}
     excluded: list[int] = []
@@ -66,10 +82,11 @@ def render_spec(spec: dict, release_root: Path, in_file: bool = False) -> tuple[
             t0 = time.perf_counter()
             scene = new_scene(f"{spec['scene_id']} (render)") if in_file else None
             try:
-                build_scene(spec, exclude_distractors=tuple(excluded), scene=scene)
+                build_scene(spec, files, exclude_distractors=tuple(excluded), scene=scene)
                 scene = scene or bpy.context.scene
                 t1 = time.perf_counter()
                 bpy.ops.render.render(write_still=False, scene=scene.name)
+                device = _device_used(scene)
                 t2 = time.perf_counter()
                 full, alone, depth = _save_passes(tmp, scene)
             finally:
@@ -91,13 +108,15 @@ def render_spec(spec: dict, release_root: Path, in_file: bool = False) -> tuple[
             resamples.append({"visibility": round(float(visibility), 6), "removed_instance": worst})
         t4 = time.perf_counter()
         finalize_rgb(tmp / "rgb.png", spec["effects"]["noise_sigma"], spec["seed"])
-        record = finish_scene(spec, tmp, full, alone, depth, resamples)
+        record = finish_scene(spec, files, tmp, full, alone, depth, resamples, device=device)
         timings["annotate"] = time.perf_counter() - t4
-        write_complete_marker(tmp, {k: round(v, 4) for k, v in timings.items()}, bpy.app.version_string)
-        if final.exists():
-            shutil.rmtree(final)
-        os.replace(tmp, final)
+        write_complete_marker(tmp, spec, bpy.app.version_string)
+        replace_dir(tmp, final)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return record, timings
+    return record, {k: round(v, 4) for k, v in timings.items()}
+
+
+def _device_used(scene) -> str:
+    return "gpu" if getattr(scene.cycles, "device", "CPU") == "GPU" else "cpu"

@@ -5,7 +5,6 @@ Everything comes from the spec; nothing here draws random numbers.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from pathlib import Path
@@ -14,8 +13,8 @@ import bpy
 import numpy as np
 from mathutils import Matrix
 
-from ..core.errors import Parcel3DError
 from ..core.objio import read_obj
+from ..core.spec_files import SceneFiles
 from .gso_import import textured_material
 from .mesh import new_mesh
 
@@ -58,13 +57,6 @@ def remove_scene(scene: bpy.types.Scene) -> None:
         bpy.data.worlds.remove(world)
 
 
-def _texture(path: str | None) -> Path | None:
-    if path is None:
-        return None
-    p = Path(path)
-    return p if p.is_file() else None
-
-
 def image_from_pixels(name: str, pixels: np.ndarray) -> bpy.types.Image:
     """A Blender image holding (h, w, 3|4) uint8 sRGB(A) ``pixels`` (top row first)."""
     h, w = pixels.shape[:2]
@@ -81,34 +73,39 @@ def image_from_pixels(name: str, pixels: np.ndarray) -> bpy.types.Image:
 _PAINTED: dict[str, np.ndarray] = {}  # the last spec's painted texture: occlusion re-renders reuse it
 
 
-def target_image(spec: dict) -> bpy.types.Image | None:
+def target_image(spec: dict, files: SceneFiles) -> bpy.types.Image | None:
     """The target's painted texture (cardboard, decals, filled islands) when the spec asks for one."""
     if not spec["texture"]["compose"]:
         return None
     from ..core.parcel_look import compose
 
-    key = spec.get("hash") or json.dumps(spec, sort_keys=True)
+    key = spec["hash"]
     if key not in _PAINTED:
         _PAINTED.clear()
-        _PAINTED[key] = compose(spec)
+        _PAINTED[key] = compose(spec, files)
     return image_from_pixels("Target texture", _PAINTED[key])
 
 
-def add_mesh_object(name: str, mesh_path: str, texture: str | None, matrix, pass_index: int,
-                    collection: bpy.types.Collection, image: bpy.types.Image | None = None) -> bpy.types.Object:
+def add_mesh_object(name: str, mesh_path, texture, matrix, pass_index: int,
+                    collection: bpy.types.Collection, image: bpy.types.Image | None = None,
+                    role: str | None = None) -> bpy.types.Object:
+    """A mesh object from an OBJ file with its texture; ``role`` (target, distractor) is stored on
+    the object so operators find it whatever Blender names it."""
     obj = read_obj(mesh_path)
     me = new_mesh(name, obj.vertices, obj.faces, obj.uvs, obj.face_uvs)
-    me.materials.append(textured_material(name, _texture(texture), image))
+    me.materials.append(textured_material(name, Path(texture) if texture else None, image))
     for poly in me.polygons:
         poly.use_smooth = False
     ob = bpy.data.objects.new(name, me)
     ob.matrix_world = Matrix(matrix)
     ob.pass_index = pass_index
+    if role:
+        ob["parcel3d_role"] = role
     collection.objects.link(ob)
     return ob
 
 
-def _world(spec_env: dict, scene: bpy.types.Scene) -> None:
+def _world(spec_env: dict, scene: bpy.types.Scene, envmap: Path | None) -> None:
     world = bpy.data.worlds.new("Parcel3D world")
     scene.world = world
     nt = world.node_tree
@@ -119,12 +116,9 @@ def _world(spec_env: dict, scene: bpy.types.Scene) -> None:
     mapping.inputs["Rotation"].default_value = (0.0, 0.0, math.radians(spec_env["rotation_deg"]))
     nt.links.new(coord.outputs["Generated"], mapping.inputs["Vector"])
     if spec_env["kind"] == "map":
-        path = Path(spec_env["path"])
-        try:
-            image = bpy.data.images.load(str(path), check_existing=True)
-            image.pixels[0]  # force the load now so a broken file fails here, naming itself
-        except (RuntimeError, IndexError) as exc:
-            raise Parcel3DError(path, f"cannot load environment map: {exc}") from None
+        from .gso_import import load_image
+
+        image = load_image(envmap, "environment map")  # a broken file fails here, naming itself
         env = nt.nodes.new("ShaderNodeTexEnvironment")
         env.image = image
         nt.links.new(mapping.outputs["Vector"], env.inputs["Vector"])
@@ -248,9 +242,9 @@ def _view_layers(scene: bpy.types.Scene) -> None:
             target.layer_collection.children[name].exclude = True
 
 
-def build_scene(spec: dict, *, exclude_distractors: tuple[int, ...] = (), scene: bpy.types.Scene | None = None
-                ) -> dict:
-    """Build ``spec`` and return its objects.
+def build_scene(spec: dict, files: SceneFiles, *, exclude_distractors: tuple[int, ...] = (),
+                scene: bpy.types.Scene | None = None) -> dict:
+    """Build ``spec`` from its resolved ``files`` and return its objects.
 
     Without ``scene`` the session is reset to an empty factory file first (the farm); with one
     (an empty scene, see :func:`new_scene`) the spec is built into it and the rest of the open
@@ -265,14 +259,15 @@ def build_scene(spec: dict, *, exclude_distractors: tuple[int, ...] = (), scene:
     floor = bpy.data.collections.new(FLOOR)
     root.children.link(floor)
     t = spec["target"]
-    target = add_mesh_object("Target", t["mesh"], t["texture"], t["matrix"], t["instance_id"], root,
-                             image=target_image(spec))
-    others = [add_mesh_object(f"Distractor_{d['instance_id']}", d["mesh"], d["texture"], d["matrix"], d["instance_id"],
-                              distractors)
-              for d in spec["distractors"] if d["instance_id"] not in exclude_distractors]
+    target = add_mesh_object("Target", files.target_mesh, files.target_texture, t["matrix"], t["instance_id"], root,
+                             image=target_image(spec, files), role="target")
+    others = [add_mesh_object(f"Distractor_{d['instance_id']}", mesh, texture, d["matrix"], d["instance_id"],
+                              distractors, role="distractor")
+              for d, (mesh, texture) in zip(spec["distractors"], files.distractors)
+              if d["instance_id"] not in exclude_distractors]
     if spec["effects"]["floor"]:
         _floor(floor)
-    _world(spec["environment"], scene)
+    _world(spec["environment"], scene, files.envmap)
     camera = _camera(spec, scene)
     _render_settings(spec, scene)
     _view_layers(scene)

@@ -15,18 +15,25 @@ import bpy
 import numpy as np
 
 from ..core.errors import Parcel3DError
-from ..core.spec import spec_hash, validate_spec
+from ..core.registry import Registry
+from ..core.rounding import rounded
+from ..core.spec import validate_spec, with_hash
+from ..core.spec_files import resolve
 from .scene import build_scene, new_scene
 
 SPEC_KEY = "parcel3d_spec"
+RELEASE_KEY = "parcel3d_release"
 
 
-def load_spec(spec: dict, context=None) -> bpy.types.Scene:
-    """Build ``spec`` into a new scene named after it and make that the window's scene."""
+def load_spec(spec: dict, release, context=None) -> bpy.types.Scene:
+    """Build ``spec`` (its assets from the release folder ``release``) into a new scene named after
+    it and make that the window's scene."""
     validate_spec(spec, spec.get("scene_id"))
+    files = resolve(spec, Registry.load(release), spec["scene_id"])
     scene = new_scene(spec["scene_id"])
-    build_scene(spec, scene=scene)
+    build_scene(spec, files, scene=scene)
     scene[SPEC_KEY] = json.dumps(spec, sort_keys=True)
+    scene[RELEASE_KEY] = str(release)
     window = getattr(context or bpy.context, "window", None)
     if window is not None:
         window.scene = scene
@@ -49,17 +56,22 @@ def _rigid(ob: bpy.types.Object, m: np.ndarray) -> None:
         raise Parcel3DError(ob.name, "is scaled; a spec places parcels rigidly (make scaled variants instead)")
 
 
-def _r9(a) -> list:
-    return (np.round(np.asarray(a, float), 9) + 0.0).tolist()
+_r9 = rounded
+
+
+def _by_role(scene: bpy.types.Scene, role: str) -> list[bpy.types.Object]:
+    """The scene's objects with this stored role (names change: a second load gets '.001' ones)."""
+    return [ob for ob in scene.objects if ob.get("parcel3d_role") == role]
 
 
 def spec_from_scene(scene: bpy.types.Scene) -> dict:
     """The loaded spec updated with the scene's current camera, parcels, environment and render size."""
     spec = copy.deepcopy(scene_spec(scene))
-    objects = scene.objects
-    target = objects.get("Target")
-    if target is None:
-        raise Parcel3DError(scene.name, "has no object named 'Target'")
+    targets = _by_role(scene, "target")
+    if len(targets) != 1:
+        raise Parcel3DError(scene.name, f"has {len(targets)} target parcels (objects with parcel3d_role 'target'); "
+                                        "a scene spec has exactly one")
+    target = targets[0]
     old = np.asarray(spec["target"]["matrix"], float)
     new = _matrix(target)
     _rigid(target, new)
@@ -74,14 +86,15 @@ def spec_from_scene(scene: bpy.types.Scene) -> dict:
         d["impact_direction_world"] = _r9(direction)
         d["impact_azimuth_deg"] = round(float(np.degrees(np.arctan2(direction[1], direction[0])) % 360.0), 6)
     kept = []
+    by_id = {ob.pass_index: ob for ob in _by_role(scene, "distractor")}
     for d in spec["distractors"]:
-        ob = objects.get(f"Distractor_{d['instance_id']}")
+        ob = by_id.get(d["instance_id"])
         if ob is None:  # deleted by the artist
             continue
         m = _matrix(ob)
         _rigid(ob, m)
         kept.append({**d, "matrix": _r9(m)})
-    spec["distractors"] = kept
+    spec["distractors"] = [{**d, "instance_id": k + 2} for k, d in enumerate(kept)]
     cam = scene.camera
     cam_m = _matrix(cam)
     _rigid(cam, cam_m)
@@ -101,6 +114,7 @@ def spec_from_scene(scene: bpy.types.Scene) -> dict:
     r = spec["render"]
     r["width"], r["height"] = int(scene.render.resolution_x), int(scene.render.resolution_y)
     r["samples"] = int(scene.cycles.samples)
-    spec.pop("hash", None)
-    spec["hash"] = spec_hash(spec)
-    return validate_spec(spec, scene.name)
+    from ..core.spec import referenced_assets
+
+    spec["assets"] = {i: spec["assets"][i] for i in sorted(referenced_assets(spec))}
+    return validate_spec(with_hash(spec), scene.name)

@@ -11,31 +11,14 @@ import colorsys
 
 import numpy as np
 
-from .errors import ConfigError
 
-#: Range parameters that must lie in [0, 1].
-UNIT_RANGES = ("tint_hue", "tint_saturation", "tint_value", "fibre_noise", "flute_depth", "print_fade",
-               "tape_hue", "tape_saturation", "tape_value", "dirt", "scuffs", "roughness", "bump_strength")
-POSITIVE_RANGES = ("flute_spacing_mm", "tape_width_mm")
 
 
 def check_preset(preset: dict, source=None) -> dict:
-    """Raise :class:`ConfigError` naming the key unless every range is ordered and in bounds."""
-    name = source or preset.get("_name")
-    for key, value in preset.items():
-        if isinstance(value, list) and len(value) == 2 and value[0] > value[1]:
-            raise ConfigError(name, f"{key}: low {value[0]} is above high {value[1]}")
-    for key in UNIT_RANGES:
-        if not all(0.0 <= v <= 1.0 for v in preset[key]):
-            raise ConfigError(name, f"{key}: values must lie in [0, 1], got {preset[key]}")
-    for key in POSITIVE_RANGES:
-        if not all(v > 0 for v in preset[key]):
-            raise ConfigError(name, f"{key}: values must be > 0, got {preset[key]}")
-    if not 0.0 <= preset["tape_p"] <= 1.0:
-        raise ConfigError(name, f"tape_p must lie in [0, 1], got {preset['tape_p']}")
-    if preset["weight"] <= 0 or preset["tile_m"] <= 0:
-        raise ConfigError(name, "weight and tile_m must be > 0")
-    return preset
+    """Every value within its limits (:data:`preset_limits.CARDBOARD`)."""
+    from .preset_limits import check
+
+    return check("cardboard", preset, source or preset.get("_name"))
 
 
 def _draw(rng: np.random.Generator, low_high) -> float:

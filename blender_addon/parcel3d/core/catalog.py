@@ -1,7 +1,11 @@
 """Catalog records: one model in (folder or zip), one scored, classified entry out.
 
-The per-model function is pure and self-contained so the farm can run it in worker
-processes; grouping and splitting happen afterwards over all entries.
+A model is identified by the content of its files: its key is the sha256 of (its files' hashes,
+the cuboid parameters, the seed, the stage version), so a catalog is re-scored only for models
+that are new or changed, and a model that moved to another root keeps its entry. Paths in
+entries are stored by :class:`roots.Roots` (``gso:...`` or relative to the catalog's folder).
+The per-model functions are pure and self-contained so the farm can run them in workers;
+grouping and splitting happen afterwards over all entries.
 """
 
 from __future__ import annotations
@@ -10,28 +14,44 @@ import os
 from collections import Counter
 from dataclasses import asdict
 
-from . import grouping
+from . import grouping, splits
 from .cuboid import PICKED, REMOVED, DISTRACTOR, CuboidParams, classify, score_cuboid
-from .gso import load_model, sha256_file
+from .gso import load_model
+from .hashing import content_key, sha256_file, stable_int
 from .mesh import checked_trimesh
+from .names import SPLITS, check_component
 from .objio import read_obj
-from .variants import stable_int
+from .rounding import MEASURE, rounded
+from .roots import Roots
 
-CATALOG_VERSION = 1
+CATALOG_VERSION = 2
+#: Bump when scoring or the entry's content changes: every model is then scored again.
+CATALOG_STAGE = 2
 CLASSES = (PICKED, REMOVED, DISTRACTOR)
 
 
-def _r(x: float) -> float:
-    return float(round(float(x), 6))
+def identify(source: os.PathLike | str, extract_root: os.PathLike | str) -> dict:
+    """Find a model's files and hash them (no scoring): ``{"name", "files": {role: (path, sha256)}}``."""
+    model = load_model(source, extract_root, check_texture=False)
+    check_component(model.name, "model name", model.source)
+    return {"name": model.name, "source": str(model.source),
+            "files": {role: (path, sha256_file(path)) for role, path in model.files().items()}}
+
+
+def model_key(ident: dict, params: CuboidParams, seed: int) -> str:
+    """What a model's entry depends on: its files' content, the cuboid parameters, the seed."""
+    return content_key({"stage": CATALOG_STAGE, "name": ident["name"], "params": asdict(params), "seed": int(seed),
+                        "files": {role: sha for role, (_, sha) in sorted(ident["files"].items())}})
 
 
 def catalog_model(source: os.PathLike | str, *, extract_root: os.PathLike | str, params: CuboidParams,
                   seed: int) -> dict:
-    """Score one model. Returns its catalog entry (``group`` and ``split`` still unset).
+    """Score one model. Returns its entry with absolute paths (``group`` and ``split`` unset).
 
     Raises a :class:`~parcel3d.core.errors.Parcel3DError` naming the file on bad input.
     """
     model = load_model(source, extract_root)
+    check_component(model.name, "model name", model.source)
     obj = read_obj(model.mesh)
     mesh = checked_trimesh(obj.vertices, obj.faces, model.mesh)
     score = score_cuboid(mesh, params, seed=stable_int(f"{seed}:{model.name}"))
@@ -39,8 +59,8 @@ def catalog_model(source: os.PathLike | str, *, extract_root: os.PathLike | str,
     return {
         "name": model.name,
         "class": classify(score.chamfer, score.normal_consistency, params),
-        "chamfer": _r(score.chamfer),
-        "normal_consistency": _r(score.normal_consistency),
+        "chamfer": rounded(score.chamfer, MEASURE),
+        "normal_consistency": rounded(score.normal_consistency, MEASURE),
         "brand": model.brand,
         "category": model.category,
         "description": model.description,
@@ -55,33 +75,48 @@ def catalog_model(source: os.PathLike | str, *, extract_root: os.PathLike | str,
             "vertices": int(len(obj.vertices)),
             "faces": int(len(obj.faces)),
             "has_uvs": obj.face_uvs is not None,
-            "area_m2": _r(mesh.area),
-            "extents_m": [_r(e) for e in score.obb.extents],
+            "area_m2": rounded(mesh.area, MEASURE),
+            "extents_m": rounded(score.obb.extents, MEASURE),
         },
         "warnings": list(model.warnings),
     }
 
 
+def store_paths(entry: dict, roots: Roots) -> dict:
+    """The entry as the catalog stores it: absolute paths replaced by root references."""
+    return {**entry, "source": roots.ref(entry["source"]),
+            "files": {role: {"path": roots.ref(f["path"]), "sha256": f["sha256"]} for role, f in entry["files"].items()}}
+
+
+def resolved_files(entry: dict, roots: Roots) -> dict[str, str]:
+    """role -> absolute path of a stored entry's files, each checked against its sha256."""
+    return {role: str(roots.resolve(f["path"], f["sha256"], entry["name"])) for role, f in entry["files"].items()}
+
+
 def assign_groups_and_splits(entries: list[dict], seed: int, fractions: dict[str, float]) -> None:
     """Set ``group`` (picked only: brand/category) and ``split`` on every entry, in place.
 
-    Picked models are split per group, every other model per name, each by a stable hash of
-    (seed, key): adding or removing a model never moves another one.
+    Picked models are split per group (near-duplicates never straddle splits), the others per
+    model; removed models (never used) get a split too, for the record.
     """
     for e in entries:
-        if e["class"] == PICKED:
-            e["group"] = grouping.group_key(e["brand"], e["category"], e["name"])
-            e["split"] = grouping.split_for(seed, "group:" + e["group"], fractions)
-        else:
-            e["group"] = None
-            e["split"] = grouping.split_for(seed, "model:" + e["name"], fractions)
+        e["group"] = grouping.group_key(e["brand"], e["category"], e["name"]) if e["class"] == PICKED else None
+    by_group = splits.assign([e["group"] for e in entries if e["group"]], seed, "group", fractions)
+    for cls in (DISTRACTOR, REMOVED):
+        by_name = splits.assign([e["name"] for e in entries if e["class"] == cls], seed, cls, fractions)
+        for e in entries:
+            if e["class"] == cls:
+                e["split"] = by_name[e["name"]]
+    for e in entries:
+        if e["group"]:
+            e["split"] = by_group[e["group"]]
 
 
 def summarise(entries: list[dict], skipped: list[dict]) -> dict:
     classes = Counter(e["class"] for e in entries)
     groups = {e["group"] for e in entries if e["group"]}
     per_split = {}
-    for split in grouping.SPLITS:
+    for split in SPLITS:
         in_split = [e for e in entries if e["split"] == split]
         per_split[split] = {
             "picked": sum(e["class"] == PICKED for e in in_split),
@@ -128,15 +163,14 @@ def class_scores_table(entries: list[dict]) -> str:
 
 
 def build_catalog_document(entries: list[dict], skipped: list[dict], *, seed: int, params: CuboidParams,
-                           fractions: dict[str, float], roots: list[str]) -> dict:
-    """The ``catalog.json`` document; deterministic (sorted, no timestamps)."""
+                           fractions: dict[str, float]) -> dict:
+    """The ``catalog.json`` document; deterministic (sorted, no timestamps, no machine paths)."""
     entries = sorted(entries, key=lambda e: e["name"])
-    skipped = sorted(skipped, key=lambda s: s["source"])
+    skipped = sorted(skipped, key=lambda s: (s["source"], s["error"]))
     return {
         "version": CATALOG_VERSION,
         "seed": int(seed),
         "params": {"cuboid": asdict(params), "splits": dict(fractions)},
-        "roots": list(roots),
         "summary": summarise(entries, skipped),
         "models": entries,
         "skipped": skipped,
@@ -145,5 +179,3 @@ def build_catalog_document(entries: list[dict], skipped: list[dict], *, seed: in
 
 def picked(catalog: dict) -> list[dict]:
     return [m for m in catalog["models"] if m["class"] == PICKED]
-
-

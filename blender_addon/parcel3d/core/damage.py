@@ -11,7 +11,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .errors import ConfigError
 from .rigid import ransac_rigid, rotation_angle_deg
 from .sim_mesh import impact_side, laplacian_smooth
 from .volume import manifold_volume, signed_volume
@@ -26,17 +25,10 @@ def _u(rng, lo_hi) -> float:
 
 
 def check_preset(preset: dict, source=None) -> dict:
-    """Value checks beyond key/type checks (which presets.load_preset does)."""
-    if preset["drop"]["orientation"] not in ORIENTATIONS:
-        raise ConfigError(source, f"'drop.orientation' must be one of {', '.join(ORIENTATIONS)}, "
-                                  f"got {preset['drop']['orientation']!r}")
-    for key, (lo, hi) in {**{f"material.{k}": v for k, v in preset["material"].items() if isinstance(v, list)},
-                          "drop.height_m": preset["drop"]["height_m"]}.items():
-        if not 0 < lo <= hi:
-            raise ConfigError(source, f"'{key}' must be a range 0 < low <= high, got [{lo}, {hi}]")
-    if preset["template"]["cells_longest"] < 2 or preset["drop"]["frames"] < 10:
-        raise ConfigError(source, "'template.cells_longest' must be >= 2 and 'drop.frames' >= 10")
-    return preset
+    """Every value within its limits (:data:`preset_limits.DAMAGE`, the panel's limits too)."""
+    from .preset_limits import check
+
+    return check("damage", preset, source or preset.get("_name"))
 
 
 def drop_parameters(preset: dict, seed: int, attempt: int = 0) -> dict:

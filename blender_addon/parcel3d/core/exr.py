@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import OpenEXR
 
+from .atomic import WriteError
 from .errors import Parcel3DError
 
 #: Cycles writes this for "no hit" in its depth pass; anything at or above it is background.
@@ -23,6 +24,8 @@ def write_depth(path: os.PathLike | str, depth: np.ndarray) -> None:
         with OpenEXR.File(header, {"Z": np.ascontiguousarray(depth, dtype=np.float32)}) as f:
             f.write(str(tmp))
         os.replace(tmp, path)
+    except Exception as exc:  # OpenEXR raises RuntimeError/OSError with varying text (a full disk among them)
+        raise WriteError(path, f"cannot write: {' '.join(str(exc).split()) or type(exc).__name__}") from None
     finally:
         if tmp.exists():
             tmp.unlink()

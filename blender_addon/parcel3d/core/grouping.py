@@ -1,12 +1,11 @@
-"""Groups of near-duplicate picked models and hash-stable train/validation/test splits."""
+"""Groups of near-duplicate picked models (by brand and category); splits live in :mod:`splits`."""
 
 from __future__ import annotations
 
-import hashlib
 import re
 import unicodedata
 
-SPLITS = ("train", "validation", "test")
+from .names import SPLITS  # noqa: F401  (re-exported)
 
 
 def normalise(text: str) -> str:
@@ -27,21 +26,3 @@ def group_key(brand: str, category: str, name: str) -> str:
     b = normalise(brand) or name_stem(name)
     c = normalise(category) or "uncategorized"
     return f"{b}/{c}"
-
-
-def unit_hash(seed: int, key: str) -> float:
-    """A stable number in [0, 1) from (seed, key); independent of any other model."""
-    digest = hashlib.sha256(f"{int(seed)}\x1f{key}".encode("utf-8")).digest()
-    return int.from_bytes(digest[:8], "big") / 2.0 ** 64
-
-
-def split_for(seed: int, key: str, fractions: dict[str, float]) -> str:
-    """Split of ``key`` by cumulative ``fractions`` (train, validation, test order)."""
-    u = unit_hash(seed, key)
-    total = sum(fractions[s] for s in SPLITS)
-    acc = 0.0
-    for s in SPLITS:
-        acc += fractions[s] / total
-        if u < acc:
-            return s
-    return SPLITS[-1]

@@ -8,13 +8,15 @@ therefore looked up in a few known places. A missing texture is a warning, not a
 
 from __future__ import annotations
 
-import hashlib
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import pbtxt
-from .errors import MetadataError, ModelError
+from .errors import MetadataError, ModelError, Parcel3DError
+from .images import check_image
+from .safeio import is_inside
+from .hashing import sha256_file
 from .safezip import ZipLimits, extract_zip
 
 _MESH_CANDIDATES = ("meshes/model.obj", "model.obj")
@@ -37,19 +39,11 @@ class GsoModel:
     source: Path  # the folder or the zip it came from
     license: str = ""
     copyright: str = ""
-    warnings: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)  # paths in them are relative to ``folder``
 
     def files(self) -> dict[str, str]:
         out = {"mesh": self.mesh, "mtl": self.mtl, "texture": self.texture, "metadata": self.metadata}
         return {k: str(v) for k, v in out.items() if v is not None}
-
-
-def sha256_file(path: os.PathLike | str, chunk: int = 1 << 20) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        while block := fh.read(chunk):
-            h.update(block)
-    return h.hexdigest()
 
 
 def is_model_folder(path: Path) -> bool:
@@ -106,8 +100,8 @@ def locate_texture(folder: Path, mtl: Path | None) -> Path | None:
             candidates.append(mtl.parent / ref)
         candidates += [folder / d / ref.name for d in _TEXTURE_DIRS]
     candidates += [folder / d / "texture.png" for d in _TEXTURE_DIRS]
-    for c in candidates:
-        if c.is_file():
+    for c in candidates:  # a hostile .mtl may name "../../x": only files inside the model folder count
+        if c.is_file() and is_inside(c, folder):
             return c.resolve()
     return None
 
@@ -141,7 +135,8 @@ def read_metadata(path: Path) -> dict:
     }
 
 
-def load_model_folder(folder: os.PathLike | str, source: os.PathLike | str | None = None) -> GsoModel:
+def load_model_folder(folder: os.PathLike | str, source: os.PathLike | str | None = None,
+                      check_texture: bool = True) -> GsoModel:
     """Locate mesh, mtl, texture and metadata of one model folder.
 
     Raises :class:`ModelError` / :class:`MetadataError` naming the offending file.
@@ -163,15 +158,21 @@ def load_model_folder(folder: os.PathLike | str, source: os.PathLike | str | Non
     mtl = mesh.with_suffix(".mtl")
     mtl = mtl if mtl.is_file() else None
     if mtl is None:
-        warnings.append(f"{mesh.with_suffix('.mtl')}: missing material file")
+        warnings.append(f"{mesh.with_suffix('.mtl').relative_to(folder).as_posix()}: missing material file")
     texture = locate_texture(folder, mtl)
     if texture is None:
-        warnings.append(f"{folder}: texture not found (looked in materials/textures, meshes); model will be untextured")
+        warnings.append("texture not found (looked in materials/textures, meshes); model will be untextured")
+    elif check_texture:
+        try:
+            check_image(texture, "texture")
+        except Parcel3DError as exc:
+            warnings.append(f"{texture.relative_to(folder).as_posix()}: {exc.problem}; model will be untextured")
+            texture = None
     meta_path = folder / "metadata.pbtxt"
     if meta_path.is_file():
         meta = read_metadata(meta_path)
     else:
-        warnings.append(f"{meta_path}: missing; name from folder, no brand or category")
+        warnings.append("metadata.pbtxt: missing; name from folder, no brand or category")
         meta = {"name": None, "brand": "", "category": "", "description": "", "license": "", "copyright": ""}
     return GsoModel(
         name=meta["name"] or folder.name,
@@ -201,11 +202,11 @@ def _zip_model_root(extracted: Path) -> Path:
 
 
 def load_model(source: os.PathLike | str, extract_root: os.PathLike | str | None = None,
-               limits: ZipLimits = ZipLimits()) -> GsoModel:
+               limits: ZipLimits = ZipLimits(), check_texture: bool = True) -> GsoModel:
     """Load a model folder, or a model zip (extracted safely under ``extract_root``)."""
     source = Path(source)
     if source.suffix.lower() != ".zip":
-        return load_model_folder(source)
+        return load_model_folder(source, check_texture=check_texture)
     if extract_root is None:
         raise ModelError(source, "a zip needs an extraction folder")
     digest = sha256_file(source)[:12]
@@ -213,4 +214,4 @@ def load_model(source: os.PathLike | str, extract_root: os.PathLike | str | None
     if not target.is_dir():  # extraction is atomic, so an existing folder is complete
         target.parent.mkdir(parents=True, exist_ok=True)
         extract_zip(source, target, limits)
-    return load_model_folder(_zip_model_root(target), source=source)
+    return load_model_folder(_zip_model_root(target), source=source, check_texture=check_texture)

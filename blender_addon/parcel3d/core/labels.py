@@ -7,14 +7,15 @@ set is deterministic and needs no downloaded artwork. Images are RGBA PNG.
 from __future__ import annotations
 
 import io
-import json
 from pathlib import Path
 
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from . import code128
-from .objio import write_bytes_atomic, write_text_atomic
+from .atomic import write_bytes_atomic
+from .hashing import content_key
+from .records import current_record, write_record
 
 CARRIERS = ("PARCELIX", "SWIFTPOST", "NORDLINE EXPRESS", "BLUE HERON LOGISTICS", "KITEPOST", "URBANDROP")
 FIRST = ("Anna", "Jonas", "Mira", "Luca", "Sofia", "Emil", "Lea", "Noah", "Ida", "Paul", "Clara", "Felix")
@@ -154,15 +155,20 @@ def logo(seed: int, size=(512, 256)) -> tuple[Image.Image, dict]:
     return img, {"kind": "logo", "shape": shape, "word": word, "colour": list(colour[:3])}
 
 
+#: Bump when the artwork's pixels change for the same seed and counts.
+LABELS_STAGE = 2
+
+
 def write_label_set(out: Path, seed: int, shipping: int = 30, fragile: int = 16, logos: int = 50) -> dict:
-    """``out/{shipping,fragile,logos}/NNN.png`` plus ``out/labels.json``; skips if already complete."""
+    """``out/{shipping,fragile,logos}/NNN.png`` plus ``out/labels.json`` (the stage record, written
+    last); a set whose record has this key and intact files is kept as it is."""
     out = Path(out)
     index_path = out / "labels.json"
-    want = {"seed": seed, "counts": {"shipping": shipping, "fragile": fragile, "logos": logos}}
-    if index_path.is_file():
-        index = json.loads(index_path.read_text())
-        if {k: index.get(k) for k in want} == want:
-            return index
+    counts = {"shipping": shipping, "fragile": fragile, "logos": logos}
+    key = content_key({"stage": LABELS_STAGE, "seed": seed, "counts": counts})
+    done = current_record(index_path, key)
+    if done is not None:
+        return done
     items = []
     for kind, count, make in (("shipping", shipping, shipping_label), ("fragile", fragile, fragile_label),
                               ("logos", logos, logo)):
@@ -171,6 +177,5 @@ def write_label_set(out: Path, seed: int, shipping: int = 30, fragile: int = 16,
             path = out / kind / f"{i:03d}.png"
             write_bytes_atomic(path, _png(img))
             items.append({**info, "file": f"{kind}/{i:03d}.png", "size": list(img.size)})
-    index = {**want, "items": items}
-    write_text_atomic(index_path, json.dumps(index, indent=1, ensure_ascii=False) + "\n")
-    return index
+    record = {"key": key, "seed": seed, "counts": counts, "items": items}
+    return write_record(index_path, record, [item["file"] for item in items])

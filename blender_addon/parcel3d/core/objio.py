@@ -11,11 +11,13 @@ import math
 import os
 import re
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from .errors import MeshError
+from .atomic import write_text_atomic
+from .errors import MeshError, Parcel3DError
+from .limits import MAX_MESH_BYTES
+from .safeio import read_bytes
 
 _HEADER_COUNT = re.compile(r"#\s*(Vertices|Faces)\s*:\s*(\d+)\s*$", re.IGNORECASE)
 
@@ -154,10 +156,9 @@ def parse_obj(text: str, path: os.PathLike | str | None = None) -> ObjMesh:
 def read_obj(path: os.PathLike | str) -> ObjMesh:
     """Read an OBJ file; see :func:`parse_obj`."""
     try:
-        with open(path, "rb") as fh:
-            raw = fh.read()
-    except OSError as exc:
-        raise MeshError(path, f"cannot read: {exc.strerror or exc}") from None
+        raw = read_bytes(path, max_bytes=MAX_MESH_BYTES, what="mesh")
+    except Parcel3DError as exc:
+        raise MeshError(exc.path, exc.problem) from None
     if not raw.strip():
         raise MeshError(path, "file is empty")
     return parse_obj(raw.decode("utf-8", errors="replace"), path)
@@ -203,24 +204,3 @@ def write_obj(path: os.PathLike | str, vertices: np.ndarray, faces: np.ndarray, 
         else:
             lines.append(f"f {f[i, 0]} {f[i, 1]} {f[i, 2]}")
     write_text_atomic(path, "\n".join(lines) + "\n")
-
-
-def write_text_atomic(path: os.PathLike | str, text: str) -> None:
-    write_bytes_atomic(path, text.encode("utf-8"))
-
-
-def write_bytes_atomic(path: os.PathLike | str, data: bytes) -> None:
-    """Write via a temp file in the same folder and rename, so readers never see half a file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
-        raise

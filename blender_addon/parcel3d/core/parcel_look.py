@@ -9,13 +9,12 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from .decals import Placement, decal_counts, place
-from .errors import ConfigError, Parcel3DError
-from .jsonfile import read_json_object
+from .errors import Parcel3DError
+from .rounding import rounded
 from .objio import read_obj
 from .surface_texture import FACES, Decal, face_coordinates, face_extents, paint
 
@@ -28,32 +27,22 @@ MAX_FACE_FRACTION = 0.85
 
 @dataclass
 class LookPools:
-    """What a look is drawn from: baked boards and decal artwork, with the manifest's odds."""
+    """What a look is drawn from: one split's baked boards and decal artwork, with the manifest's odds."""
 
-    textures: list[dict] = field(default_factory=list)        # {"path", "tile_m"} per baked board
-    decals: dict = field(default_factory=dict)                # kind -> [{"path", "aspect"}]
+    textures: list[dict] = field(default_factory=list)        # {"id", "tile_m"} per baked board
+    decals: dict = field(default_factory=dict)                # kind -> [{"id", "aspect"}]
     cardboard_p: float = 0.6
     counts: dict = field(default_factory=dict)                # kwargs of decals.decal_counts
     size: int = 1024                                          # texture size without an original
 
 
-def load_pools(textures_dir: Path | None, labels_dir: Path | None, textures: dict, decals: dict) -> LookPools:
-    """Pools from a baked texture set (``textures.json``) and a label set (``labels.json``)."""
-    boards = []
+def pools_from_registry(registry, split: str, textures: dict, decals: dict) -> LookPools:
+    """The boards and artwork of ``split`` (or shared), with the manifest's ``textures``/``decals`` odds."""
+    boards = [{"id": i, "tile_m": float(registry.get(i)["tile_m"])} for i in registry.ids("board", split)]
     art: dict = {}
-    index_path = Path(textures_dir or ".") / "textures.json"
-    try:
-        if textures_dir is not None and index_path.is_file():
-            index = read_json_object(index_path, "texture set index")
-            boards = [{"path": str(index_path.parent / t["file"]), "tile_m": float(t["params"]["tile_m"])}
-                      for t in index["items"]]
-        index_path = Path(labels_dir or ".") / "labels.json"
-        if labels_dir is not None and index_path.is_file():
-            for item in read_json_object(index_path, "label set index")["items"]:
-                art.setdefault(item["kind"], []).append({"path": str(index_path.parent / item["file"]),
-                                                         "aspect": item["size"][0] / item["size"][1]})
-    except (KeyError, TypeError, ValueError, ZeroDivisionError) as exc:
-        raise ConfigError(index_path, f"malformed index ({type(exc).__name__}: {exc}); delete it to rebuild") from None
+    for i in registry.ids("label", split):
+        a = registry.get(i)
+        art.setdefault(a["label_kind"], []).append({"id": i, "aspect": float(a["aspect"])})
     counts = {"logos": tuple(int(v) for v in decals["logos"]), "shipping_p": float(decals["shipping_p"]),
               "fragile": tuple(int(v) for v in decals["fragile"]), "fragile_p": float(decals["fragile_p"])}
     return LookPools(textures=boards, decals=art, cardboard_p=float(textures["cardboard_p"]), counts=counts,
@@ -118,28 +107,28 @@ def sample_look(rng: np.random.Generator, *, has_uvs: bool, box_to_world, extent
                           base_angle_deg=upright_angle_deg(box_to_world, face))
                 if p is not None and not _overlaps(p, placed[face]):
                     placed[face].append(p)
-                    decals.append({"kind": kind, "artwork": artwork["path"], "face": face,
+                    decals.append({"kind": kind, "artwork": artwork["id"], "face": face,
                                    "centre": [round(c, 6) for c in p.centre],
                                    "size": [round(s, 6) for s in p.size], "angle_deg": round(p.angle_deg, 4)})
                     break
     compose = board is not None or bool(decals)
     look = {"kind": "cardboard" if board else "original", "compose": compose}
     if board:
-        look["cardboard"] = {"path": board["path"], "tile_m": board["tile_m"]}
+        look["cardboard"] = {"asset": board["id"], "tile_m": board["tile_m"]}
     return look, decals
 
 
-def finish_look(look: dict, *, damaged: bool, texture: str | None, rest_mesh: str, box_to_file, extents,
+def finish_look(look: dict, *, damaged: bool, texture: str | None, rest: str, box_to_file, extents,
                 pools: LookPools) -> dict:
-    """Complete the texture record: the rest surface painted on, its box, the texture size.
+    """Complete the texture record: the rest surface painted on (asset ``rest``), its box, the size
+    (that of the model's own ``texture`` file, if any).
 
     A damaged parcel is always painted (its texture must be filled beyond the UV islands).
     """
     if not (look["compose"] or (damaged and texture)):
         return look
     size = list(image_size(texture)) if texture else [pools.size, pools.size]
-    r = lambda a: (np.round(np.asarray(a, float), 9) + 0.0).tolist()
-    return {**look, "compose": True, "uv_mesh": rest_mesh, "box_to_file": r(box_to_file), "extents": r(extents),
+    return {**look, "compose": True, "uv_mesh": rest, "box_to_file": rounded(box_to_file), "extents": rounded(extents),
             "size": size}
 
 
@@ -153,16 +142,20 @@ def read_rgba(path: str) -> np.ndarray:
         raise Parcel3DError(path, f"cannot read image: {exc}") from None
 
 
-def compose(spec: dict) -> np.ndarray:
-    """(h, w, 3) uint8 texture of the spec's target (``texture.compose`` must be true), top row first."""
-    look, target = spec["texture"], spec["target"]
-    rest = read_obj(look["uv_mesh"])
+def compose(spec: dict, files) -> np.ndarray:
+    """(h, w, 3) uint8 texture of the spec's target (``texture.compose`` must be true), top row first.
+
+    ``files``: the spec's resolved files (:func:`spec_files.resolve`).
+    """
+    look = spec["texture"]
+    rest = read_obj(files.uv_mesh)
     if rest.face_uvs is None:
-        raise Parcel3DError(look["uv_mesh"], "has no UVs to paint a texture on")
-    base = read_rgba(target["texture"])[..., :3] if target["texture"] and look["kind"] == "original" else None
-    board = read_rgba(look["cardboard"]["path"])[..., :3] if look["kind"] == "cardboard" else None
+        raise Parcel3DError(files.uv_mesh, "has no UVs to paint a texture on")
+    base = read_rgba(files.target_texture)[..., :3] if files.target_texture and look["kind"] == "original" else None
+    board = read_rgba(files.board)[..., :3] if look["kind"] == "cardboard" else None
     decals = [Decal(face=d["face"], placement=Placement(tuple(d["centre"]), tuple(d["size"]), d["angle_deg"]),
-                    image=read_rgba(d["artwork"])) for d in spec["decals"]]
+                    image=read_rgba(path)) for d, path in zip(spec["decals"], files.decals)]
     texture, _ = paint(rest.vertices, rest.faces, rest.uvs, rest.face_uvs, np.asarray(look["box_to_file"], float),
-                       look["extents"], tuple(look["size"]), base=base, cardboard=board, tile_m=look.get("cardboard", {}).get("tile_m", 0.6), decals=decals)
+                       look["extents"], tuple(look["size"]), base=base, cardboard=board,
+                       tile_m=look.get("cardboard", {}).get("tile_m", 0.6), decals=decals)
     return np.rint(texture * 255).astype(np.uint8)

@@ -194,9 +194,12 @@ def parse(text: str, path: os.PathLike | str | None = None) -> Message:
 
 
 def parse_file(path: os.PathLike | str) -> Message:
+    from .errors import Parcel3DError
+    from .limits import MAX_JSON_BYTES
+    from .safeio import read_bytes
+
     try:
-        with open(path, "rb") as fh:
-            raw = fh.read()
-    except OSError as exc:
-        raise MetadataError(path, f"cannot read: {exc.strerror or exc}") from None
+        raw = read_bytes(path, max_bytes=MAX_JSON_BYTES, what="metadata")
+    except Parcel3DError as exc:
+        raise MetadataError(exc.path, exc.problem) from None
     return parse(raw.decode("utf-8", errors="replace"), path)

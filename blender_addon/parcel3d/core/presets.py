@@ -13,11 +13,15 @@ from pathlib import Path
 from .errors import ConfigError
 from .jsonfile import read_json_object
 from .manifest import merge_checked
+from .names import check_preset_name, inside
 
 PRESETS_DIR = Path(__file__).resolve().parent.parent / "presets"
 #: Preset kinds and the base preset every file of that kind updates.
 BASES = {"scenes": "paper", "damage": "paper", "cardboard": "brown_corrugated"}
 KINDS = tuple(BASES)
+
+
+BASE_CACHE: dict[str, dict] = {}
 
 
 def _read(path: Path) -> dict:
@@ -39,35 +43,42 @@ def user_preset_dir(kind: str) -> Path | None:
     return Path(root) / kind if root else None
 
 
-def preset_path(kind: str, name_or_path: str) -> Path:
+def preset_path(kind: str, name_or_path: str, allow_file: bool = False) -> Path:
+    """The file of a preset: a shipped name, ``user:NAME``, or (``allow_file``: a path the user gave
+    on the command line) a ``.json`` file. Names can never lead outside their preset folder."""
     if name_or_path.startswith(USER_PREFIX):
         folder = user_preset_dir(kind)
         if folder is None:
             raise ConfigError(None, f"{kind} preset {name_or_path!r}: set {USER_PRESETS_ENV} to the folder of user "
                                     "presets (the add-on's preferences show it)")
-        path = folder / f"{name_or_path[len(USER_PREFIX):]}.json"
+        name = check_preset_name(name_or_path[len(USER_PREFIX):], f"user {kind} preset name")
+        path = inside(folder, f"{name}.json", f"user {kind} preset")
         if not path.is_file():
             raise ConfigError(path, f"no such user {kind} preset")
         return path
     candidate = Path(name_or_path)
-    if candidate.suffix == ".json" or os.sep in name_or_path:
+    if allow_file and (candidate.suffix == ".json" or os.sep in name_or_path or "/" in name_or_path):
         return candidate
+    check_preset_name(name_or_path, f"{kind} preset name")
     path = PRESETS_DIR / kind / f"{name_or_path}.json"
     if not path.is_file():
         raise ConfigError(None, f"unknown {kind} preset {name_or_path!r} (shipped: {', '.join(shipped(kind))})")
     return path
 
 
-def load_preset(kind: str, name_or_path: str) -> dict:
-    """The base preset of ``kind`` (the paper's) updated by the named (or given) preset file."""
+def load_preset(kind: str, name_or_path: str, allow_file: bool = False) -> dict:
+    """The base preset of ``kind`` (the paper's) updated by the named (or given) preset file,
+    every value checked against :mod:`preset_limits`."""
+    from .preset_limits import BY_KIND
+
     if kind not in KINDS:
         raise ConfigError(None, f"unknown preset kind {kind!r}")
     base_path = PRESETS_DIR / kind / f"{BASES[kind]}.json"
-    base = _read(base_path)
-    path = preset_path(kind, name_or_path)
+    if kind not in BASE_CACHE:
+        BASE_CACHE[kind] = _read(base_path)
+    base = copy.deepcopy(BASE_CACHE[kind])
+    path = preset_path(kind, name_or_path, allow_file)
     if path.resolve() != base_path.resolve():
-        merged = copy.deepcopy(base)
-        merge_checked(merged, _read(path), str(path))
-        base = merged
+        merge_checked(base, _read(path), str(path), BY_KIND[kind])
     base["_name"] = path.stem
     return base

@@ -7,9 +7,7 @@ and the Omni3D records.
 
 from __future__ import annotations
 
-import hashlib
 import io
-import json
 from pathlib import Path
 
 import numpy as np
@@ -19,15 +17,13 @@ from scipy import ndimage
 
 from . import exr, raster
 from .camera import intrinsics, world_to_omni
-from .objio import read_obj, write_bytes_atomic, write_obj, write_text_atomic
+from .atomic import link_or_copy, write_bytes_atomic, write_json_atomic, write_text_atomic
+from .hashing import sha256_file
+from .layout import ANNOTATIONS, COMPLETE, scene_dir_rel
+from .objio import read_obj, write_obj
 from .omni3d import annotation_record, image_record
-from .variants import link_or_copy
 
 VOXEL_RES = 32
-
-
-def scene_dir_rel(spec: dict) -> str:
-    return f"scenes/{spec['split']}/{spec['scene_id']}"
 
 
 def camera_of(spec: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -47,9 +43,9 @@ def object_pose(spec: dict) -> tuple[np.ndarray, np.ndarray, list[float]]:
     return R_cam, center_cam, [float(d) for d in box["dimensions"]]
 
 
-def gt_mesh_object_frame(spec: dict):
+def gt_mesh_object_frame(spec: dict, mesh_path):
     """The target mesh in its object (box) frame, with UVs: (ObjMesh, (n, 3) vertices)."""
-    obj = read_obj(spec["target"]["mesh"])
+    obj = read_obj(mesh_path)
     m = np.asarray(spec["target"]["matrix"], float)
     world = obj.vertices @ m[:3, :3].T + m[:3, 3]
     box = spec["target"]["box"]
@@ -102,14 +98,14 @@ def binvox_bytes(vertices: np.ndarray, faces: np.ndarray, dims, res: int = VOXEL
     return trimesh.exchange.binvox.export_binvox(vox)
 
 
-def write_gt_model(spec: dict, folder: Path) -> tuple[np.ndarray, np.ndarray]:
+def write_gt_model(spec: dict, files, folder: Path) -> tuple[np.ndarray, np.ndarray]:
     """``model/model.obj`` (+ mtl, texture) in the object frame and ``model/model.binvox``."""
-    obj, local = gt_mesh_object_frame(spec)
+    obj, local = gt_mesh_object_frame(spec, files.target_mesh)
     model_dir = folder / "model"
     model_dir.mkdir(parents=True, exist_ok=True)
-    texture = spec["target"]["texture"]
+    texture = files.target_texture
     tex_name = None
-    if texture and Path(texture).is_file():
+    if texture:
         tex_name = "texture" + Path(texture).suffix.lower()
         link_or_copy(texture, model_dir / tex_name)
     mtl = "newmtl material_0\nKd 1.000000 1.000000 1.000000\n" + (f"map_Kd {tex_name}\n" if tex_name else "")
@@ -131,8 +127,8 @@ def gt_depth(spec: dict, vertices_obj: np.ndarray, faces: np.ndarray) -> np.ndar
     return depth
 
 
-def finish_scene(spec: dict, folder: Path, full_ids: np.ndarray, target_ids: np.ndarray, depth: np.ndarray,
-                 resamples: list[dict]) -> dict:
+def finish_scene(spec: dict, files, folder: Path, full_ids: np.ndarray, target_ids: np.ndarray, depth: np.ndarray,
+                 resamples: list[dict], device: str = "cpu") -> dict:
     """Write mask.png, depth.exr, model/ and annotations.json into ``folder``; return the record.
 
     Parameters
@@ -145,7 +141,7 @@ def finish_scene(spec: dict, folder: Path, full_ids: np.ndarray, target_ids: np.
     depth = np.where(depth >= exr.BACKGROUND_DEPTH, np.inf, depth).astype(np.float32)
     write_bytes_atomic(folder / "mask.png", mask_png(full_ids))
     exr.write_depth(folder / "depth.exr", depth)
-    local, faces = write_gt_model(spec, folder)
+    local, faces = write_gt_model(spec, files, folder)
     visible = full_ids == spec["target"]["instance_id"]
     unoccluded = int((target_ids == spec["target"]["instance_id"]).sum())
     ref = gt_depth(spec, local, faces)
@@ -153,7 +149,7 @@ def finish_scene(spec: dict, folder: Path, full_ids: np.ndarray, target_ids: np.
     depth_error = float(np.mean(np.abs(depth[both] - ref[both]))) if both.any() else -1.0  # -1: not measurable
     K, _, _ = camera_of(spec)
     R_cam, center_cam, dims = object_pose(spec)
-    rel = scene_dir_rel(spec)
+    rel = scene_dir_rel(spec)  # paths in records are relative to the release
     r = spec["render"]
     record = {
         "image": image_record(spec["index"] + 1, f"{rel}/rgb.png", r["width"], r["height"], K),
@@ -167,18 +163,21 @@ def finish_scene(spec: dict, folder: Path, full_ids: np.ndarray, target_ids: np.
                    "source_model": spec["target"]["model"], "variant": spec["target"]["variant"],
                    "distractors": [d["model"] for d in spec["distractors"]], "damage": spec["target"]["damage"],
                    "texture": spec["texture"], "decals": spec["decals"], "occlusion_resamples": resamples,
-                   "depth_unit": "metres", "visible_pixels_unoccluded": unoccluded})],
+                   "depth_unit": "metres", "visible_pixels_unoccluded": unoccluded, "render_device": device})],
         "spec": spec,
     }
-    write_text_atomic(folder / "annotations.json", json.dumps(record, indent=1, sort_keys=True) + "\n")
+    write_json_atomic(folder / ANNOTATIONS, record)
     return record
 
 
-def write_complete_marker(folder: Path, timings: dict, blender_version: str = "") -> None:
-    """Checksums of every output, written last: a scene is finished iff this file exists."""
+def write_complete_marker(folder: Path, spec: dict, blender_version: str = "") -> None:
+    """Checksums of every output and the spec hash, written last: the scene is finished.
+
+    No timings here (they go to ``OUT/logs/timings``): two renders of one spec give the same bytes.
+    """
     sums = {}
     for p in sorted(folder.rglob("*")):
-        if p.is_file() and p.name != "_complete.json":
-            sums[str(p.relative_to(folder))] = hashlib.sha256(p.read_bytes()).hexdigest()
-    marker = {"sha256": sums, "timings_s": timings, "blender": blender_version}
-    write_text_atomic(folder / "_complete.json", json.dumps(marker, indent=1) + "\n")
+        if p.is_file() and p.name != COMPLETE:
+            sums[p.relative_to(folder).as_posix()] = sha256_file(p)
+    marker = {"sha256": sums, "spec_hash": spec["hash"], "blender": blender_version}
+    write_json_atomic(folder / COMPLETE, marker)

@@ -1,47 +1,77 @@
-"""Scene i of a release plan: the same sampling for the farm (every i) and the GUI (one i)."""
+"""Scene i of a release plan: the same sampling for the farm (every i) and the GUI (one i).
+
+The planner reads only the release's asset registry, its resolved manifest and its scene
+preset, so a plan is reproduced exactly from the release folder alone, on any machine. Every
+asset a scene of split S uses is of split S (or shared across splits on purpose): a split
+without an asset of a kind it needs is an error that says what to add, never a fallback.
+"""
 
 from __future__ import annotations
 
-from pathlib import Path
-from . import grouping
 from .errors import ConfigError
-from .parcel_look import LookPools
-from .presets import load_preset
+from .names import SPLITS
+from .parcel_look import LookPools, pools_from_registry
+from .registry import Registry
 from .scene_sampling import damaged_assets, distractor_assets, sample_scene, target_assets
 
-ENV_SUFFIXES = (".hdr", ".exr")
 
-
-def env_maps(paths: list[str]) -> list[str]:
-    """Environment map files from manifest entries (files or folders), sorted."""
-    out = []
-    for p in map(Path, paths):
-        if p.is_dir():
-            out += sorted(str(f) for f in p.iterdir() if f.suffix.lower() in ENV_SUFFIXES)
-        elif p.is_file():
-            out.append(str(p))
-        else:
-            raise ConfigError(p, "environment map path does not exist")
-    return out
+def _need(count_by_split: dict[str, int], splits_used: list[str], what: str, fix: str) -> None:
+    empty = [s for s in splits_used if not count_by_split.get(s)]
+    if empty:
+        have = ", ".join(f"{s} {count_by_split.get(s, 0)}" for s in SPLITS)
+        raise ConfigError("plan", f"no {what} in split {empty[0]!r} ({have}); {fix}")
 
 
 class ScenePlanner:
     """Scene ``index`` of a release: group ``index // scenes.per_group`` of the picked models."""
 
-    def __init__(self, catalog: dict, variants_dir: Path, manifest: dict, damaged_dir: Path | None = None,
-                 pools: LookPools | None = None):
-        self.manifest, self.pools = manifest, pools
-        self.preset = load_preset("scenes", manifest["scenes"]["preset"])
+    def __init__(self, registry: Registry, manifest: dict, preset: dict):
+        self.manifest, self.preset, self.registry = manifest, preset, registry
         self.seed = int(manifest["seed"])
-        self.targets = target_assets(catalog, variants_dir)
-        self.damaged = damaged_assets(catalog, damaged_dir, variants_dir) if damaged_dir else []
-        self.distractors = distractor_assets(catalog)
-        self.maps = maps = env_maps(manifest["assets"]["hdri"])
-        fractions = manifest["catalog"]["splits"]
-        self.maps_by_split = {s: [m for m in maps if grouping.split_for(self.seed, "env:" + Path(m).name, fractions) == s]
-                              for s in grouping.SPLITS}
+        self.hashes = {i: a["sha256"] for i, a in registry.assets.items()}
+        self.targets = target_assets(registry)
+        self.damaged = damaged_assets(registry)
+        self.distractors = distractor_assets(registry)
         self.groups = sorted({a.group for a in self.targets})
+        if not self.groups:
+            raise ConfigError("plan", "no scaled variants of picked models: nothing to put in a scene "
+                                      "(the catalog has no picked model?)")
+        self.split_of = {a.group: a.split for a in self.targets}
+        used = sorted({self.split_of[g] for g in self.groups}, key=SPLITS.index)
         self.per_group = int(manifest["scenes"]["per_group"])
+        self.damaged_fraction = float(manifest["scenes"]["damaged_fraction"])
+        self.maps = {s: registry.ids("env", s) for s in SPLITS}
+        self.pools = {s: pools_from_registry(registry, s, manifest["textures"], manifest["decals"]) for s in used}
+        self._check_splits(used)
+
+    def _check_splits(self, used: list[str]) -> None:
+        m = self.manifest
+        shared = "set assets.shared_across_splits to share this kind"
+        wanted = [s for s in SPLITS if m["catalog"]["splits"][s] > 0]
+        _need({s: sum(self.split_of[g] == s for g in self.groups) for s in SPLITS}, wanted,
+              "group of picked models", "add picked models (GSO boxes) or change catalog.splits")
+        if self.preset["distractors"]["max"] > 0:
+            _need({s: sum(1 for d in self.distractors if d.split in (s, "shared")) for s in SPLITS}, used,
+                  "distractor model", f"add non-box models to the GSO roots, set the scene preset's "
+                                      f"distractors.max to 0, or {shared} ('distractors')")
+        if any(self.maps.values()):
+            _need({s: len(v) for s, v in self.maps.items()}, used, "environment map",
+                  f"add maps to assets.hdri (at least one per split) or {shared} ('envmaps')")
+        if m["textures"]["count"] > 0 and m["textures"]["cardboard_p"] > 0:
+            _need({s: len(p.textures) for s, p in self.pools.items()}, used, "cardboard board",
+                  f"raise textures.count (>= 3 gives every split one) or {shared} ('boards')")
+        d = m["decals"]
+        for kind, on in (("shipping", d["shipping_p"] > 0), ("fragile", d["fragile"][1] > 0 and d["fragile_p"] > 0),
+                         ("logo", d["logos"][1] > 0)):
+            if on:
+                _need({s: len(p.decals.get(kind, [])) for s, p in self.pools.items()}, used, f"{kind} label",
+                      f"{shared} ('labels')")
+        if self.damaged_fraction > 0 and m["damage"]["per_model"] > 0:
+            for g in self.groups:
+                if not any(a.group == g for a in self.damaged):
+                    raise ConfigError("plan", f"group {g!r} has no damaged model (every drop failed; see the damage "
+                                              "summary above) but scenes.damaged_fraction is "
+                                              f"{self.damaged_fraction:g}")
 
     def __len__(self) -> int:
         return len(self.groups) * self.per_group
@@ -50,10 +80,28 @@ class ScenePlanner:
         if not 0 <= index < len(self):
             raise ConfigError(None, f"scene index {index} is outside the plan (0..{len(self) - 1})")
         group = self.groups[index // self.per_group]
-        pool = [a for a in self.targets if a.group == group]
-        split = pool[0].split
-        return sample_scene(index=index, seed=self.seed, split=split, targets=pool, distractors=self.distractors,
-                            envmaps=self.maps_by_split[split] or self.maps, preset=self.preset,
-                            render=self.manifest["render"], damaged=[a for a in self.damaged if a.group == group],
-                            damaged_fraction=float(self.manifest["scenes"]["damaged_fraction"]), pools=self.pools)
+        split = self.split_of[group]
+        return sample_scene(index=index, seed=self.seed, split=split,
+                            targets=[a for a in self.targets if a.group == group],
+                            distractors=self.distractors, envmaps=self.maps[split], preset=self.preset,
+                            render=self.manifest["render"], hashes=self.hashes,
+                            damaged=[a for a in self.damaged if a.group == group] if self.damaged_fraction > 0 else [],
+                            damaged_fraction=self.damaged_fraction, pools=self.pools.get(split, LookPools()))
 
+
+def planner_from_release(release) -> ScenePlanner:
+    """The planner of a planned release, from the release folder alone: its registry, its resolved
+    manifest and its scene preset (the GUI's Sample Scene; no checkout or asset roots needed)."""
+    import copy
+    from pathlib import Path
+
+    from . import layout
+    from .jsonfile import read_json_object
+    from .manifest import DEFAULTS, SCHEMA, merge_checked
+
+    release = Path(release)
+    recipe = copy.deepcopy(DEFAULTS)
+    merge_checked(recipe, read_json_object(release / layout.RESOLVED_MANIFEST, "resolved manifest"),
+                  str(release / layout.RESOLVED_MANIFEST), SCHEMA)
+    preset = read_json_object(release / layout.SCENE_PRESET, "scene preset")
+    return ScenePlanner(Registry.load(release), recipe, preset)

@@ -7,9 +7,7 @@ any range of scenes can be planned, sharded and resumed independently.
 from __future__ import annotations
 
 import functools
-import json
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -18,25 +16,31 @@ from .camera import focal_pixels, intrinsics, look_at, orbit_position, world_to_
 from .cuboid_frame import box_frame
 from .objio import read_obj
 from .parcel_look import LOOK_STREAM, LookPools, finish_look, sample_look
-from .spec import SPEC_VERSION, spec_hash
+from . import splits
+from .names import scene_id
+from .rounding import MEASURE, rounded
+from .spec import SPEC_VERSION, referenced_assets, with_hash
 
 UP = np.array([0.0, 0.0, 1.0])
 
 
 @dataclass(frozen=True)
 class Asset:
-    """A placeable mesh: one scaled variant of a picked model, or a distractor model."""
+    """A placeable mesh: a scaled variant or damaged model of a picked model, or a distractor model."""
 
+    id: str             # registry id
+    sha256: str         # registry content hash
     model: str
-    mesh: str
-    texture: str | None
+    mesh: str           # resolved path of the mesh (read for placement and occlusion)
+    texture: str | None  # resolved path of its own texture
     box_to_file: tuple  # (4, 4) nested tuple: the OBB frame -> the mesh file's frame
     extents: tuple      # (3,) OBB edge lengths in metres
     split: str
     group: str | None = None
     variant: int | None = None
-    damage: dict | None = None  # for damaged assets: id, volume ratio, impact direction (box frame), face
-    rest_mesh: str | None = None  # the undamaged surface whose UV atlas the texture is painted in
+    damage: dict | None = None  # damaged models: volume ratio, impact direction (box frame), face, preset
+    rest: str | None = None     # damaged models: the variant whose UV atlas the texture is painted in
+    rest_mesh: str | None = None  # ... and its resolved mesh path
 
     @property
     def obb(self) -> np.ndarray:
@@ -47,55 +51,30 @@ def _tup(m) -> tuple:
     return tuple(tuple(float(x) for x in row) for row in m)
 
 
-def target_assets(catalog: dict, variants_dir: str | Path) -> list[Asset]:
-    """Every scaled variant (``variants.json`` present) of every picked model."""
-    out = []
-    for m in catalog["models"]:
-        if m["class"] != "picked":
-            continue
-        record_path = Path(variants_dir) / m["name"] / "variants.json"
-        if not record_path.is_file():
-            continue
-        record = json.loads(record_path.read_text(encoding="utf-8"))
-        folder = record_path.parent
-        texture = str(folder / record["texture"]) if record.get("texture") else None
-        obb = np.asarray(m["obb"]["transform"], float)
-        for v in record["variants"]:
-            out.append(Asset(model=m["name"], mesh=str(folder / v["file"]), texture=texture, box_to_file=_tup(obb),
-                             extents=tuple(v["extents_m"]), split=m["split"], group=m["group"], variant=v["index"]))
-    return out
+def _from_registry(registry, asset_id: str) -> Asset:
+    a = registry.get(asset_id)
+    texture = str(registry.path(asset_id, "texture")) if "texture" in a["files"] else None
+    rest = a.get("rest")
+    return Asset(id=asset_id, sha256=a["sha256"], model=a["model"], mesh=str(registry.path(asset_id, "mesh")),
+                 texture=texture, box_to_file=_tup(a["box_to_file"]), extents=tuple(a["extents"]), split=a["split"],
+                 group=a.get("group"), variant=a.get("index"), damage=a.get("damage"), rest=rest,
+                 rest_mesh=str(registry.path(rest, "mesh")) if rest else None)
 
 
-def damaged_assets(catalog: dict, damaged_dir: str | Path, variants_dir: str | Path | None = None) -> list[Asset]:
-    """Every damaged model (``damage.json`` present) of the picked models; its box is the original's.
-
-    ``variants_dir`` (default: ``scaled`` beside ``damaged_dir``) holds the undamaged variants.
-    """
-    variants_dir = Path(variants_dir) if variants_dir is not None else Path(damaged_dir).parent / "scaled"
-    entries = {m["name"]: m for m in catalog["models"] if m["class"] == "picked"}
-    out = []
-    for record_path in sorted(Path(damaged_dir).glob("*/*/damage.json")):
-        rec = json.loads(record_path.read_text(encoding="utf-8"))
-        m = entries.get(rec["model"])
-        if m is None:
-            continue
-        folder = record_path.parent
-        texture = next((str(p) for p in sorted(folder.glob("texture.*"))), None)
-        out.append(Asset(model=m["name"], mesh=str(folder / "model.obj"), texture=texture,
-                         box_to_file=_tup(rec["obb"]["transform"]), extents=tuple(rec["extents_m"]), split=m["split"],
-                         group=m["group"], variant=rec["variant"],
-                         rest_mesh=str(variants_dir / rec["model"] / rec["variant_file"]),
-                         damage={"id": f"{rec['model']}/{folder.name}", "volume_ratio": rec["volume_ratio"],
-                                 "impact_direction_box": rec["impact"]["direction"],
-                                 "impact_face": rec["impact"]["face"], "preset": rec["preset"]}))
-    return out
+def target_assets(registry) -> list[Asset]:
+    """Every scaled variant of every picked model."""
+    return [_from_registry(registry, i) for i in registry.ids("variant")]
 
 
-def distractor_assets(catalog: dict) -> list[Asset]:
+def damaged_assets(registry) -> list[Asset]:
+    """Every damaged model; its box is the original cuboid's."""
+    return [_from_registry(registry, i) for i in registry.ids("damaged")]
+
+
+def distractor_assets(registry) -> list[Asset]:
     """Models of class distractor (never 'removed' ones)."""
-    return [Asset(model=m["name"], mesh=m["files"]["mesh"]["path"], texture=m["files"].get("texture", {}).get("path"),
-                  box_to_file=_tup(m["obb"]["transform"]), extents=tuple(m["obb"]["extents"]), split=m["split"])
-            for m in catalog["models"] if m["class"] == "distractor"]
+    return [_from_registry(registry, i) for i in registry.ids("model")
+            if registry.get(i).get("model_class") == "distractor"]
 
 
 @functools.lru_cache(maxsize=256)
@@ -187,14 +166,15 @@ class OcclusionCheck:
 
 
 def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], distractors: list[Asset],
-                 envmaps: list[str], preset: dict, render: dict, damaged: list[Asset] = (),
+                 envmaps: list[str], preset: dict, render: dict, hashes: dict[str, str], damaged: list[Asset] = (),
                  damaged_fraction: float = 0.0, pools: LookPools | None = None) -> dict:
     """One scene spec; deterministic in (seed, index) and the pools.
 
     ``targets`` are the candidate intact targets for this scene (e.g. one group's variants),
     ``damaged`` the group's damaged models (used with probability ``damaged_fraction``),
-    ``distractors`` the distractor models of the same split, ``envmaps`` the split's maps,
-    ``pools`` the cardboard boards and decal artwork (none: the target keeps its own texture).
+    ``distractors`` the distractor models of the scene's split, ``envmaps`` the split's map ids,
+    ``pools`` the split's cardboard boards and decal artwork (none: the target keeps its own
+    texture), ``hashes`` asset id -> content hash (the registry's).
     """
     rng = np.random.default_rng([int(seed), int(index)])
     scene_seed = int(rng.integers(0, 2**31 - 1))
@@ -221,7 +201,7 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
         if visible:
             azimuth = (impact_az + offset) % 360.0
         damage = {**{k: v for k, v in target.damage.items() if k != "impact_direction_box"},
-                  "impact_direction_world": (np.round(d_world, 6) + 0.0).tolist(),
+                  "impact_direction_world": rounded(d_world, MEASURE),
                   "impact_azimuth_deg": round(impact_az, 6), "impact_visible": visible}
     focal = _u(rng, cam_p["focal_mm"])
     fill = _u(rng, cam_p["fill"])
@@ -234,7 +214,7 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
     eye = orbit_position(look, elevation, azimuth, distance)
     cam = look_at(eye, look, UP)
 
-    pool = [d for d in distractors if d.split == split]
+    pool = [d for d in distractors if splits.uses(d.split, split)]
     count = int(rng.integers(preset["distractors"]["min"], preset["distractors"]["max"] + 1)) if pool else 0
     chosen = [pool[int(i)] for i in rng.choice(len(pool), size=min(count, len(pool)), replace=False)] if count else []
 
@@ -269,7 +249,7 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
     dropped = count - len(chosen)
 
     if envmaps:
-        env = {"kind": "map", "path": envmaps[int(rng.integers(len(envmaps)))]}
+        env = {"kind": "map", "asset": envmaps[int(rng.integers(len(envmaps)))]}
     else:
         env = {"kind": "procedural", "sun_elevation_deg": float(rng.uniform(25, 70)),
                "sun_azimuth_deg": float(rng.uniform(0, 360))}
@@ -281,7 +261,7 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
     if rng.uniform() < fx["motion_blur_p"]:
         px, ang = _u(rng, fx["motion_px"]), rng.uniform(0, 2 * np.pi)
         shift = px / f_px * distance
-        motion = (np.round((np.cos(ang) * cam[:3, 0] + np.sin(ang) * cam[:3, 1]) * shift, 9) + 0.0).tolist()
+        motion = rounded((np.cos(ang) * cam[:3, 0] + np.sin(ang) * cam[:3, 1]) * shift)
     effects = {"floor": bool(fx["floor"]), "dof": dof, "motion": motion, "exposure": _u(rng, fx["exposure"]),
                "noise_sigma": _u(rng, fx["noise_sigma"])}
 
@@ -289,22 +269,22 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
     rest = target.rest_mesh or target.mesh
     texture, decals = sample_look(np.random.default_rng([int(seed), int(index), LOOK_STREAM]), has_uvs=_has_uvs(rest),
                                   box_to_world=t_matrix @ target.obb, extents=target.extents, pools=pools)
-    texture = finish_look(texture, damaged=is_damaged, texture=target.texture, rest_mesh=rest, box_to_file=target.obb,
-                          extents=target.extents, pools=pools)
+    texture = finish_look(texture, damaged=is_damaged, texture=target.texture, rest=target.rest or target.id,
+                          box_to_file=target.obb, extents=target.extents, pools=pools)
 
-    r6 = lambda a: (np.round(np.asarray(a, float), 9) + 0.0).tolist()
+    r6 = rounded
     spec = {
         "version": SPEC_VERSION,
         "index": int(index),
-        "scene_id": f"{split}_{index:06d}",
+        "scene_id": scene_id(split, index),
         "split": split,
         "seed": scene_seed,
         "preset": preset.get("_name", "custom"),
         "category": category,
-        "target": {"model": target.model, "variant": target.variant, "mesh": target.mesh, "texture": target.texture,
+        "target": {"asset": target.id, "model": target.model, "variant": target.variant,
                    "matrix": r6(t_matrix), "instance_id": 1, "damage": damage,
                    "box": {"R_world": r6(R_world), "center_world": r6(centre), "dimensions": r6(dims)}},
-        "distractors": [{"model": d.model, "mesh": d.mesh, "texture": d.texture, "matrix": r6(m), "instance_id": k + 2}
+        "distractors": [{"asset": d.id, "model": d.model, "matrix": r6(m), "instance_id": k + 2}
                         for k, (d, m) in enumerate(zip(chosen, mats))],
         "environment": env,
         "camera": {"elevation_deg": elevation, "azimuth_deg": azimuth, "distance_m": float(distance),
@@ -313,12 +293,12 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
         "effects": effects,
         "render": {"width": width, "height": height, "samples": int(render["samples"]), "seed": scene_seed % 65536,
                    "adaptive_threshold": float(render["adaptive_threshold"]), "denoise": bool(render["denoise"]),
-                   "threads": int(render["threads"])},
+                   "threads": int(render["threads"]), "device": str(render["device"])},
         "occlusion": {"max": float(occ_p["max"]), "precheck_visibility": round(vis, 6),
                       "precheck_attempts": attempts, "distractors_dropped": dropped,
                       "render_resamples": int(occ_p["render_resamples"])},
         "texture": texture,
         "decals": decals,
     }
-    spec["hash"] = spec_hash(spec)
-    return spec
+    spec["assets"] = {i: hashes[i] for i in sorted(referenced_assets(spec))}
+    return with_hash(spec)

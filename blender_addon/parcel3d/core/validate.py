@@ -115,10 +115,11 @@ def validate_dataset(release: Path, dataset: dict) -> list[str]:
     return out
 
 
-def validate_release(release: Path) -> tuple[int, list[str]]:
-    """(records checked, problems) over every ``Parcel3D_<split>.json`` of a release."""
+def validate_release(release: Path, datasets: Path | None = None) -> tuple[int, list[str]]:
+    """(records checked, problems) over every ``Parcel3D_<split>.json`` of a release (found in
+    ``datasets``, by default the release folder itself)."""
     release = Path(release)
-    files = sorted(release.glob("Parcel3D_*.json"))
+    files = sorted(Path(datasets or release).glob("Parcel3D_*.json"))
     if not files:
         return 0, [f"{release}: no Parcel3D_<split>.json (run merge first)"]
     checked, problems = 0, []

@@ -2,17 +2,19 @@
 
 from __future__ import annotations
 
-import hashlib
-import json
 import os
-import shutil
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .errors import MeshError
-from .objio import write_text_atomic
+from .atomic import link_or_copy, write_text_atomic
+from .errors import MeshError, Parcel3DError
+from .hashing import content_key, stable_int
+from .limits import MAX_JSON_BYTES, MAX_MESH_BYTES
+from .records import current_record, write_record
+from .rounding import rounded
+from .safeio import read_bytes
 
 
 @dataclass(frozen=True)
@@ -27,10 +29,6 @@ class VariantParams:
     @classmethod
     def from_dict(cls, d: dict) -> "VariantParams":
         return cls(**{k: type(getattr(cls, k))(v) for k, v in d.items()})
-
-
-def stable_int(text: str) -> int:
-    return int.from_bytes(hashlib.sha256(text.encode("utf-8")).digest()[:4], "big")
 
 
 def scale_factors(seed: int, model: str, index: int, params: VariantParams = VariantParams()) -> np.ndarray:
@@ -93,59 +91,36 @@ def rewrite_mtl(text: str, texture_name: str | None) -> str:
     return "\n".join(out) + "\n"
 
 
-def link_or_copy(src: os.PathLike | str, dst: os.PathLike | str) -> None:
-    """Hard-link ``src`` to ``dst`` (same disk), else copy; atomic either way."""
-    dst = os.fspath(dst)
-    tmp = f"{dst}.tmp-{os.getpid()}"
-    if os.path.lexists(tmp):
-        os.unlink(tmp)
-    try:
-        os.link(src, tmp)
-    except OSError:
-        shutil.copyfile(src, tmp)
-    os.replace(tmp, dst)
+#: Bump when the variant files' content changes for the same inputs.
+VARIANTS_STAGE = 2
 
 
-def _record_matches(path: Path, expected: dict) -> bool:
-    try:
-        old = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return False
-    return {k: old.get(k) for k in expected} == expected
-
-
-def build_model_variants(entry: dict, out_dir: os.PathLike | str, seed: int,
+def build_model_variants(entry: dict, files: dict[str, str], out_dir: os.PathLike | str, seed: int,
                          params: VariantParams = VariantParams()) -> tuple[dict, bool]:
     """Write ``out_dir/<model>/model_NN.obj`` (+ ``model.mtl``, texture link, ``variants.json``).
 
-    ``variants.json`` is written last, so its presence marks a finished model; a finished
-    model with the same source and parameters is skipped. Returns (record, was_skipped).
+    ``files`` maps the entry's roles to their (checked) paths. ``variants.json`` is written
+    last; a model whose record has this key and intact outputs is skipped. Returns
+    (record, was_skipped).
     """
     folder = Path(out_dir) / entry["name"]
     record_path = folder / "variants.json"
-    files = entry["files"]
-    key = {
-        "model": entry["name"],
-        "source_sha256": files["mesh"]["sha256"],
-        "seed": int(seed),
-        "params": asdict(params),
-    }
-    if _record_matches(record_path, key):
-        return json.loads(record_path.read_text(encoding="utf-8")), True
-    mesh_path = Path(files["mesh"]["path"])
-    try:
-        obj_text = mesh_path.read_text(encoding="utf-8", errors="replace")
-    except OSError as exc:
-        raise MeshError(mesh_path, f"cannot read: {exc.strerror or exc}") from None
+    key = content_key({"stage": VARIANTS_STAGE, "model": entry["name"], "seed": int(seed), "params": asdict(params),
+                       "sources": {role: f["sha256"] for role, f in sorted(entry["files"].items())
+                                   if role in ("mesh", "mtl", "texture")}, "obb": entry["obb"]})
+    done = current_record(record_path, key)
+    if done is not None:
+        return done, True
+    obj_text = read_obj_text(files["mesh"])
     folder.mkdir(parents=True, exist_ok=True)
     texture_name = None
     if "texture" in files:
-        src = Path(files["texture"]["path"])
+        src = Path(files["texture"])
         texture_name = "texture" + src.suffix.lower()
         link_or_copy(src, folder / texture_name)
     mtl_text = "newmtl material_0\nKd 1.000000 1.000000 1.000000\n"
     if "mtl" in files:
-        mtl_text = Path(files["mtl"]["path"]).read_text(encoding="utf-8", errors="replace")
+        mtl_text = read_bytes(files["mtl"], max_bytes=MAX_JSON_BYTES, what="material").decode("utf-8", "replace")
     if texture_name and "map_Kd" not in mtl_text:
         mtl_text += f"map_Kd {texture_name}\n"
     write_text_atomic(folder / "model.mtl", rewrite_mtl(mtl_text, texture_name))
@@ -160,10 +135,18 @@ def build_model_variants(entry: dict, out_dir: os.PathLike | str, seed: int,
         variants.append({
             "index": i,
             "file": name,
-            "factors": [round(float(f), 9) for f in factors],
-            "matrix": (np.round(matrix, 9) + 0.0).tolist(),
-            "extents_m": [round(float(e), 9) for e in extents * factors],
+            "factors": rounded(factors),
+            "matrix": rounded(matrix),
+            "extents_m": rounded(extents * factors),
         })
-    record = {**key, "texture": texture_name, "obb": entry["obb"], "variants": variants}
-    write_text_atomic(record_path, json.dumps(record, indent=1, sort_keys=True) + "\n")
-    return record, False
+    record = {"key": key, "model": entry["name"], "seed": int(seed), "params": asdict(params), "texture": texture_name,
+              "obb": entry["obb"], "variants": variants}
+    outputs = [v["file"] for v in variants] + ["model.mtl"] + ([texture_name] if texture_name else [])
+    return write_record(record_path, record, outputs), False
+
+
+def read_obj_text(path: os.PathLike | str) -> str:
+    try:
+        return read_bytes(path, max_bytes=MAX_MESH_BYTES, what="mesh").decode("utf-8", errors="replace")
+    except Parcel3DError as exc:
+        raise MeshError(exc.path, exc.problem) from None

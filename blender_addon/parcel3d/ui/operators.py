@@ -58,7 +58,7 @@ class PARCEL3D_OT_import_gso(bpy.types.Operator):
                     ob, model = import_model(source)
                     imported.append(ob)
                     for w in model.warnings:
-                        self.report({"WARNING"}, w)
+                        self.report({"WARNING"}, f"{model.name}: {w}")
                 except Parcel3DError as exc:
                     failed.append(str(exc))
                     self.report({"WARNING"}, str(exc))

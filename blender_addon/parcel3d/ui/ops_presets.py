@@ -56,8 +56,10 @@ class PARCEL3D_OT_export_preset(bpy.types.Operator):
         from .presets_store import export_file
 
         key = getattr(context.scene.parcel3d, _SETTING[self.kind])
-        if key == "MANIFEST":
-            self.report({"ERROR"}, "Choose a scene preset to export (not 'From Manifest')")
+        from .props import FROM_PLAN
+
+        if key == FROM_PLAN:
+            self.report({"ERROR"}, "Choose a scene preset to export (not 'From Plan')")
             return {"CANCELLED"}
         try:
             path = export_file(self.kind, key, bpy.path.abspath(self.filepath))

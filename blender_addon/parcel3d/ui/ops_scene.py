@@ -1,32 +1,36 @@
 """Scene panel operators: sample a scene of the plan, load / save a scene spec, preview render."""
 
-import json
 from pathlib import Path
 
 import bpy
 from bpy.props import StringProperty
 
 
-def read_spec(path: str, line: int) -> dict:
-    """Spec number ``line`` (1-based) of a .jsonl file, or the spec inside a scene's annotations.json."""
+def read_spec(path: str, line: int) -> tuple[dict, Path]:
+    """(spec, its release folder): spec number ``line`` (1-based) of a .jsonl file, or the spec
+    inside a scene's annotations.json. The release is the folder above holding the asset
+    registry, else the add-on's output folder (for specs saved elsewhere)."""
     from ..core.errors import ConfigError
+    from ..core.jsonfile import loads_strict
+    from ..core.layout import find_release
+    from ..core.limits import MAX_SPECS_BYTES
+    from ..core.safeio import read_text
     from ..core.spec import parse_spec_line, validate_spec
+    from .preferences import output_folder
 
     p = Path(bpy.path.abspath(path))
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(p, f"cannot read: {exc.strerror or exc}") from None
+    text = read_text(p, max_bytes=MAX_SPECS_BYTES, what="spec file")
+    release = find_release(p) or find_release(output_folder())
+    if release is None:
+        raise ConfigError(p, "lies in no planned release and the output folder is none either (no "
+                             "assets/registry.json): load specs from a release folder")
     if p.suffix == ".jsonl":
         lines = text.splitlines()
         if not 1 <= line <= len(lines):
             raise ConfigError(p, f"has {len(lines)} specs; line {line} does not exist")
-        return parse_spec_line(lines[line - 1], f"{p}:{line}")
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ConfigError(p, f"is not valid JSON: {exc.msg} at line {exc.lineno}") from None
-    return validate_spec(doc.get("spec", doc), p)
+        return parse_spec_line(lines[line - 1], f"{p}:{line}"), release
+    doc = loads_strict(text, p, "annotations")
+    return validate_spec(doc.get("spec", doc) if isinstance(doc, dict) else doc, p), release
 
 
 def carry_settings(src: bpy.types.Scene, dst: bpy.types.Scene) -> None:
@@ -57,7 +61,7 @@ class PARCEL3D_OT_load_scene_spec(bpy.types.Operator):
         source = context.scene
         settings = source.parcel3d
         try:
-            scene = load_spec(read_spec(settings.spec_path, settings.spec_line), context)
+            scene = load_spec(*read_spec(settings.spec_path, settings.spec_line), context)
         except Parcel3DError as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
@@ -76,31 +80,23 @@ class PARCEL3D_OT_sample_scene(bpy.types.Operator):
     def execute(self, context):
         from ..bl.spec_gui import load_spec
         from ..core.errors import Parcel3DError
-        from ..core.manifest import load_manifest
-        from ..core.parcel_look import load_pools
-        from ..core.scene_plan import ScenePlanner
-        from .ops_farm import manifest_file
-        from .preferences import output_folder, prefs
+        from ..core.scene_plan import planner_from_release
+        from .preferences import output_folder
+        from .props import FROM_PLAN
 
         source = context.scene
         settings = source.parcel3d
         release = Path(output_folder(context))
-        catalog_path = release / "catalog.json"
         try:
-            if not catalog_path.is_file():
-                raise Parcel3DError(release, "has no catalog.json: run Plan in the Farm panel first")
-            from .props import FROM_MANIFEST
+            planner = planner_from_release(release)  # the plan's own manifest, preset and assets
+            if settings.scene_preset != FROM_PLAN:
+                from ..core.presets import load_preset
+                from ..core.scene_plan import ScenePlanner
 
-            overrides = [] if settings.scene_preset == FROM_MANIFEST else [f"scenes.preset={settings.scene_preset}"]
-            if prefs(context).hdri_folder:
-                overrides.append(f'assets.hdri=["{bpy.path.abspath(prefs(context).hdri_folder)}"]')
-            manifest = load_manifest(manifest_file(context), overrides)
-            catalog = json.loads(catalog_path.read_text(encoding="utf-8"))
-            assets = release / "assets"
-            pools = load_pools(assets / "textures", assets / "labels", manifest["textures"], manifest["decals"])
-            planner = ScenePlanner(catalog, assets / "scaled", manifest, assets / "damaged", pools)
+                planner = ScenePlanner(planner.registry, planner.manifest,
+                                       load_preset("scenes", settings.scene_preset))
             spec = planner.scene(settings.scene_index)
-            scene = load_spec(spec, context)
+            scene = load_spec(spec, release, context)
             carry_settings(source, scene)
         except Parcel3DError as exc:
             self.report({"ERROR"}, str(exc))
@@ -130,12 +126,13 @@ class PARCEL3D_OT_save_scene_spec(bpy.types.Operator):
     def execute(self, context):
         from ..bl.spec_gui import spec_from_scene
         from ..core.errors import Parcel3DError
-        from ..core.objio import write_text_atomic
+        from ..core.atomic import write_text_atomic
+        from ..core.spec import spec_line
 
         try:
             spec = spec_from_scene(context.scene)
             path = Path(bpy.path.abspath(self.filepath))
-            write_text_atomic(path, json.dumps(spec, sort_keys=True) + "\n")
+            write_text_atomic(path, spec_line(spec))
         except (Parcel3DError, OSError) as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
@@ -157,21 +154,22 @@ class PARCEL3D_OT_render_scene_spec(bpy.types.Operator):
         from ..bl.render import render_spec
         from ..bl.spec_gui import spec_from_scene
         from ..core.errors import Parcel3DError
-        from ..core.scene_outputs import scene_dir_rel
-        from .preferences import output_folder
+        from ..bl.spec_gui import RELEASE_KEY
 
-        root = Path(output_folder(context)) / "gui"
         wm = context.window_manager
         wm.progress_begin(0, 1)
         try:
             spec = spec_from_scene(context.scene)
-            render_spec(spec, root, in_file=True)
+            release = Path(context.scene[RELEASE_KEY])
+            # one folder per edit: a second preview of another edit never overwrites the first
+            folder = release / "gui" / f"{spec['scene_id']}-{spec['hash'][:10]}"
+            render_spec(spec, release, in_file=True, folder=folder)
         except Parcel3DError as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
         finally:
             wm.progress_end()
-        rgb = root / scene_dir_rel(spec) / "rgb.png"
+        rgb = folder / "rgb.png"
         image = bpy.data.images.load(str(rgb), check_existing=False)
         image.name = f"Parcel3D {spec['scene_id']}"
         for area in (context.screen.areas if context.screen else []):

@@ -63,7 +63,7 @@ def body(preset: dict) -> dict:
 
 def save(kind: str, name: str, preset: dict) -> Path:
     """Write ``user:name``; never touches the shipped presets."""
-    from ..core.objio import write_text_atomic
+    from ..core.atomic import write_text_atomic
 
     if not NAME_RE.fullmatch(name):
         raise ConfigError(None, f"preset name {name!r}: use letters, digits, '_' or '-'")
@@ -82,7 +82,7 @@ def import_file(kind: str, path: str | Path) -> str:
 
 
 def export_file(kind: str, key: str, path: str | Path) -> Path:
-    from ..core.objio import write_text_atomic
+    from ..core.atomic import write_text_atomic
 
     path = Path(path)
     write_text_atomic(path, json.dumps(body(load(kind, key)), indent=1, sort_keys=True) + "\n")

@@ -10,15 +10,15 @@ from ..core.manifest import DEFAULTS
 _ENUM_CACHE: dict[str, list] = {}
 
 
-#: The Scene panel's "use the manifest's scene preset" choice.
-FROM_MANIFEST = "MANIFEST"
+#: The Scene panel's "use the plan's own scene preset" choice.
+FROM_PLAN = "PLAN"
 
 
 def _preset_items(kind: str):
     def items(self, context):
         from .presets_store import available
 
-        first = [(FROM_MANIFEST, "From Manifest", "The manifest's scenes.preset")] if kind == "scenes" else []
+        first = [(FROM_PLAN, "From Plan", "The scene preset the release was planned with")] if kind == "scenes" else []
         _ENUM_CACHE[kind] = first + [(key, label, f"{kind.title()} preset {label}") for key, label in available(kind)]
         return _ENUM_CACHE[kind]
 
