@@ -1,8 +1,10 @@
-"""Shared fixtures: the sample pack, its catalog, ../shared, and a clean Blender session."""
+"""Shared fixtures: the sample pack, its catalog, a planned tiny release, ../shared, a clean Blender session."""
 
 from __future__ import annotations
 
+import copy
 import os
+import shutil
 import sys
 
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # before numpy: see farm/__init__.py
@@ -38,10 +40,11 @@ def sample_pack(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
-def demo_manifest() -> dict:
+def demo_manifest(sample_pack) -> dict:
+    """The repository's manifest with the test session's sample pack as its GSO root."""
     from parcel3d.core.manifest import load_manifest
 
-    return load_manifest(REPO / "manifest.json")
+    return load_manifest(REPO / "manifest.json", [f'assets.gso=["{sample_pack}"]'])
 
 
 @pytest.fixture(scope="session")
@@ -50,6 +53,7 @@ def sample_catalog(sample_pack, demo_manifest, tmp_path_factory) -> tuple[Path, 
 
     out = tmp_path_factory.mktemp("catalog") / "catalog.json"
     doc = run_catalog([str(sample_pack)], out, demo_manifest, workers=2)
+    doc.pop("_stats")
     return out, doc
 
 
@@ -78,8 +82,6 @@ def sample_variants(sample_catalog, demo_manifest, tmp_path_factory) -> Path:
 
 
 def tiny_manifest(demo_manifest: dict, **render) -> dict:
-    import copy
-
     m = copy.deepcopy(demo_manifest)
     m["render"].update({"width": 160, "height": 120, "samples": 2, **render})
     m["scenes"]["per_group"] = 2
@@ -87,36 +89,107 @@ def tiny_manifest(demo_manifest: dict, **render) -> dict:
 
 
 def rehash(spec: dict) -> dict:
-    from parcel3d.core.spec import spec_hash
+    """A spec edited by a test, made valid again (assets listed, hash recomputed)."""
+    from parcel3d.core.spec import referenced_assets, with_hash
 
-    spec["hash"] = spec_hash(spec)
-    return spec
-
-
-@pytest.fixture(scope="session")
-def specs(sample_catalog, sample_variants, demo_manifest):
-    """One tiny scene spec per group (160x120, 4 samples)."""
-    from farm.stages.plan import plan_specs
-
-    m = tiny_manifest(demo_manifest, samples=4)
-    m["scenes"]["per_group"] = 1
-    return plan_specs(sample_catalog[1], sample_variants, m)
+    spec = copy.deepcopy(spec)
+    known = spec.get("assets", {})
+    spec["assets"] = {i: known[i] for i in sorted(referenced_assets(spec)) if i in known}
+    return with_hash(spec)
 
 
-@pytest.fixture(scope="session")
-def release(specs, tmp_path_factory):
-    """Three scenes rendered by the worker (the third without distractors) and merged."""
-    import copy
+def write_manifest(path: Path, manifest: dict) -> Path:
+    import json
 
-    pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(json.dumps({k: v for k, v in manifest.items() if not k.startswith("_")}))
+    return Path(path)
+
+
+def plan_release(out: Path, manifest: dict, workers: int = 2, env: dict | None = None) -> Path:
+    """Run the real plan (every asset stage) into ``out``, as a user would: ``python -m farm plan``
+    in its own process (a test process that imported bpy must not fork Blender workers)."""
+    import subprocess
+
+    path = write_manifest(Path(out).parent / f"{Path(out).name}.manifest.json", manifest)
+    proc = subprocess.run([sys.executable, "-m", "farm", "plan", "--manifest", str(path), "--out", str(out),
+                           "--workers", str(workers)], cwd=REPO, capture_output=True, text=True, timeout=900,
+                          env={**os.environ, **(env or {})})
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return Path(out)
+
+
+def copy_release(src: Path, dst: Path) -> Path:
+    """A planned release's catalog, assets and specs in a new folder (hard links: cheap), no scenes."""
+    for name in ("catalog.json", "assets", "specs", "extracted"):
+        s = Path(src) / name
+        if s.is_dir():
+            shutil.copytree(s, Path(dst) / name, copy_function=os.link)
+        elif s.is_file():
+            Path(dst).mkdir(parents=True, exist_ok=True)
+            os.link(s, Path(dst) / name)
+    return Path(dst)
+
+
+def read_plan(release: Path) -> list[dict]:
+    import json
+
+    return [json.loads(line) for line in (Path(release) / "specs" / "scenes.jsonl").read_text().splitlines()]
+
+
+def write_plan(release: Path, specs: list[dict]) -> Path:
     from farm.stages.plan import write_specs
+
+    path = Path(release) / "specs" / "scenes.jsonl"
+    write_specs(specs, path)
+    return path
+
+
+@pytest.fixture(scope="session")
+def planned(demo_manifest, tmp_path_factory) -> Path:
+    """A planned tiny release of the sample pack: one intact scene per group (160x120, 4 samples),
+    3 boards at 64 px and the decal artwork; no damage (see test_damage for damaged scenes)."""
+    m = tiny_manifest(demo_manifest, samples=4)
+    m["scenes"].update(per_group=1, damaged_fraction=0.0)
+    m["textures"].update(count=3, size=64, composite_size=256)
+    return plan_release(tmp_path_factory.mktemp("planned") / "release", m)
+
+
+@pytest.fixture(scope="session")
+def specs(planned) -> list[dict]:
+    """The planned release's specs (one per group)."""
+    return read_plan(planned)
+
+
+@pytest.fixture(scope="session")
+def release(planned, specs, tmp_path_factory):
+    """Three scenes rendered by the worker (the third without distractors) and merged."""
+    pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")
     from farm.release.commands import run_merge
     from farm.render.worker import run_worker
 
-    out = tmp_path_factory.mktemp("release")
+    out = copy_release(planned, tmp_path_factory.mktemp("release") / "rel")
     chosen = [specs[0], specs[1], rehash({**copy.deepcopy(specs[2]), "distractors": []})]
-    write_specs(chosen, out / "specs" / "scenes.jsonl")
+    write_plan(out, chosen)
     summary = run_worker(out / "specs" / "scenes.jsonl", out)
     assert summary["failed"] == [] and summary["rendered"] == 3
     run_merge(out)
     return out, chosen
+
+
+def planner(release: Path, manifest: dict, preset: str | dict = "paper"):
+    """A scene planner over a planned release's registry with another manifest (no stage reruns)."""
+    from parcel3d.core.manifest import release_manifest
+    from parcel3d.core.presets import load_preset
+    from parcel3d.core.registry import Registry
+    from parcel3d.core.scene_plan import ScenePlanner
+
+    preset = load_preset("scenes", preset) if isinstance(preset, str) else preset
+    return ScenePlanner(Registry.load(release), release_manifest(manifest), preset)
+
+
+def resolved(release: Path, spec: dict):
+    from parcel3d.core.registry import Registry
+    from parcel3d.core.spec_files import resolve
+
+    return resolve(spec, Registry.load(release))

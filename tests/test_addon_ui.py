@@ -279,29 +279,24 @@ def test_farm_job_bakes_a_texture_set_in_the_background(blender, output):
         bpy.ops.parcel3d.farm_job(kind="render")
 
 
-def test_sample_scene_is_the_farms_scene(blender, output, sample_catalog, sample_variants, demo_manifest, tmp_path):
-    from conftest import tiny_manifest
+def test_sample_scene_is_the_farms_scene(blender, output, planned, specs):
+    from conftest import copy_release
 
-    from farm.stages.plan import plan_specs
-
-    output.mkdir(parents=True)
-    (output / "catalog.json").write_text(sample_catalog[0].read_text())
-    (output / "assets").mkdir()
-    (output / "assets" / "scaled").symlink_to(sample_variants)
-    manifest = tiny_manifest(demo_manifest)
-    manifest["scenes"]["per_group"] = 2
-    manifest["scenes"]["damaged_fraction"] = 0.0
-    path = tmp_path / "manifest.json"
-    path.write_text(json.dumps({k: v for k, v in manifest.items() if not k.startswith("_")}))
+    copy_release(planned, output)  # the release folder alone: no checkout, manifest or asset roots needed
     settings = bpy.context.scene.parcel3d
-    settings.manifest_path, settings.scene_index, settings.seed = str(path), 3, 11
+    settings.scene_index, settings.seed = 3, 11
     assert bpy.ops.parcel3d.sample_scene() == {"FINISHED"}
     scene = bpy.context.window.scene
-    spec = json.loads(scene["parcel3d_spec"])
-    farm_spec = plan_specs(json.loads(sample_catalog[0].read_text()), output / "assets" / "scaled", manifest)[3]
-    assert spec == farm_spec
+    assert json.loads(scene["parcel3d_spec"]) == specs[3]  # exactly the plan's scene 3
     assert scene.parcel3d.seed == 11  # the panels' values follow into the new scene
-    assert scene.objects["Target"].pass_index == 1 and scene.camera is not None
+    target = [ob for ob in scene.objects if ob.get("parcel3d_role") == "target"]
+    assert len(target) == 1 and target[0].pass_index == 1 and scene.camera is not None
+    # a second scene of the same plan into the same file: its objects get other names, the roles still hold
+    bpy.context.scene.parcel3d.scene_index = 4
+    assert bpy.ops.parcel3d.sample_scene() == {"FINISHED"}
+    second = bpy.context.window.scene
+    assert second != scene and json.loads(second["parcel3d_spec"]) == specs[4]
+    assert sum(ob.get("parcel3d_role") == "target" for ob in second.objects) == 1
 
 
 def test_spec_round_trip_gives_the_farms_pixels(blender, release, output):
@@ -316,10 +311,11 @@ def test_spec_round_trip_gives_the_farms_pixels(blender, release, output):
     assert scene.name == chosen[0]["scene_id"] and "Cube" in bpy.data.objects  # the artist's work is kept
     assert bpy.ops.parcel3d.render_scene_spec() == {"FINISHED"}
     rel = f"scenes/{chosen[0]['split']}/{chosen[0]['scene_id']}"
+    gui = out / "gui" / f"{chosen[0]['scene_id']}-{chosen[0]['hash'][:10]}"
     farm_rgb = np.asarray(Image.open(out / rel / "rgb.png"))
-    gui_rgb = np.asarray(Image.open(output / "gui" / rel / "rgb.png"))
+    gui_rgb = np.asarray(Image.open(gui / "rgb.png"))
     assert np.array_equal(farm_rgb, gui_rgb)
-    assert (out / rel / "mask.png").read_bytes() == (output / "gui" / rel / "mask.png").read_bytes()
+    assert (out / rel / "mask.png").read_bytes() == (gui / "mask.png").read_bytes()
 
 
 def test_save_scene_spec_records_what_the_artist_moved(blender, release, tmp_path):
@@ -330,7 +326,7 @@ def test_save_scene_spec_records_what_the_artist_moved(blender, release, tmp_pat
     settings.spec_path, settings.spec_line = str(out / "specs" / "scenes.jsonl"), 3
     assert bpy.ops.parcel3d.load_scene_spec() == {"FINISHED"}
     scene = bpy.context.window.scene
-    target = scene.objects["Target"]
+    target = next(ob for ob in scene.objects if ob.get("parcel3d_role") == "target")
     target.location.x += 0.1
     target.rotation_euler.z += math.radians(30)
     scene.render.resolution_x = 200

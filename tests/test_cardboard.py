@@ -28,13 +28,13 @@ def test_bad_cardboard_presets_name_the_key_and_file(tmp_path):
     path = tmp_path / "shiny.json"
     path.write_text(json.dumps({"glitter": 0.5}))
     with pytest.raises(ConfigError, match="shiny.json.*unknown key 'glitter'"):
-        load_preset("cardboard", str(path))
+        load_preset("cardboard", str(path), allow_file=True)
     path.write_text(json.dumps({"dirt": [0.8, 0.2]}))
-    with pytest.raises(ConfigError, match="dirt: low 0.8 is above high 0.2"):
-        check_preset(load_preset("cardboard", str(path)), str(path))
+    with pytest.raises(ConfigError, match="shiny.json: 'dirt' must have low <= high"):
+        check_preset(load_preset("cardboard", str(path), allow_file=True), str(path))
     path.write_text(json.dumps({"roughness": [0.5, 1.5]}))
-    with pytest.raises(ConfigError, match="roughness: values must lie in \\[0, 1\\]"):
-        check_preset(load_preset("cardboard", str(path)), str(path))
+    with pytest.raises(ConfigError, match="shiny.json: 'roughness' must be within \\[0, 1\\]"):
+        check_preset(load_preset("cardboard", str(path), allow_file=True), str(path))
 
 
 def test_parameters_are_seeded_per_index_and_follow_the_preset_weights():

@@ -34,18 +34,25 @@ def test_sample_pack_lands_in_intended_classes(sample_catalog):
     assert doc["skipped"] == [] and doc["summary"]["warnings"] == 0
 
 
-def test_catalog_format_and_checksums(sample_catalog):
+def test_catalog_format_and_checksums(sample_catalog, sample_pack):
     import hashlib
 
-    _, doc = sample_catalog
+    from parcel3d.core.roots import Roots
+
+    path, doc = sample_catalog
+    roots = Roots([sample_pack], path.parent)
+    text = path.read_text()
+    assert str(sample_pack) not in text and str(path.parent) not in text  # no machine paths stored
     for m in doc["models"]:
-        for key in ("name", "class", "chamfer", "normal_consistency", "brand", "category", "group", "split", "files"):
+        for key in ("name", "class", "chamfer", "normal_consistency", "brand", "category", "group", "split", "files",
+                    "key"):
             assert key in m
         for role in ("mesh", "mtl", "texture", "metadata"):
             f = m["files"][role]
-            assert hashlib.sha256(Path(f["path"]).read_bytes()).hexdigest() == f["sha256"]
+            assert f["path"].startswith("gso:") or f["path"].startswith("extracted/")
+            assert hashlib.sha256(roots.resolve(f["path"]).read_bytes()).hexdigest() == f["sha256"]
     zipped = [m for m in doc["models"] if m["source"].endswith(".zip")]
-    assert len(zipped) == 2 and all(Path(m["files"]["mesh"]["path"]).is_file() for m in zipped)
+    assert len(zipped) == 2 and all(m["files"]["mesh"]["path"].startswith("extracted/") for m in zipped)
     brands = {m["name"]: m["brand"] for m in doc["models"]}
     assert brands["Dr_Gruen_Mint_Tea"] == "Dr. Grün" and brands["Trailrunner_Shoebox_39"] == ""
     groups = {m["name"]: m["group"] for m in doc["models"]}
@@ -55,10 +62,16 @@ def test_catalog_format_and_checksums(sample_catalog):
 def test_deterministic_and_independent_of_worker_count(sample_pack, demo_manifest, tmp_path):
     a = run_catalog([str(sample_pack)], tmp_path / "a" / "catalog.json", demo_manifest, workers=1)
     b = run_catalog([str(sample_pack)], tmp_path / "b" / "catalog.json", demo_manifest, workers=2)
-    strip = lambda d: json.dumps([{k: v for k, v in m.items() if k not in ("files", "source")} for m in d["models"]])
-    assert strip(a) == strip(b)
+    assert (tmp_path / "a/catalog.json").read_bytes() == (tmp_path / "b/catalog.json").read_bytes()
+    assert a.pop("_stats") == {"scored": 22, "reused": 0, "skipped": 0}
     again = run_catalog([str(sample_pack)], tmp_path / "a" / "catalog.json", demo_manifest, workers=2)
-    assert json.dumps(again) == json.dumps(a)
+    assert again.pop("_stats") == {"scored": 0, "reused": 22, "skipped": 0}  # keyed by content: nothing rescored
+    assert json.dumps(again, sort_keys=True) == json.dumps(a, sort_keys=True)
+    # the same models under another root path (moved, renamed): same bytes, nothing rescored
+    moved = tmp_path / "elsewhere" / "pack"
+    shutil.copytree(sample_pack, moved)
+    c = run_catalog([str(moved)], tmp_path / "a" / "catalog.json", demo_manifest, workers=2)
+    assert c.pop("_stats")["reused"] == 22 and json.dumps(c, sort_keys=True) == json.dumps(a, sort_keys=True)
 
 
 def _model(root: Path, name: str, obj_text: str, meta: str | None = None):
@@ -100,7 +113,7 @@ def test_bad_inputs_are_one_line_errors_and_the_batch_goes_on(sample_pack, tmp_p
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(out.read_text())
     assert sorted(m["name"] for m in doc["models"]) == ["Dr_Gruen_Mint_Tea", "NoTexture"]
-    errors = {Path(s["source"]).name: s["error"] for s in doc["skipped"]}
+    errors = {s["source"].removeprefix("gso:"): s["error"] for s in doc["skipped"]}
     assert set(errors) == {"Truncated", "NanMesh", "ZeroArea", "BadMeta", "Escape.zip", "Unreadable", "Dangling"}
     expect = {
         "Truncated": ("Truncated/meshes/model.obj", "truncated"),
@@ -112,9 +125,9 @@ def test_bad_inputs_are_one_line_errors_and_the_batch_goes_on(sample_pack, tmp_p
         "Dangling": ("Dangling", "cannot read folder"),
     }
     for name, (file_part, problem) in expect.items():
-        assert file_part in errors[name] and problem in errors[name], errors[name]
-        assert "\n" not in errors[name]
-        assert errors[name] in proc.stdout  # the printed summary lists it
+        assert f"gso:{file_part}" in errors[name] and problem in errors[name], errors[name]
+        assert "\n" not in errors[name] and str(root) not in errors[name]  # stored without machine paths
+        assert f"{root}/{file_part}" in proc.stdout  # the printed summary names the real file
     no_tex = next(m for m in doc["models"] if m["name"] == "NoTexture")
     assert "texture" not in no_tex["files"] and any("texture not found" in w for w in no_tex["warnings"])
     assert not (tmp_path / "outside.txt").exists() and not (root.parent / "outside.txt").exists()
@@ -129,13 +142,14 @@ def test_variants_command_builds_resumes_and_matches_factors(sample_catalog, dem
 
     catalog_path, doc = sample_catalog
     out = tmp_path / "scaled"
-    built, done, errors = run_variants(catalog_path, out, demo_manifest, workers=2)
-    assert (built, done, errors) == (12, 0, [])
-    assert run_variants(catalog_path, out, demo_manifest, workers=2)[:2] == (0, 12)  # resumed, nothing redone
+    first = run_variants(catalog_path, out, demo_manifest, workers=2)
+    assert (first["built"], first["reused"], first["failed"]) == (12, 0, [])
+    again = run_variants(catalog_path, out, demo_manifest, workers=2)
+    assert (again["built"], again["reused"]) == (0, 12)  # resumed, nothing redone
     entry = next(m for m in doc["models"] if m["name"] == "Polar_Fizz_Cola_12_Pack")
     record = json.loads((out / entry["name"] / "variants.json").read_text())
     assert len(record["variants"]) == 10
-    original = read_obj(entry["files"]["mesh"]["path"])
+    original = read_obj(demo_manifest["assets"]["gso"][0] + "/" + entry["files"]["mesh"]["path"].removeprefix("gso:"))
     for v in record["variants"]:
         factors = scale_factors(demo_manifest["seed"], entry["name"], v["index"])
         assert v["factors"] == pytest.approx(factors, abs=1e-9)
@@ -148,6 +162,11 @@ def test_variants_command_builds_resumes_and_matches_factors(sample_catalog, dem
         assert scaled.face_uvs is not None and (scaled.face_uvs == original.face_uvs).all()
     mtl = (out / entry["name"] / "model.mtl").read_text()
     assert "map_Kd texture.png" in mtl and (out / entry["name"] / "texture.png").is_file()
+    # a damaged output is rebuilt: "the file exists" never counts as done
+    (out / entry["name"] / "model_03.obj").write_text("v 0 0 0\n")
+    third = run_variants(catalog_path, out, demo_manifest, workers=2)
+    assert (third["built"], third["reused"]) == (1, 11)
+    assert read_obj(out / entry["name"] / "model_03.obj").vertices.shape == scaled.vertices.shape
 
 
 def test_cli_help_and_missing_roots(tmp_path):
@@ -155,7 +174,7 @@ def test_cli_help_and_missing_roots(tmp_path):
     assert proc.returncode == 0 and "--gso" in proc.stdout and "Chamfer" in proc.stdout
     proc = subprocess.run([sys.executable, "-m", "farm", "catalog", "--gso", str(tmp_path / "nope"), "--out",
                            str(tmp_path / "c.json")], cwd=REPO, capture_output=True, text=True)
-    assert proc.returncode == 1 and "GSO root is not a folder or zip" in proc.stdout
+    assert proc.returncode == 1 and f"{tmp_path / 'nope'}: GSO root (assets.gso) is not a folder or a zip" in proc.stderr
 
 
 def test_real_gso_sample_catalog(shared_dir, demo_manifest, tmp_path):

@@ -27,19 +27,20 @@ def test_shipped_presets_validate_and_differ():
 
 def test_preset_errors_name_the_key(tmp_path):
     bad = tmp_path / "bad.json"
+    load = lambda: load_preset("damage", str(bad), allow_file=True)
     bad.write_text('{"material": {"stifness": [1, 2]}}')
     with pytest.raises(ConfigError) as err:
-        load_preset("damage", str(bad))
+        load()
     assert "material.stifness" in str(err.value) and str(bad) in str(err.value)
-    bad.write_text('{"drop": {"orientation": "sideways"}}')
-    with pytest.raises(ConfigError, match="drop.orientation"):
-        check_preset(load_preset("damage", str(bad)), str(bad))
-    bad.write_text('{"drop": {"height_m": [2.0, 1.0]}}')
-    with pytest.raises(ConfigError, match="drop.height_m"):
-        check_preset(load_preset("damage", str(bad)), str(bad))
-    bad.write_text('{"material": {"mass": "heavy"}}')
-    with pytest.raises(ConfigError, match="material.mass"):
-        load_preset("damage", str(bad))
+    for text, key in (('{"drop": {"orientation": "sideways"}}', "drop.orientation"),
+                      ('{"drop": {"height_m": [2.0, 1.0]}}', "drop.height_m"),
+                      ('{"material": {"mass": "heavy"}}', "material.mass"),
+                      ('{"drop": {"frames": 100000}}', "drop.frames"),  # the panel's limit (500) holds for files
+                      ('{"template": {"cells_longest": 500}}', "template.cells_longest")):
+        bad.write_text(text)
+        with pytest.raises(ConfigError, match=key.replace(".", r"\.")) as err:
+            load()
+        assert str(bad) in str(err.value)
 
 
 def test_drop_parameters_are_seeded_and_orient_the_box():
@@ -115,41 +116,42 @@ def test_damage_command_isolates_failures(sample_catalog, sample_variants, tmp_p
 
 
 @pytest.fixture(scope="module")
-def damaged_dir(sample_catalog, sample_variants, tmp_path_factory):
+def damaged_release(demo_manifest, tmp_path_factory):
+    """A planned release whose scenes are all damaged (one quick drop per picked model)."""
     pytest.importorskip("bpy", reason="bpy is not installed")
-    from farm.stages.damage import damage_one, plan_items
+    from conftest import plan_release, tiny_manifest
 
-    preset = check_preset(load_preset("damage", "paper"))
-    preset["template"]["cells_longest"] = 10
-    out = tmp_path_factory.mktemp("damaged")
-    for item in plan_items(sample_catalog[1], sample_variants, 6, seed=3):
-        damage_one(item, out=str(out), preset=preset, window=(0.75, 0.9), max_retries=6, seed=3, preview=False)
-    return out
+    users = tmp_path_factory.mktemp("user_presets")
+    (users / "damage").mkdir()
+    (users / "damage" / "quick.json").write_text(json.dumps({"template": {"cells_longest": 10}}))
+    m = tiny_manifest(demo_manifest, samples=2)
+    m["scenes"].update(damaged_fraction=1.0, per_group=2)
+    m["damage"].update(per_model=1, preset="user:quick", max_retries=6)
+    m["textures"].update(count=3, size=32)
+    return plan_release(tmp_path_factory.mktemp("damaged") / "rel", m, env={"PARCEL3D_USER_PRESETS": str(users)})
 
 
 @pytest.mark.blender
-def test_damaged_scenes_face_the_impact_and_validate(sample_catalog, sample_variants, damaged_dir, demo_manifest,
-                                                     tmp_path):
-    from conftest import tiny_manifest
+def test_damaged_scenes_face_the_impact_and_validate(damaged_release):
+    from conftest import read_plan
 
-    from farm.stages.plan import plan_specs
     from parcel3d.bl.render import render_spec
+    from parcel3d.core.registry import Registry
     from parcel3d.core.validate import check_record
 
-    m = tiny_manifest(demo_manifest, samples=2)
-    m["scenes"]["damaged_fraction"] = 1.0
-    m["scenes"]["per_group"] = 2
-    specs = plan_specs(sample_catalog[1], sample_variants, m, damaged_dir)
+    specs = read_plan(damaged_release)
+    registry = Registry.load(damaged_release)
     damaged = [s for s in specs if s["category"] == "damaged box"]
-    groups_with_damage = {json.loads(p.read_text())["model"] for p in damaged_dir.glob("*/*/damage.json")}
-    assert damaged and all(s["target"]["model"] in groups_with_damage for s in damaged)
+    assert len(damaged) == len(specs) == 12
     for s in damaged:
         d = s["target"]["damage"]
+        asset = registry.get(s["target"]["asset"])
+        assert asset["kind"] == "damaged" and asset["model"] == s["target"]["model"]
+        assert registry.get(asset["rest"])["group"] == asset["group"]  # painted on its own variant
         if d["impact_visible"]:
             diff = (s["camera"]["azimuth_deg"] - d["impact_azimuth_deg"] + 180) % 360 - 180
             assert abs(diff) <= 30 + 1e-9
         assert 0.75 <= d["volume_ratio"] <= 0.9 + 0.02  # smoothing moves it a little
-        assert s["target"]["mesh"].endswith("model.obj") and "damaged" in s["target"]["mesh"]
-    rec, _ = render_spec(damaged[0], tmp_path)
+    rec, _ = render_spec(damaged[0], damaged_release)
     assert rec["annotations"][0]["category_name"] == "damaged box" and rec["annotations"][0]["category_id"] == 1
-    assert check_record(tmp_path, rec["image"], rec["annotations"][0]) == []
+    assert check_record(damaged_release, rec["image"], rec["annotations"][0]) == []

@@ -13,19 +13,20 @@ from farm.render.worker import read_specs
 def test_plan_command_is_deterministic_and_skips_when_up_to_date(sample_pack, tmp_path):
     args = [sys.executable, "-m", "farm", "plan", "--out", str(tmp_path / "rel"), "--workers", "2",
             "--set", f'assets.gso=["{sample_pack}"]', "--set", "scenes.per_group=1",
-            "--set", "textures.count=2", "--set", "textures.size=32",
+            "--set", "textures.count=3", "--set", "textures.size=32", "--set", "scenes.damaged_fraction=0",
             "--set", "render.width=64", "--set", "render.height=48"]
     first = subprocess.run(args, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert first.returncode == 0, first.stderr
     specs = (tmp_path / "rel/specs/scenes.jsonl").read_text().splitlines()
     assert len(specs) == 6 and all(json.loads(s)["render"]["width"] == 64 for s in specs)
     # the plan baked the boards and drew the label set it needs, and the specs use them
-    assert len(json.loads((tmp_path / "rel/assets/textures/textures.json").read_text())["items"]) == 2
+    assert len(json.loads((tmp_path / "rel/assets/textures/textures.json").read_text())["items"]) == 3
     assert (tmp_path / "rel/assets/labels/labels.json").is_file()
     looks = [json.loads(s) for s in specs]
     assert any(s["texture"]["kind"] == "cardboard" for s in looks) and any(s["decals"] for s in looks)
     again = subprocess.run(args, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert "plan: up to date" in again.stdout
+    assert "catalog: 0 scored, 22 unchanged" in again.stdout and "variants: 0 models built, 12 unchanged" in again.stdout
     three = subprocess.run(args + ["--num-shards", "3"], cwd=REPO, capture_output=True, text=True, timeout=300)
     shards = sorted((tmp_path / "rel/specs").glob("shard-*-of-00003.jsonl"))
     assert three.returncode == 0 and [p.name for p in shards][0] == "shard-00000-of-00003.jsonl"

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO, tiny_manifest
+from conftest import REPO, copy_release, planner, tiny_manifest
 from PIL import Image
 
 from farm.stages.plan import plan_specs, write_specs
@@ -22,12 +22,29 @@ pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not insta
 
 
 @pytest.fixture(scope="module")
-def spec_file(sample_catalog, sample_variants, demo_manifest, tmp_path_factory):
+def spec_file(planned, demo_manifest, tmp_path_factory):
+    """Six tiny specs (64x48, 1 sample) of the planned release, in a file outside it."""
     m = tiny_manifest(demo_manifest, width=64, height=48, samples=1)
-    m["scenes"]["per_group"] = 1
+    m["scenes"].update(per_group=1, damaged_fraction=0.0)
+    m["textures"]["count"] = 3
     path = tmp_path_factory.mktemp("plan") / "scenes.jsonl"
-    write_specs(plan_specs(sample_catalog[1], sample_variants, m), path)
+    write_specs(plan_specs(planner(planned, m)), path)
     return path
+
+
+def planned_copy(planned, folder, spec_file):
+    """A fresh copy of the planned release whose plan is ``spec_file`` (rendered from its assets)."""
+    import shutil
+
+    out = copy_release(planned, folder)
+    (out / "specs" / "scenes.jsonl").unlink()  # a hard link into the shared release: replace, never edit
+    shutil.copyfile(spec_file, out / "specs" / "scenes.jsonl")
+    return out
+
+
+@pytest.fixture
+def tmp_path(planned, spec_file, tmp_path):
+    return planned_copy(planned, tmp_path / "rel", spec_file)
 
 
 def farm(*args, timeout=600, **kw):
@@ -53,8 +70,8 @@ def outputs(out: Path) -> dict:
 
 
 @pytest.fixture(scope="module")
-def reference(spec_file, tmp_path_factory):
-    out = tmp_path_factory.mktemp("one_shard")
+def reference(spec_file, planned, tmp_path_factory):
+    out = planned_copy(planned, tmp_path_factory.mktemp("one_shard") / "rel", spec_file)
     proc = render(out, spec_file, "--workers", "1")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "render: 6 rendered, 0 already done, 0 failed" in proc.stdout
@@ -159,17 +176,21 @@ def test_ray_backend_equals_local(reference, spec_file, tmp_path):
     assert outputs(tmp_path) == reference
 
 
-def test_release_files(spec_file, sample_catalog, tmp_path):
-    assert render(tmp_path, spec_file, "--workers", "2").returncode == 0
-    (tmp_path / "catalog.json").write_bytes(sample_catalog[0].read_bytes())
-    (tmp_path / "specs").mkdir()
-    (tmp_path / "specs/manifest.json").write_text(json.dumps({"name": "t", "seed": 23}))
+def test_release_files(spec_file, tmp_path):
+    from conftest import write_plan
+
+    specs = [json.loads(line) for line in spec_file.read_text().splitlines()]
+    write_plan(tmp_path, specs[:4])  # the release's plan: four of the six scenes
+    assert render(tmp_path, spec_file, "--workers", "2").returncode == 0  # all six rendered
     proc = farm("release", "--out", tmp_path)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     check = subprocess.run(["sha256sum", "-c", "--quiet", "SHA256SUMS"], cwd=tmp_path, capture_output=True, text=True)
     assert check.returncode == 0, check.stdout
     listed = (tmp_path / "SHA256SUMS").read_text()
     assert "Parcel3D_train.json" in listed and "stats/elevation.png" in listed and "logs/" not in listed
+    assert "ignored 2 scene folders not in the current plan" in proc.stdout
+    assert sum(json.loads(p.read_text())["images"].__len__() for p in tmp_path.glob("Parcel3D_*.json")) == 4
+    assert not any(s["scene_id"] in listed for s in specs[4:])  # scenes of no plan are not part of the release
     sheet = (tmp_path / "DATASHEET.md").read_text()
     assert "| train |" in sheet and "CC0-1.0" in sheet and "bpy" in sheet and "Blender: 5.0.1" in sheet
     assert Image.open(tmp_path / "preview.jpg").size[0] == 3 * 360

@@ -1,6 +1,5 @@
-import math
-
-from parcel3d.core.grouping import group_key, name_stem, normalise, split_for
+from parcel3d.core.grouping import group_key, name_stem, normalise
+from parcel3d.core.splits import assign, quotas
 
 FRACTIONS = {"train": 0.7, "validation": 0.15, "test": 0.15}
 
@@ -17,20 +16,24 @@ def test_group_key_falls_back_to_name_stem():
     assert name_stem("Trailrunner_Shoebox_42") == "trailrunner"
 
 
-def test_split_fractions_match_within_binomial_tolerance():
-    n = 20_000
-    counts = {s: 0 for s in FRACTIONS}
-    for i in range(n):
-        counts[split_for(5, f"group:{i}", FRACTIONS)] += 1
-    for split, p in FRACTIONS.items():
-        sigma = math.sqrt(n * p * (1 - p))
-        assert abs(counts[split] - n * p) < 5 * sigma, (split, counts)
+def test_quota_split_follows_the_fractions_and_gives_every_split_one():
+    for n in (3, 4, 6, 7, 20, 230, 1001):
+        counts = quotas(n, FRACTIONS)
+        assert sum(counts.values()) == n and all(c >= 1 for c in counts.values())
+        for s, p in FRACTIONS.items():  # largest remainder: within one of the share (small pools: one each first)
+            assert abs(counts[s] - n * p) <= (1.0 if n >= 7 else 2.0), (n, counts)
+    assert quotas(2, FRACTIONS)["test"] == 0  # too few to give all three one
+    assert quotas(5, {"train": 1.0, "validation": 0.0, "test": 0.0}) == {"train": 5, "validation": 0, "test": 0}
 
 
-def test_adding_models_never_moves_others_and_seed_matters():
-    keys = [f"model:{i}" for i in range(500)]
-    before = {k: split_for(1, k, FRACTIONS) for k in keys}
-    after = {k: split_for(1, k, FRACTIONS) for k in keys + [f"model:new{i}" for i in range(500)]}
-    assert all(after[k] == v for k, v in before.items())
-    other_seed = {k: split_for(2, k, FRACTIONS) for k in keys}
+def test_assign_is_stable_and_moves_few_assets_when_one_is_added_and_seed_matters():
+    keys = [f"m{i}" for i in range(500)]
+    before = assign(keys, 1, "model", FRACTIONS)
+    assert before == assign(list(reversed(keys)), 1, "model", FRACTIONS)  # order of the input does not matter
+    after = assign(keys + ["new"], 1, "model", FRACTIONS)
+    moved = sum(after[k] != v for k, v in before.items())
+    assert moved <= 2, moved  # only assets next to a cut can move
+    other_seed = assign(keys, 2, "model", FRACTIONS)
     assert sum(other_seed[k] != before[k] for k in keys) > 50
+    kinds = assign(keys, 1, "board", FRACTIONS)
+    assert sum(kinds[k] != before[k] for k in keys) > 50  # each asset kind has its own order

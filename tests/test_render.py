@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 import trimesh
-from conftest import REPO, rehash as _rehash
+from conftest import REPO, copy_release, rehash as _rehash
 from PIL import Image, ImageDraw
 
 from parcel3d.core import exr, rle
@@ -111,13 +111,14 @@ def test_merged_release_validates_and_tampering_is_caught(release, tmp_path):
     assert any("model_R" in p for p in found) and any("bbox2D_proj" in p for p in found)
 
 
-def test_same_spec_renders_identically(release, tmp_path):
+def test_same_spec_renders_identically_in_a_moved_copy_of_the_release(release, tmp_path):
     from parcel3d.bl.render import render_spec
 
     out, chosen = release
-    render_spec(chosen[0], tmp_path)
+    moved = copy_release(out, tmp_path / "elsewhere" / "rel")
+    render_spec(chosen[0], moved)
     a, _ = _scene(out, chosen[0])
-    b, _ = _scene(tmp_path, chosen[0])
+    b, _ = _scene(moved, chosen[0])
     for name in ("rgb.png", "mask.png", "annotations.json", "model/model.obj"):
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
     assert np.array_equal(exr.read_depth(a / "depth.exr"), exr.read_depth(b / "depth.exr"))
@@ -133,19 +134,20 @@ def test_worker_script_skips_done_scenes_and_isolates_a_corrupt_line(release, sp
                            "--out", str(out)], capture_output=True, text=True, timeout=600, cwd=REPO)
     assert proc.returncode == 1
     assert "1 rendered, 2 already done, 1 failed" in proc.stdout
-    assert f"{bad}:3: spec is not valid JSON" in proc.stdout
+    assert f"{bad}:3: not valid JSON" in proc.stdout
     assert (out / "scenes" / specs[3]["split"] / specs[3]["scene_id"] / "_complete.json").is_file()
     assert not list((out / "scenes").glob("*/.*partial*"))
 
 
-def test_grounded_effects_render(specs, sample_catalog, sample_variants, demo_manifest, tmp_path):
+def test_grounded_effects_render(specs, planned, tmp_path):
     from parcel3d.bl.render import render_spec
     from parcel3d.core.validate import check_record
 
     spec = copy.deepcopy(specs[4])
     spec["effects"] = {"floor": True, "dof": {"fstop": 4.0, "focus_m": spec["camera"]["distance_m"]},
                        "motion": [0.003, 0.0, 0.0], "exposure": 0.3, "noise_sigma": 0.01}
-    _rehash(spec)
+    spec = _rehash(spec)
+    tmp_path = copy_release(planned, tmp_path / "rel")
     rec, _ = render_spec(spec, tmp_path)
     folder = tmp_path / "scenes" / spec["split"] / spec["scene_id"]
     depth = exr.read_depth(folder / "depth.exr")
@@ -153,23 +155,45 @@ def test_grounded_effects_render(specs, sample_catalog, sample_variants, demo_ma
     assert check_record(tmp_path, rec["image"], rec["annotations"][0]) == []
 
 
-def test_env_map_loads_and_broken_map_names_itself(specs, shared_dir, tmp_path):
+def add_env_asset(release, path, name):
+    """Put an environment map into a release's registry as plan would (link + hash)."""
+    from parcel3d.core.atomic import link_or_copy
+    from parcel3d.core.hashing import sha256_file
+    from parcel3d.core.registry import _asset
+
+    target = release / "assets" / "envmaps" / f"{name}{path.suffix}"
+    link_or_copy(path, target)
+    doc = json.loads((release / "assets/registry.json").read_text())
+    doc["assets"][f"env:{name}"] = _asset("env", "train", {"image": (target.relative_to(release).as_posix(),
+                                                                     sha256_file(target))}, size=[1, 1])
+    (release / "assets/registry.json").write_text(json.dumps(doc))
+    return f"env:{name}", doc["assets"][f"env:{name}"]["sha256"]
+
+
+def test_env_map_loads_and_an_undecodable_map_names_itself(specs, planned, shared_dir, tmp_path):
     from parcel3d.bl.render import render_spec
     from parcel3d.core.errors import Parcel3DError
 
+    rel = copy_release(planned, tmp_path / "rel")
     spec = copy.deepcopy(specs[5])
-    spec["environment"] = {"kind": "map", "path": str(shared_dir / "hdri/venice_sunset_1k.hdr"), "strength": 1.0,
-                           "rotation_deg": 90.0}
-    rec, _ = render_spec(_rehash(spec), tmp_path)
-    rgb = np.asarray(Image.open(tmp_path / rec["image"]["file_path"]))
+    env_id, digest = add_env_asset(rel, shared_dir / "hdri/venice_sunset_1k.hdr", "venice")
+    spec["environment"] = {"kind": "map", "asset": env_id, "strength": 1.0, "rotation_deg": 90.0}
+    spec["assets"][env_id] = digest
+    rec, _ = render_spec(_rehash(spec), rel)
+    rgb = np.asarray(Image.open(rel / rec["image"]["file_path"]))
     assert rgb.std() > 5  # a real environment, not a flat colour
     broken = tmp_path / "broken.hdr"
     broken.write_bytes((shared_dir / "hdri/venice_sunset_1k.hdr").read_bytes()[:200])
-    spec["environment"]["path"] = str(broken)
+    env_id, digest = add_env_asset(rel, broken, "broken")
+    spec["environment"]["asset"] = env_id
+    spec["assets"] = {k: v for k, v in spec["assets"].items() if not k.startswith("env:")} | {env_id: digest}
+    spec = _rehash(spec)
     with pytest.raises(Parcel3DError) as err:
-        render_spec(_rehash(spec), tmp_path / "b")
-    assert str(broken) in str(err.value)
-    assert not (tmp_path / "b" / "scenes" / spec["split"] / spec["scene_id"]).exists()
+        render_spec(spec, rel)
+    assert "assets/envmaps/broken.hdr" in str(err.value) and "environment map" in str(err.value)
+    marker = json.loads((rel / "scenes" / spec["split"] / spec["scene_id"] / "_complete.json").read_text())
+    assert marker["spec_hash"] == rec["spec"]["hash"] != spec["hash"]  # the good render is left untouched
+    assert not list((rel / "scenes" / spec["split"]).glob(".*"))  # no partial folder left
 
 
 def test_authored_envmap_renders_an_hdr_panorama(tmp_path):

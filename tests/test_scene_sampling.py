@@ -6,7 +6,7 @@ import json
 import manifold3d
 import numpy as np
 import pytest
-from conftest import tiny_manifest
+from conftest import planner, resolved, tiny_manifest
 
 from farm.stages.plan import plan_specs
 from parcel3d.core.camera import intrinsics, project, world_to_omni
@@ -14,33 +14,38 @@ from parcel3d.core.cuboid_frame import corners_object
 from parcel3d.core.errors import ConfigError
 from parcel3d.core.objio import read_obj
 from parcel3d.core.presets import load_preset
+from parcel3d.core.registry import Registry
 from parcel3d.core.scene_sampling import distractor_assets, sample_scene, target_assets
 from parcel3d.core.spec import spec_hash, validate_spec
 
 
-@pytest.fixture(scope="module")
-def specs(sample_catalog, sample_variants, demo_manifest):
+def _manifest(demo_manifest):
     m = tiny_manifest(demo_manifest)
-    m["scenes"]["per_group"] = 5
-    return plan_specs(sample_catalog[1], sample_variants, m)
+    m["scenes"].update(per_group=5, damaged_fraction=0.0)
+    m["textures"]["count"] = 3
+    return m
 
 
-def test_specs_valid_hashed_and_deterministic(specs, sample_catalog, sample_variants, demo_manifest):
+@pytest.fixture(scope="module")
+def specs(planned, demo_manifest):
+    return plan_specs(planner(planned, _manifest(demo_manifest)))
+
+
+def test_specs_valid_hashed_and_deterministic(specs, planned, demo_manifest):
     assert len(specs) == 6 * 5
     for s in specs:
         validate_spec(s)
         assert s["hash"] == spec_hash(s)
-    m = tiny_manifest(demo_manifest)
-    m["scenes"]["per_group"] = 5
-    again = plan_specs(sample_catalog[1], sample_variants, m)
+    again = plan_specs(planner(planned, _manifest(demo_manifest)))
     assert [json.dumps(a, sort_keys=True) for a in again] == [json.dumps(a, sort_keys=True) for a in specs]
 
 
-def test_scene_depends_only_on_seed_and_index(sample_catalog, sample_variants, demo_manifest):
-    cat = sample_catalog[1]
-    targets = [a for a in target_assets(cat, sample_variants) if a.split == "train"]
-    kw = dict(seed=5, split="train", targets=targets, distractors=distractor_assets(cat), envmaps=[],
-              preset=load_preset("scenes", "paper"), render=tiny_manifest(demo_manifest)["render"])
+def test_scene_depends_only_on_seed_and_index(planned, demo_manifest):
+    registry = Registry.load(planned)
+    targets = [a for a in target_assets(registry) if a.split == "train"]
+    kw = dict(seed=5, split="train", targets=targets, distractors=distractor_assets(registry), envmaps=[],
+              preset=load_preset("scenes", "paper"), render=tiny_manifest(demo_manifest)["render"],
+              hashes={i: a["sha256"] for i, a in registry.assets.items()})
     a = sample_scene(index=7, **kw)
     sample_scene(index=3, **kw)  # planning other scenes in between changes nothing
     assert sample_scene(index=7, **kw) == a
@@ -73,11 +78,12 @@ def _manifold(path, matrix):
     return manifold3d.Manifold(manifold3d.Mesh(vert_properties=v.astype(np.float32), tri_verts=obj.faces.astype(np.uint32)))
 
 
-def test_no_interpenetration_by_manifold_intersection(specs):
+def test_no_interpenetration_by_manifold_intersection(specs, planned):
     checked = 0
     for s in specs:
-        solids = [_manifold(s["target"]["mesh"], s["target"]["matrix"])]
-        solids += [_manifold(d["mesh"], d["matrix"]) for d in s["distractors"]]
+        files = resolved(planned, s)
+        solids = [_manifold(files.target_mesh, s["target"]["matrix"])]
+        solids += [_manifold(mesh, d["matrix"]) for d, (mesh, _) in zip(s["distractors"], files.distractors)]
         for i in range(len(solids)):
             for j in range(i + 1, len(solids)):
                 assert (solids[i] ^ solids[j]).volume() < 1e-9
@@ -85,9 +91,9 @@ def test_no_interpenetration_by_manifold_intersection(specs):
     assert checked > 0
 
 
-def test_target_box_matches_its_mesh(specs):
+def test_target_box_matches_its_mesh(specs, planned):
     for s in specs[:6]:
-        obj = read_obj(s["target"]["mesh"])
+        obj = read_obj(resolved(planned, s).target_mesh)
         m = np.asarray(s["target"]["matrix"])
         world = obj.vertices @ m[:3, :3].T + m[:3, 3]
         box = s["target"]["box"]
@@ -110,9 +116,14 @@ def test_validation_names_the_key(specs):
     bad["target"]["matrix"][0][0] = float("nan")
     with pytest.raises(ConfigError, match="target.matrix must be a 4x4 matrix of finite numbers"):
         validate_spec(bad)
+    for where in ("render", "camera", "target", "environment", "effects", "occlusion", "texture"):
+        bad = copy.deepcopy(specs[0])
+        bad[where]["smaples"] = 3
+        with pytest.raises(ConfigError, match=f"unknown key '{where}.smaples'"):
+            validate_spec(bad)
     bad = copy.deepcopy(specs[0])
-    bad["render"]["smaples"] = 3
-    with pytest.raises(ConfigError, match="unknown key 'render.smaples'"):
+    bad["surprise"] = 1
+    with pytest.raises(ConfigError, match="unknown key 'surprise'"):
         validate_spec(bad)
 
 
@@ -122,7 +133,9 @@ def test_grounded_preset_and_unknown_preset_key(tmp_path):
     path = tmp_path / "mine.json"
     path.write_text('{"effects": {"flor": true}}')
     with pytest.raises(ConfigError) as err:
-        load_preset("scenes", str(path))
+        load_preset("scenes", str(path), allow_file=True)
     assert "effects.flor" in str(err.value) and str(path) in str(err.value)
+    with pytest.raises(ConfigError, match="must be letters, digits"):
+        load_preset("scenes", str(path))  # a manifest names presets, never files
     with pytest.raises(ConfigError, match="unknown scenes preset 'nope'"):
         load_preset("scenes", "nope")

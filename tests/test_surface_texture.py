@@ -120,7 +120,7 @@ def test_fill_leaves_no_unfilled_texel_and_keeps_the_islands():
 
 def test_sampled_decals_fit_their_face_and_avoid_the_bottom():
     rng = np.random.default_rng(3)
-    art = {k: [{"path": f"/art/{k}.png", "aspect": a}] for k, a in (("shipping", 2 / 3), ("fragile", 1.5),
+    art = {k: [{"id": f"label:{k}/000", "aspect": a}] for k, a in (("shipping", 2 / 3), ("fragile", 1.5),
                                                                       ("logo", 2.0))}
     pools = LookPools(decals=art, counts={"logos": (0, 3), "shipping_p": 0.6, "fragile": (0, 2), "fragile_p": 0.4})
     total = 0
@@ -144,18 +144,21 @@ def test_sampled_decals_fit_their_face_and_avoid_the_bottom():
 def test_spec_rejects_a_decal_on_no_face(specs):
     import copy
 
+    from conftest import rehash
+
     spec = copy.deepcopy(specs[0])
-    spec["texture"] = {"kind": "original", "compose": True, "uv_mesh": "m.obj", "box_to_file": np.eye(4).tolist(),
-                       "extents": [1, 1, 1], "size": [8, 8]}
-    spec["decals"] = [{"kind": "logo", "artwork": "a.png", "face": "top", "centre": [0, 0], "size": [1, 1],
+    spec["texture"] = {"kind": "original", "compose": True, "uv_mesh": spec["target"]["asset"],
+                       "box_to_file": np.eye(4).tolist(), "extents": [1, 1, 1], "size": [8, 8]}
+    spec["decals"] = [{"kind": "logo", "artwork": "label:logo/000", "face": "top", "centre": [0, 0], "size": [1, 1],
                        "angle_deg": 0}]
+    spec["assets"]["label:logo/000"] = "0" * 64
     with pytest.raises(ConfigError, match="decals\\[0\\].face"):
-        validate_spec(spec, "s.jsonl:1")
+        validate_spec(rehash(spec), "s.jsonl:1")
     spec["decals"][0]["face"] = "+z"
-    validate_spec(spec, "s.jsonl:1")
+    validate_spec(rehash(spec), "s.jsonl:1")
     spec["texture"]["kind"] = "plastic"
     with pytest.raises(ConfigError, match="texture.kind"):
-        validate_spec(spec, "s.jsonl:1")
+        validate_spec(rehash(spec), "s.jsonl:1")
 
 
 def test_decals_on_side_faces_stand_upright_within_their_tilt():
@@ -163,7 +166,7 @@ def test_decals_on_side_faces_stand_upright_within_their_tilt():
     axes = {f: (np.array(_face_point(f, 1, 0)) - _face_point(f, 0, 0), np.array(_face_point(f, 0, 1)) -
                 _face_point(f, 0, 0)) for f in ("+x", "-x", "+y", "-y", "+z", "-z")}
     rng = np.random.default_rng(8)
-    art = {"shipping": [{"path": "/art/s.png", "aspect": 2 / 3}], "logo": [{"path": "/art/l.png", "aspect": 2.0}]}
+    art = {"shipping": [{"id": "label:shipping/000", "aspect": 2 / 3}], "logo": [{"id": "label:logo/000", "aspect": 2.0}]}
     pools = LookPools(decals=art, counts={"logos": (2, 3), "shipping_p": 1.0, "fragile": (0, 0), "fragile_p": 0.0})
     checked = 0
     for _ in range(200):
@@ -185,13 +188,17 @@ def test_decals_on_side_faces_stand_upright_within_their_tilt():
     assert checked > 100
 
 
-def test_malformed_pool_indexes_name_the_file(tmp_path):
-    from parcel3d.core.manifest import DEFAULTS
-    from parcel3d.core.parcel_look import load_pools
+def test_malformed_registry_names_the_file(tmp_path):
+    from parcel3d.core.registry import Registry
 
-    (tmp_path / "textures.json").write_text('{"items": [{"file": "board_0000.png"}]')
-    with pytest.raises(ConfigError, match="textures.json: not valid JSON"):
-        load_pools(tmp_path, None, DEFAULTS["textures"], DEFAULTS["decals"])
-    (tmp_path / "textures.json").write_text('{"items": [{"file": "board_0000.png"}]}')
-    with pytest.raises(ConfigError, match="textures.json: malformed index"):
-        load_pools(tmp_path, None, DEFAULTS["textures"], DEFAULTS["decals"])
+    (tmp_path / "assets").mkdir()
+    path = tmp_path / "assets" / "registry.json"
+    path.write_text('{"version": 1, "assets": {"board:0000": {}}')
+    with pytest.raises(ConfigError, match="registry.json: not valid JSON"):
+        Registry.load(tmp_path)
+    path.write_text('{"version": 7, "assets": {}}')
+    with pytest.raises(ConfigError, match="registry.json: not an asset registry of version 1"):
+        Registry.load(tmp_path)
+    path.write_text('{"version": 1, "assets": {"board:0000": {"kind": "board", "files": {"image": "../../etc/x"}}}}')
+    with pytest.raises(ConfigError, match="leads outside|must be a relative path inside"):
+        Registry.load(tmp_path).path("board:0000", "image")

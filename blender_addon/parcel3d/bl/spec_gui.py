@@ -64,8 +64,24 @@ def _by_role(scene: bpy.types.Scene, role: str) -> list[bpy.types.Object]:
     return [ob for ob in scene.objects if ob.get("parcel3d_role") == role]
 
 
+#: Blender stores transforms and values as float32: differences below these are not edits.
+MOVE_TOL, VALUE_TOL = 1e-5, 1e-4
+
+
+def _moved(old, new: np.ndarray) -> bool:
+    return not np.allclose(np.asarray(old, float), new, atol=MOVE_TOL, rtol=0)
+
+
+def _edited(old: float, new: float) -> bool:
+    return abs(float(old) - float(new)) > VALUE_TOL * max(1.0, abs(float(old)))
+
+
 def spec_from_scene(scene: bpy.types.Scene) -> dict:
-    """The loaded spec updated with the scene's current camera, parcels, environment and render size."""
+    """The loaded spec updated with the scene's current camera, parcels, environment and render size.
+
+    Only what the artist changed is rewritten: an untouched scene gives back the very spec it
+    was loaded from (same hash, so its preview is the farm's scene).
+    """
     spec = copy.deepcopy(scene_spec(scene))
     targets = _by_role(scene, "target")
     if len(targets) != 1:
@@ -75,16 +91,17 @@ def spec_from_scene(scene: bpy.types.Scene) -> dict:
     old = np.asarray(spec["target"]["matrix"], float)
     new = _matrix(target)
     _rigid(target, new)
-    move = new @ np.linalg.inv(old)  # the rigid motion the artist applied to the parcel
-    box = spec["target"]["box"]
-    box["R_world"] = _r9(move[:3, :3] @ np.asarray(box["R_world"], float))
-    box["center_world"] = _r9(move[:3, :3] @ np.asarray(box["center_world"], float) + move[:3, 3])
-    spec["target"]["matrix"] = _r9(new)
-    if spec["target"]["damage"]:
-        d = spec["target"]["damage"]
-        direction = move[:3, :3] @ np.asarray(d["impact_direction_world"], float)
-        d["impact_direction_world"] = _r9(direction)
-        d["impact_azimuth_deg"] = round(float(np.degrees(np.arctan2(direction[1], direction[0])) % 360.0), 6)
+    if _moved(old, new):
+        move = new @ np.linalg.inv(old)  # the rigid motion the artist applied to the parcel
+        box = spec["target"]["box"]
+        box["R_world"] = _r9(move[:3, :3] @ np.asarray(box["R_world"], float))
+        box["center_world"] = _r9(move[:3, :3] @ np.asarray(box["center_world"], float) + move[:3, 3])
+        spec["target"]["matrix"] = _r9(new)
+        if spec["target"]["damage"]:
+            d = spec["target"]["damage"]
+            direction = move[:3, :3] @ np.asarray(d["impact_direction_world"], float)
+            d["impact_direction_world"] = rounded(direction, 6)
+            d["impact_azimuth_deg"] = round(float(np.degrees(np.arctan2(direction[1], direction[0])) % 360.0), 6)
     kept = []
     by_id = {ob.pass_index: ob for ob in _by_role(scene, "distractor")}
     for d in spec["distractors"]:
@@ -93,24 +110,31 @@ def spec_from_scene(scene: bpy.types.Scene) -> dict:
             continue
         m = _matrix(ob)
         _rigid(ob, m)
-        kept.append({**d, "matrix": _r9(m)})
+        kept.append({**d, "matrix": _r9(m)} if _moved(d["matrix"], m) else d)
     spec["distractors"] = [{**d, "instance_id": k + 2} for k, d in enumerate(kept)]
     cam = scene.camera
     cam_m = _matrix(cam)
     _rigid(cam, cam_m)
     c = spec["camera"]
-    c["matrix"] = _r9(cam_m)
-    c["focal_mm"] = float(cam.data.lens)
-    look = np.asarray(c["look_at"], float)
-    offset = cam_m[:3, 3] - look
-    c["distance_m"] = float(np.linalg.norm(offset))
-    c["elevation_deg"] = float(np.degrees(math.asin(offset[2] / max(c["distance_m"], 1e-12))))
-    c["azimuth_deg"] = float(np.degrees(math.atan2(offset[1], offset[0])) % 360.0)
+    if _moved(c["matrix"], cam_m):
+        c["matrix"] = _r9(cam_m)
+        look = np.asarray(c["look_at"], float)
+        offset = cam_m[:3, 3] - look
+        c["distance_m"] = float(np.linalg.norm(offset))
+        c["elevation_deg"] = float(np.degrees(math.asin(offset[2] / max(c["distance_m"], 1e-12))))
+        c["azimuth_deg"] = float(np.degrees(math.atan2(offset[1], offset[0])) % 360.0)
+    if _edited(c["focal_mm"], cam.data.lens):
+        c["focal_mm"] = float(cam.data.lens)
     world = scene.world
     bg = next(n for n in world.node_tree.nodes if n.type == "BACKGROUND")
     mapping = next(n for n in world.node_tree.nodes if n.type == "MAPPING")
-    spec["environment"]["strength"] = float(bg.inputs["Strength"].default_value)
-    spec["environment"]["rotation_deg"] = float(np.degrees(mapping.inputs["Rotation"].default_value[2]))
+    env = spec["environment"]
+    strength = float(bg.inputs["Strength"].default_value)
+    rotation = float(np.degrees(mapping.inputs["Rotation"].default_value[2]))
+    if _edited(env["strength"], strength):
+        env["strength"] = strength
+    if _edited(env["rotation_deg"], rotation):
+        env["rotation_deg"] = rotation
     r = spec["render"]
     r["width"], r["height"] = int(scene.render.resolution_x), int(scene.render.resolution_y)
     r["samples"] = int(scene.cycles.samples)

@@ -82,10 +82,11 @@ def _numbers(v, n: int, where: str, source) -> None:
 
 
 def _matrix(m, rows: int, cols: int, where: str, source) -> None:
-    if not (isinstance(m, list) and len(m) == rows):
+    ok = isinstance(m, list) and len(m) == rows and all(
+        isinstance(r, list) and len(r) == cols and all(isinstance(v, _NUM) and not isinstance(v, bool)
+                                                       and math.isfinite(v) for v in r) for r in m)
+    if not ok:
         raise ConfigError(source, f"{where} must be a {rows}x{cols} matrix of finite numbers")
-    for r in m:
-        _numbers(r, cols, where, source)
 
 
 def _range(value, lo, hi, where: str, source) -> None:

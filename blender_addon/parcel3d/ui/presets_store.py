@@ -12,11 +12,10 @@ import os
 import re
 from pathlib import Path
 
-from ..core.errors import ConfigError
+from ..core.names import check_preset_name
 from ..core.presets import USER_PREFIX, USER_PRESETS_ENV, load_preset, shipped
 
 KINDS = ("damage", "cardboard", "scenes")
-NAME_RE = re.compile(r"[A-Za-z0-9_\-]+")
 
 
 def _checker(kind: str):
@@ -46,8 +45,17 @@ def user_folder(kind: str) -> Path:
 def available(kind: str) -> list[tuple[str, str]]:
     """(key, label) of every preset of ``kind``: shipped first, then the user's."""
     items = [(name, name.replace("_", " ").title()) for name in shipped(kind)]
-    items += [(USER_PREFIX + p.stem, p.stem + " (user)") for p in sorted(user_folder(kind).glob("*.json"))]
+    items += [(USER_PREFIX + p.stem, p.stem + " (user)") for p in sorted(user_folder(kind).glob("*.json"))
+              if _valid_name(p.stem)]
     return items
+
+
+def _valid_name(name: str) -> bool:
+    try:
+        check_preset_name(name)
+    except Exception:
+        return False
+    return True
 
 
 def load(kind: str, key: str) -> dict:
@@ -65,8 +73,7 @@ def save(kind: str, name: str, preset: dict) -> Path:
     """Write ``user:name``; never touches the shipped presets."""
     from ..core.atomic import write_text_atomic
 
-    if not NAME_RE.fullmatch(name):
-        raise ConfigError(None, f"preset name {name!r}: use letters, digits, '_' or '-'")
+    check_preset_name(name, f"{kind} preset name")
     path = user_folder(kind) / f"{name}.json"
     write_text_atomic(path, json.dumps(body(preset), indent=1, sort_keys=True) + "\n")
     return path
@@ -75,8 +82,8 @@ def save(kind: str, name: str, preset: dict) -> Path:
 def import_file(kind: str, path: str | Path) -> str:
     """Validate a preset file and copy it into the user presets; returns its ``user:`` key."""
     path = Path(path)
-    preset = _checker(kind)(load_preset(kind, str(path)), str(path))
-    name = re.sub(r"[^A-Za-z0-9_\-]", "_", path.stem)
+    preset = _checker(kind)(load_preset(kind, str(path), allow_file=True), str(path))
+    name = re.sub(r"[^A-Za-z0-9_\-]", "_", path.stem)[:64].lstrip("_-") or "imported"
     save(kind, name, preset)
     return USER_PREFIX + name
 
