@@ -119,15 +119,23 @@ def plan_release(out: Path, manifest: dict, workers: int = 2, env: dict | None =
     return Path(out)
 
 
+def _link_or_copy(src: str, dst: str) -> None:
+    """Hard-link big files (meshes, images: cheap), copy documents a test may edit in place."""
+    if src.endswith((".json", ".jsonl", ".mtl")):
+        shutil.copy2(src, dst)
+    else:
+        os.link(src, dst)
+
+
 def copy_release(src: Path, dst: Path) -> Path:
-    """A planned release's catalog, assets and specs in a new folder (hard links: cheap), no scenes."""
+    """A planned release's catalog, assets and specs in a new folder, no scenes."""
     for name in ("catalog.json", "assets", "specs", "extracted"):
         s = Path(src) / name
         if s.is_dir():
-            shutil.copytree(s, Path(dst) / name, copy_function=os.link)
+            shutil.copytree(s, Path(dst) / name, copy_function=_link_or_copy)
         elif s.is_file():
             Path(dst).mkdir(parents=True, exist_ok=True)
-            os.link(s, Path(dst) / name)
+            _link_or_copy(str(s), str(Path(dst) / name))
     return Path(dst)
 
 

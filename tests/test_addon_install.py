@@ -64,7 +64,7 @@ def _tiny_wheel(folder):
     return folder
 
 
-def test_extension_zip_installs_runs_one_operator_per_panel_and_unregisters(specs, sample_pack, tmp_path):
+def test_extension_zip_installs_runs_one_operator_per_panel_and_unregisters(planned, sample_pack, tmp_path):
     build = subprocess.run([sys.executable, "-m", "farm", "addon", "--out", str(tmp_path / "addon"), "--wheels",
                             str(_tiny_wheel(tmp_path / "wheels"))], cwd=REPO, capture_output=True, text=True,
                            timeout=300)
@@ -76,8 +76,7 @@ def test_extension_zip_installs_runs_one_operator_per_panel_and_unregisters(spec
     assert "blender_manifest.toml" in names and "__init__.py" in names and not any("__pycache__" in n for n in names)
     assert 'wheels = [\n  "./wheels/parcel3d_probe_wheel-1.0-py3-none-any.whl"' in manifest
     assert "wheels/parcel3d_probe_wheel-1.0-py3-none-any.whl" in names
-    spec_file = tmp_path / "one.jsonl"
-    spec_file.write_text(json.dumps(specs[0]) + "\n")
+    spec_file = planned / "specs" / "scenes.jsonl"  # a release's plan: its line 1 loads from its assets
     home = tmp_path / "home"
     script = tmp_path / "session.py"
     script.write_text(SESSION)

@@ -91,7 +91,7 @@ def run_catalog(roots: list[str], out: Path, manifest: dict, workers: int, verbo
         old = previous.get(key)
         if old is not None:
             files = {role: {"path": stored.ref(path), "sha256": sha} for role, (path, sha) in ident["files"].items()}
-            reused.append({**old, "files": files, "source": stored.ref(source)})
+            reused.append(cat.reclassify({**old, "files": files, "source": stored.ref(source)}, params))
         else:
             to_score.append(source)
     entries = list(reused)

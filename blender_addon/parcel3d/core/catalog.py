@@ -39,9 +39,19 @@ def identify(source: os.PathLike | str, extract_root: os.PathLike | str) -> dict
 
 
 def model_key(ident: dict, params: CuboidParams, seed: int) -> str:
-    """What a model's entry depends on: its files' content, the cuboid parameters, the seed."""
-    return content_key({"stage": CATALOG_STAGE, "name": ident["name"], "params": asdict(params), "seed": int(seed),
+    """What a model's scores depend on: its files' content, the sampling parameters, the seed.
+
+    The class thresholds are not part of it: changing them re-classifies from the stored scores
+    (:func:`reclassify`) instead of scoring every model again.
+    """
+    sampling = {"samples": params.samples, "longest_edge": params.longest_edge}
+    return content_key({"stage": CATALOG_STAGE, "name": ident["name"], "params": sampling, "seed": int(seed),
                         "files": {role: sha for role, (_, sha) in sorted(ident["files"].items())}})
+
+
+def reclassify(entry: dict, params: CuboidParams) -> dict:
+    """An entry's class under ``params``' thresholds, from its stored scores."""
+    return {**entry, "class": classify(entry["chamfer"], entry["normal_consistency"], params)}
 
 
 def catalog_model(source: os.PathLike | str, *, extract_root: os.PathLike | str, params: CuboidParams,

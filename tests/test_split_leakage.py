@@ -1,0 +1,137 @@
+"""Every asset kind respects the train / validation / test split, for several seeds (no rendering).
+
+The registry of a planned release is rebuilt for other seeds from its own stage records (as plan
+would), with environment maps and damaged models added, and a few thousand scenes are sampled.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import copy_release, tiny_manifest
+
+from farm.stages.imports import import_envmaps
+from farm.stages.plan import plan_specs
+from parcel3d.core import catalog as cat
+from parcel3d.core import registry as reg
+from parcel3d.core.errors import ConfigError
+from parcel3d.core.hashing import sha256_file
+from parcel3d.core.manifest import release_manifest
+from parcel3d.core.presets import load_preset
+from parcel3d.core.scene_plan import ScenePlanner
+
+SEEDS = (23, 1, 7, 99, 2024)
+PER_GROUP = 70  # 6 groups: 420 scenes a seed, 2,100 in all
+
+
+def _envmaps(folder: Path, n: int) -> list[str]:
+    import OpenEXR
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for k in range(n):
+        rgb = np.full((4, 8, 3), 0.5 + 0.01 * k, np.float32)
+        with OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION}, {"RGB": rgb}) as f:
+            f.write(str(folder / f"map_{k:02d}.exr"))
+    return [str(folder)]
+
+
+def _read(path):
+    return json.loads(Path(path).read_text())
+
+
+@pytest.fixture(scope="module")
+def stage_records(planned, tmp_path_factory):
+    """A copy of the planned release with env maps and (stand-in) damaged models, and its records."""
+    rel = copy_release(planned, tmp_path_factory.mktemp("leak") / "rel")
+    envmaps, failed = import_envmaps(_envmaps(rel.parent / "maps", 12), rel / "assets" / "envmaps")
+    assert not failed
+    catalog = _read(rel / "catalog.json")
+    variants = {m["name"]: _read(rel / "assets/scaled" / m["name"] / "variants.json") for m in cat.picked(catalog)}
+    damaged = []
+    for name, record in sorted(variants.items()):
+        for k, v in enumerate(record["variants"][:2]):  # a stand-in dent: the variant itself, impact on +x
+            folder = rel / "assets/damaged" / name / f"{k:04d}"
+            folder.mkdir(parents=True)
+            os.link(rel / "assets/scaled" / name / v["file"], folder / "model.obj")
+            damaged.append({"model": name, "k": k, "variant": v["index"], "extents_m": v["extents_m"],
+                            "obb": record["obb"], "volume_ratio": 0.8, "preset": "paper",
+                            "impact": {"direction": [1.0, 0.0, 0.0], "face": "+x"},
+                            "outputs": {"model.obj": sha256_file(folder / "model.obj")}})
+    models = {m["name"]: _read(rel / "assets/models" / m["name"] / "model.json")
+              for m in catalog["models"] if m["class"] == "distractor"}
+    boards = _read(rel / "assets/textures/textures.json")["items"]
+    labels = _read(rel / "assets/labels/labels.json")
+    return rel, dict(catalog=catalog, variants=variants, damaged=damaged, models=models, boards=boards,
+                     labels=labels, envmaps=envmaps)
+
+
+def _registry(rel, records, seed, fractions, shared=()):
+    catalog = copy.deepcopy(records["catalog"])
+    cat.assign_groups_and_splits(catalog["models"], seed, fractions)  # the catalog's splits for this seed
+    doc = reg.build(**{**records, "catalog": catalog}, seed=seed, fractions=fractions, shared=list(shared))
+    return reg.Registry(rel, doc)
+
+
+def _uses(spec) -> dict[str, set[str]]:
+    """Asset kind -> ids a spec uses (the GSO models behind variants and damaged models count as 'model')."""
+    out = defaultdict(set)
+    for asset_id in spec["assets"]:
+        out[asset_id.split(":")[0]].add(asset_id)
+    out["group"].add(spec["target"]["model"])
+    return out
+
+
+def test_no_asset_of_a_validation_or_test_scene_is_used_by_a_train_scene(stage_records, demo_manifest):
+    rel, records = stage_records
+    manifest = tiny_manifest(demo_manifest, width=64, height=48)
+    manifest["scenes"].update(per_group=PER_GROUP, damaged_fraction=0.5)
+    manifest["textures"]["count"] = 3
+    preset = load_preset("scenes", "paper")
+    kinds_seen = set()
+    total = 0
+    for seed in SEEDS:
+        manifest["seed"] = seed
+        registry = _registry(rel, records, seed, manifest["catalog"]["splits"])
+        specs = plan_specs(ScenePlanner(registry, release_manifest(manifest), preset))
+        total += len(specs)
+        used = defaultdict(lambda: defaultdict(set))  # kind -> split -> ids
+        for s in specs:
+            for kind, ids in _uses(s).items():
+                used[kind][s["split"]] |= ids
+            for asset_id in s["assets"]:  # the stronger rule: every asset is of the scene's own split
+                assert registry.get(asset_id)["split"] == s["split"], (seed, s["scene_id"], asset_id)
+        for kind, by_split in used.items():
+            for held_out in ("validation", "test"):
+                assert not by_split["train"] & by_split[held_out], (seed, kind, held_out)
+            assert not by_split["validation"] & by_split["test"], (seed, kind)
+        kinds_seen |= {k for k, v in used.items() if all(v[s] for s in ("train", "validation", "test"))}
+        assert sum(s["category"] == "damaged box" for s in specs) > 0.3 * len(specs)
+    assert total >= 2000
+    # every kind occurred in every split (the check above was not vacuous)
+    assert {"variant", "damaged", "model", "env", "board", "label", "group"} <= kinds_seen, kinds_seen
+
+
+def test_a_split_without_an_asset_of_a_kind_is_an_error_never_a_fallback(stage_records, demo_manifest):
+    rel, records = stage_records
+    manifest = tiny_manifest(demo_manifest, width=64, height=48)
+    manifest["textures"]["count"] = 3
+    fractions = manifest["catalog"]["splits"]
+    two_maps = {**records, "envmaps": records["envmaps"][:2]}  # two maps cannot cover three splits
+    registry = _registry(rel, two_maps, 23, fractions)
+    with pytest.raises(ConfigError, match=r"no environment map in split '\w+' .*add maps to assets.hdri"):
+        ScenePlanner(registry, release_manifest(manifest), load_preset("scenes", "paper"))
+    # ... unless the user shares that kind on purpose (recorded in the datasheet)
+    registry = _registry(rel, two_maps, 23, fractions, shared=("envmaps",))
+    planner = ScenePlanner(registry, release_manifest(manifest), load_preset("scenes", "paper"))
+    assert {registry.get(i)["split"] for i in registry.ids("env")} == {"shared"}
+    assert len(plan_specs(planner)) == 12
+    one_board = {**records, "boards": records["boards"][:1]}
+    with pytest.raises(ConfigError, match="no cardboard board in split"):
+        ScenePlanner(_registry(rel, one_board, 23, fractions), release_manifest(manifest),
+                     load_preset("scenes", "paper"))
