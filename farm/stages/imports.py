@@ -28,7 +28,7 @@ IMPORT_STAGE = 1
 def import_models(catalog: dict, roots: Roots, out: Path, classes=("distractor",)) -> tuple[dict, list[str]]:
     """Link every model of ``classes`` into ``out/<name>/``. Returns (name -> record, failures)."""
     out = Path(out)
-    records, failed = {}, []
+    records, failed, copied = {}, [], 0
     for entry in catalog["models"]:
         if entry["class"] not in classes:
             continue
@@ -51,9 +51,12 @@ def import_models(catalog: dict, roots: Roots, out: Path, classes=("distractor",
             write_text_atomic(folder / "model.mtl", rewrite_mtl("newmtl material_0\nKd 1 1 1\n", texture))
             record = {"key": key, "name": entry["name"], "files": outputs}
             records[entry["name"]] = write_record(folder / "model.json", record, list(outputs.values()))
+            copied += 1
         except Parcel3DError as exc:
             failed.append(str(exc))
     _prune(out, set(records), "model.json")
+    print(f"imports: {len(records)} distractor models ({copied} linked in, {len(records) - copied} unchanged, "
+          f"{len(failed)} failed) in {out}")
     return records, failed
 
 
@@ -76,7 +79,7 @@ def import_envmaps(paths: list[str], out: Path) -> tuple[list[dict], list[str]]:
     Each item: ``{"name", "file", "size", "sha256"}``; a broken map is a failure naming the file.
     """
     out = Path(out)
-    items, failed, names = [], [], {}
+    items, failed, names, copied = [], [], {}, 0
     index = out / "envmaps.json"
     known = {}  # sha256 -> size, from the previous import (decoding an 8k map takes seconds)
     if index.is_file():
@@ -99,12 +102,16 @@ def import_envmaps(paths: list[str], out: Path) -> tuple[list[dict], list[str]]:
                 width, height = env_size(src)  # decodes: a broken map stops here, naming itself
             if not (target.is_file() and cached_sha256(target) == sha):
                 link_or_copy(src, target)
+                copied += 1
             items.append({"name": name, "file": target.name, "size": [width, height], "sha256": sha})
         except Parcel3DError as exc:
             failed.append(str(exc))
     key = content_key({"stage": IMPORT_STAGE, "items": items})
     if current_record(index, key) is None:
         write_record(index, {"key": key, "items": items}, [i["file"] for i in items])
+    if items or failed:
+        print(f"imports: {len(items)} environment maps ({copied} linked in, {len(items) - copied} unchanged, "
+              f"{len(failed)} failed) in {out}")
     keep = {i["file"] for i in items} | {"envmaps.json"}
     for f in out.glob("*") if out.is_dir() else []:
         if f.is_file() and f.name not in keep and not f.name.startswith("."):

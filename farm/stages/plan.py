@@ -117,9 +117,11 @@ def _look_assets(manifest: dict, out: Path, workers: int, stats: dict) -> tuple[
         stats["textures"] = {"built": summary["baked"], "reused": summary["done"] - summary["baked"],
                              "failed": len(summary["failed"])}
     if d["logos"][1] > 0 or d["shipping_p"] > 0 or (d["fragile"][1] > 0 and d["fragile_p"] > 0):
-        from parcel3d.core.labels import write_label_set
+        from parcel3d.core.labels import label_set_is_current, write_label_set
 
+        same = label_set_is_current(out / layout.LABELS, int(manifest["seed"]))
         labels = write_label_set(out / layout.LABELS, int(manifest["seed"]))
+        print(f"labels: {len(labels['items'])} images ({'unchanged' if same else 'drawn'}) in {out / layout.LABELS}")
     return boards, labels
 
 

@@ -159,13 +159,22 @@ def logo(seed: int, size=(512, 256)) -> tuple[Image.Image, dict]:
 LABELS_STAGE = 2
 
 
+def label_set_key(seed: int, counts: dict) -> str:
+    return content_key({"stage": LABELS_STAGE, "seed": seed, "counts": counts})
+
+
+def label_set_is_current(out: Path, seed: int, shipping: int = 30, fragile: int = 16, logos: int = 50) -> bool:
+    key = label_set_key(seed, {"shipping": shipping, "fragile": fragile, "logos": logos})
+    return current_record(Path(out) / "labels.json", key) is not None
+
+
 def write_label_set(out: Path, seed: int, shipping: int = 30, fragile: int = 16, logos: int = 50) -> dict:
     """``out/{shipping,fragile,logos}/NNN.png`` plus ``out/labels.json`` (the stage record, written
     last); a set whose record has this key and intact files is kept as it is."""
     out = Path(out)
     index_path = out / "labels.json"
     counts = {"shipping": shipping, "fragile": fragile, "logos": logos}
-    key = content_key({"stage": LABELS_STAGE, "seed": seed, "counts": counts})
+    key = label_set_key(seed, counts)
     done = current_record(index_path, key)
     if done is not None:
         return done

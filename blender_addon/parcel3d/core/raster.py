@@ -42,26 +42,46 @@ def rasterize(triangles: np.ndarray, ids: np.ndarray, K: np.ndarray, width: int,
     x1 = np.clip(np.ceil(uv[:, :, 0].max(1) - 0.5).astype(int) + 1, 0, width)
     y0 = np.clip(np.floor(uv[:, :, 1].min(1) - 0.5).astype(int), 0, height)
     y1 = np.clip(np.ceil(uv[:, :, 1].max(1) - 0.5).astype(int) + 1, 0, height)
-    for k in np.nonzero((x1 > x0) & (y1 > y0))[0]:
-        (ax, ay), (bx, by), (cx, cy) = uv[k]
-        area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
-        if abs(area) < 1e-12:
-            continue
-        xs = np.arange(x0[k], x1[k]) + 0.5
-        ys = np.arange(y0[k], y1[k]) + 0.5
-        px, py = np.meshgrid(xs, ys)
-        w0 = ((bx - px) * (cy - py) - (by - py) * (cx - px)) / area
-        w1 = ((cx - px) * (ay - py) - (cy - py) * (ax - px)) / area
+    ax, ay = uv[:, 0, 0], uv[:, 0, 1]
+    bx, by = uv[:, 1, 0], uv[:, 1, 1]
+    cx, cy = uv[:, 2, 0], uv[:, 2, 1]
+    area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+    live = np.nonzero((x1 > x0) & (y1 > y0) & (np.abs(area) >= 1e-12))[0]
+    # every (triangle, pixel of its bounding box) pair, in chunks of about CHUNK pairs
+    counts = (x1[live] - x0[live]) * (y1[live] - y0[live])
+    flat_depth = depth.ravel()
+    flat_ids = instance.ravel()
+    start = 0
+    while start < len(live):
+        stop = start + max(1, int(np.searchsorted(np.cumsum(counts[start:]), CHUNK)))
+        k, n = live[start:stop], counts[start:stop]
+        tri = np.repeat(k, n)
+        local = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)  # index inside each box
+        w = np.repeat(x1[k] - x0[k], n)
+        px = np.repeat(x0[k], n) + local % w + 0.5
+        py = np.repeat(y0[k], n) + local // w + 0.5
+        w0 = ((bx[tri] - px) * (cy[tri] - py) - (by[tri] - py) * (cx[tri] - px)) / area[tri]
+        w1 = ((cx[tri] - px) * (ay[tri] - py) - (cy[tri] - py) * (ax[tri] - px)) / area[tri]
         w2 = 1.0 - w0 - w1
         inside = (w0 >= 0) & (w1 >= 0) & (w2 >= 0)
-        if not inside.any():
-            continue
-        z = 1.0 / (w0 * inv_z[k, 0] + w1 * inv_z[k, 1] + w2 * inv_z[k, 2])
-        region = depth[y0[k]:y1[k], x0[k]:x1[k]]
-        closer = inside & (z < region)
-        region[closer] = z[closer]
-        instance[y0[k]:y1[k], x0[k]:x1[k]][closer] = ids[k]
+        tri, px, py, w0, w1, w2 = tri[inside], px[inside], py[inside], w0[inside], w1[inside], w2[inside]
+        z = 1.0 / (w0 * inv_z[tri, 0] + w1 * inv_z[tri, 1] + w2 * inv_z[tri, 2])
+        pixel = (py - 0.5).astype(np.int64) * width + (px - 0.5).astype(np.int64)
+        # nearest first, and among equal depths the triangle drawn first (as a sequential z-buffer would)
+        order = np.lexsort((tri, z, pixel))
+        pixel, z, tri = pixel[order], z[order], tri[order]
+        first = np.ones(len(pixel), bool)
+        first[1:] = pixel[1:] != pixel[:-1]
+        pixel, z, tri = pixel[first], z[first], tri[first]
+        closer = z < flat_depth[pixel]
+        flat_depth[pixel[closer]] = z[closer]
+        flat_ids[pixel[closer]] = ids[tri[closer]]
+        start = stop
     return depth.astype(np.float32), instance
+
+
+#: (triangle, pixel) pairs evaluated at once: bounds the rasteriser's memory (~100 MB).
+CHUNK = 2_000_000
 
 
 def mesh_triangles_cam(vertices: np.ndarray, faces: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:

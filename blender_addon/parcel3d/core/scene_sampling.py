@@ -77,15 +77,19 @@ def distractor_assets(registry) -> list[Asset]:
             if registry.get(i).get("model_class") == "distractor"]
 
 
-@functools.lru_cache(maxsize=256)
+@functools.lru_cache(maxsize=512)
+def _obj(path: str):
+    """A mesh file read once per process (planning samples many scenes of the same assets)."""
+    return read_obj(path)
+
+
 def _mesh(path: str) -> tuple[np.ndarray, np.ndarray]:
-    obj = read_obj(path)
+    obj = _obj(path)
     return obj.vertices, obj.faces
 
 
-@functools.lru_cache(maxsize=256)
 def _has_uvs(path: str) -> bool:
-    return read_obj(path).face_uvs is not None
+    return _obj(path).face_uvs is not None
 
 
 def _obb_corners(asset: Asset, matrix: np.ndarray) -> np.ndarray:
