@@ -124,7 +124,8 @@ def test_a_release_moves_between_folders_checkouts_and_gso_roots(sample_pack, tm
 
     # an unmoved run of the same recipe gives the same bytes and pixels, and the same checksums
     c = tmp_path / "site_c" / "release"
-    ok(farm("plan", "--manifest", _manifest(tmp_path / "site_c.json", gso_b, maps_b), "--out", c, "--workers", "2"))
+    ok(farm("plan", "--manifest", _manifest(tmp_path / "site_c.json", gso_b, maps_b), "--out", c, "--num-shards", "2",
+            "--workers", "2"))
     ok(farm("render", "--out", c))
     ok(farm("release", "--out", c))
     assert _outputs(b) == _outputs(c)
