@@ -20,7 +20,7 @@ pytestmark = pytest.mark.blender
 pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")
 
 PICKED = ("Kornblume_Honey_Flakes_500g", "Polar_Fizz_Cola_12_Pack", "Brightwave_Router_AX3000")
-DISTRACTORS = ("Sunny_Day_Mug_Yellow", "Bounce_Rubber_Ball", "Quackers_Rubber_Duck")
+DISTRACTORS = ("Sunny_Day_Mug_Yellow", "Frosty_Snowman_Figurine", "Quackers_Rubber_Duck")
 PATTERNS = {
     "catalog": r"catalog: (\d+) scored, (\d+) unchanged",
     "variants": r"variants: (\d+) models built, (\d+) unchanged",
@@ -38,7 +38,8 @@ def _maps(folder: Path, tint: float = 0.0) -> Path:
     for k in range(3):
         rgb = np.full((8, 16, 3), 0.4 + 0.1 * k + (tint if k == 0 else 0.0), np.float32)
         with OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION}, {"RGB": rgb}) as f:
-            f.write(str(folder / f"room_{k}.exr"))
+            f.write(str(folder / f".room_{k}.tmp.exr"))
+        os.replace(folder / f".room_{k}.tmp.exr", folder / f"room_{k}.exr")  # a new file, as editors save
     return folder
 
 
