@@ -23,9 +23,9 @@ else:
 sys.path.insert(0, sys.argv[1])
 import pkgutil, importlib
 import parcel3d.core as core
-names = [m.name for m in pkgutil.iter_modules(core.__path__)]
+names = [m.name for m in pkgutil.walk_packages(core.__path__, 'parcel3d.core.') if not m.ispkg]
 for n in names:
-    importlib.import_module('parcel3d.core.' + n)
+    importlib.import_module(n)
 import trimesh
 from parcel3d.core.cuboid import score_cuboid, classify
 s = score_cuboid(trimesh.creation.box((0.3, 0.2, 0.1)))
@@ -40,7 +40,7 @@ def test_core_runs_where_bpy_cannot_be_imported():
     proc = subprocess.run([sys.executable, "-c", BLOCKER, str(REPO / "blender_addon")], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     count = int(proc.stdout.split()[2])
-    assert count == len([p for p in CORE.glob("*.py") if p.name != "__init__.py"])
+    assert count == len([p for p in CORE.rglob("*.py") if p.name != "__init__.py"])
 
 
 def test_no_blender_import_statements_in_core():
