@@ -1,0 +1,194 @@
+"""Reading detections in the Cube R-CNN / Omni3D results format, with one-line errors.
+
+Accepted layouts (JSON):
+
+- a list of instances (Omni3D's ``omni_instances_results.json``);
+- a list of per-image records ``{"image_id", "instances": [...]}`` (Cube R-CNN's
+  ``instances_predictions``, saved as JSON);
+- an object with such a list under ``"instances"`` or ``"predictions"``.
+
+An instance has ``image_id``, ``category_id`` (0 normal box, 1 damaged box; or ``category_name``),
+``score``, ``bbox`` ``[x, y, w, h]`` (COCO results format; optional: the projected 3D box clipped to the
+image otherwise), and a 3D box: ``bbox3D`` (8 x 3 corners in Omni3D order, what Omni3D's IoU uses) or
+``center_cam`` + ``dimensions`` ``[W, H, L]`` + ``R_cam`` (or Cube R-CNN's ``pose``). Optional:
+``depth`` (default: mean z of the corners, as Cube R-CNN writes it) and ``mesh`` (an OBJ path relative
+to the meshes folder).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..camera import project
+from ..cuboid_frame import corners_object
+from ..errors import Parcel3DError
+from . import tolerances as tol
+
+
+class PredictionError(Parcel3DError):
+    """A predictions file is missing, malformed or refers to unknown images or categories."""
+
+
+@dataclass
+class Detection:
+    """One predicted box.
+
+    corners : (8, 3) float, Omni3D camera frame, Omni3D corner order
+    bbox : (4,) float, [x, y, w, h] pixels
+    """
+
+    index: int            # position in the file (0-based), for messages and mesh names
+    image_id: int
+    category_id: int
+    score: float
+    bbox: np.ndarray
+    corners: np.ndarray
+    depth: float
+    rank: int = 0         # position among the detections of its image, in file order
+    mesh: str | None = None
+
+
+def _finite_array(value, shape, what: str, where: str, path) -> np.ndarray:
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise PredictionError(path, f"{where}: '{what}' is not numeric") from None
+    if a.shape != shape:
+        raise PredictionError(path, f"{where}: '{what}' has shape {list(a.shape)}, expected {list(shape)}")
+    if not np.isfinite(a).all():
+        raise PredictionError(path, f"{where}: '{what}' contains NaN or infinite values")
+    return a
+
+
+def _is_rotation(R: np.ndarray) -> bool:
+    return (np.abs(R.T @ R - np.eye(3)).max() < tol.ROTATION_TOL and abs(np.linalg.det(R) - 1) < tol.ROTATION_TOL)
+
+
+def _instances(doc, path) -> list[dict]:
+    if isinstance(doc, dict):
+        for key in ("instances", "predictions"):
+            if isinstance(doc.get(key), list):
+                doc = doc[key]
+                break
+        else:
+            raise PredictionError(path, "expected a list of detections (or an object with 'instances')")
+    if not isinstance(doc, list):
+        raise PredictionError(path, "expected a list of detections")
+    out = []
+    for n, item in enumerate(doc):
+        if not isinstance(item, dict):
+            raise PredictionError(path, f"entry {n} is not an object")
+        if "instances" in item:  # per-image record
+            if not isinstance(item["instances"], list):
+                raise PredictionError(path, f"entry {n}: 'instances' is not a list")
+            for inst in item["instances"]:
+                if not isinstance(inst, dict):
+                    raise PredictionError(path, f"entry {n}: an instance is not an object")
+                out.append({"image_id": item.get("image_id"), **inst})
+        else:
+            out.append(item)
+    return out
+
+
+def parse_predictions(doc, images: dict[int, dict], categories: dict[str, int], path=None) -> list[Detection]:
+    """Validated detections.
+
+    Parameters
+    ----------
+    doc : the parsed JSON
+    images : image id -> Omni3D image record (``K``, ``width``, ``height``) of the evaluated split
+    categories : category name -> id
+    """
+    ids = set(categories.values())
+    dets: list[Detection] = []
+    per_image: dict[int, int] = {}
+    for n, inst in enumerate(_instances(doc, path)):
+        where = f"detection {n}"
+        image_id = inst.get("image_id")
+        if isinstance(image_id, bool) or not isinstance(image_id, (int, float)) or image_id != int(image_id):
+            raise PredictionError(path, f"{where}: 'image_id' is missing or not an integer")
+        image_id = int(image_id)
+        where = f"detection {n} (image {image_id})"
+        if image_id not in images:
+            raise PredictionError(path, f"{where}: unknown image id {image_id} (not in this split's annotations)")
+        if "category_id" in inst:
+            cat = inst["category_id"]
+            if isinstance(cat, bool) or not isinstance(cat, (int, float)) or cat != int(cat) or int(cat) not in ids:
+                raise PredictionError(path, f"{where}: unknown category_id {cat!r} (known: {sorted(ids)})")
+            cat = int(cat)
+        elif isinstance(inst.get("category_name", inst.get("category")), str):
+            name = inst.get("category_name", inst.get("category"))
+            if name not in categories:
+                raise PredictionError(path, f"{where}: unknown category {name!r} (known: {', '.join(categories)})")
+            cat = categories[name]
+        else:
+            raise PredictionError(path, f"{where}: no 'category_id'")
+        score = inst.get("score")
+        if isinstance(score, bool) or not isinstance(score, (int, float)) or not math.isfinite(score):
+            raise PredictionError(path, f"{where}: 'score' is missing, NaN or not a number")
+        image = images[image_id]
+        if inst.get("bbox3D") is not None:
+            corners = _finite_array(inst["bbox3D"], (8, 3), "bbox3D", where, path)
+        else:
+            missing = [k for k in ("center_cam", "dimensions") if inst.get(k) is None]
+            rot_key = "R_cam" if inst.get("R_cam") is not None else "pose" if inst.get("pose") is not None else None
+            if missing or rot_key is None:
+                raise PredictionError(path, f"{where}: no 3D box: give 'bbox3D' or 'center_cam', 'dimensions' and "
+                                            f"'R_cam' (or 'pose')")
+            center = _finite_array(inst["center_cam"], (3,), "center_cam", where, path)
+            dims = _finite_array(inst["dimensions"], (3,), "dimensions", where, path)
+            R = _finite_array(inst[rot_key], (3, 3), rot_key, where, path)
+            if (dims <= 0).any():
+                raise PredictionError(path, f"{where}: 'dimensions' must be positive, got {dims.tolist()}")
+            if not _is_rotation(R):
+                raise PredictionError(path, f"{where}: '{rot_key}' is not a rotation matrix")
+            corners = center + corners_object(dims) @ R.T
+        if inst.get("bbox") is not None:
+            bbox = _finite_array(inst["bbox"], (4,), "bbox", where, path)
+            if bbox[2] < 0 or bbox[3] < 0:
+                raise PredictionError(path, f"{where}: 'bbox' [x, y, w, h] has a negative size")
+        else:
+            bbox = projected_box(corners, np.asarray(image["K"], float), image["width"], image["height"])
+        depth = inst.get("depth")
+        if depth is None:
+            depth = float(corners[:, 2].mean())
+        elif isinstance(depth, bool) or not isinstance(depth, (int, float)) or not math.isfinite(depth):
+            raise PredictionError(path, f"{where}: 'depth' is NaN or not a number")
+        mesh = inst.get("mesh")
+        if mesh is not None and not isinstance(mesh, str):
+            raise PredictionError(path, f"{where}: 'mesh' must be a path string")
+        rank = per_image.get(image_id, 0)
+        per_image[image_id] = rank + 1
+        dets.append(Detection(index=n, image_id=image_id, category_id=cat, score=float(score), bbox=bbox,
+                              corners=corners, depth=float(depth), rank=rank, mesh=mesh))
+    return dets
+
+
+def projected_box(corners: np.ndarray, K: np.ndarray, width: int, height: int) -> np.ndarray:
+    """[x, y, w, h] of the projected corners ((8, 3) float) clipped to the image; zeros if behind."""
+    if (corners[:, 2] <= 0).any():
+        return np.zeros(4)
+    uv = project(K, corners)
+    x0, y0 = np.clip(uv.min(axis=0), 0, [width, height])
+    x1, y1 = np.clip(uv.max(axis=0), 0, [width, height])
+    return np.array([x0, y0, x1 - x0, y1 - y0])
+
+
+def load_predictions(path: os.PathLike | str, images: dict[int, dict], categories: dict[str, int]) -> list[Detection]:
+    """Read and validate a predictions file; :class:`PredictionError` (one line) otherwise."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise PredictionError(path, f"cannot read predictions: {exc.strerror or exc}") from None
+    try:
+        doc = json.loads(text)  # NaN / Infinity literals parse; the checks above reject them
+    except json.JSONDecodeError as exc:
+        raise PredictionError(path, f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
+    return parse_predictions(doc, images, categories, path)

@@ -1,0 +1,264 @@
+"""``python -m farm evaluate``: AP2D / AP3D (Omni3D protocol) and mesh metrics of predictions on a split."""
+
+from __future__ import annotations
+
+import json
+import time
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from parcel3d.core.analysis import ap, mesh_ap, omni3d_gt
+from parcel3d.core.analysis import tolerances as tol
+from parcel3d.core.analysis.box_iou import BOX_FACES, iou_2d_matrix, iou_3d_matrix
+from parcel3d.core.analysis.mesh_metrics import compare_meshes
+from parcel3d.core.analysis.predictions import Detection, load_predictions
+from parcel3d.core.camera import OMNI_TO_PIX3D
+
+from ..progress import bar
+from .release_io import AnalysisError, load_split, mesh_arrays
+
+MESH_FRAMES = ("omni3d", "pix3d", "object")
+#: Two triangles per box face, outward (corner order of core.cuboid_frame).
+_CUBOID_TRIANGLES = np.array([[f[0], f[1], f[2]] for f in BOX_FACES] + [[f[0], f[2], f[3]] for f in BOX_FACES])
+
+
+@dataclass
+class GroundTruth:
+    ann: dict
+    box2d: np.ndarray | None   # (4,) xywh
+    corners: np.ndarray         # (8, 3) camera frame
+    ignore: bool
+
+
+def ground_truth(doc: dict, path: Path) -> tuple[dict[int, dict], list[GroundTruth], dict[str, int]]:
+    images = {int(im["id"]): im for im in doc["images"]}
+    categories = {c["name"]: int(c["id"]) for c in doc["categories"]}
+    gts = []
+    for ann in doc["annotations"]:
+        if ann["image_id"] not in images:
+            raise AnalysisError(path, f"annotation {ann.get('id')} refers to unknown image {ann['image_id']}")
+        ignore = omni3d_gt.is_ignored(ann, images[ann["image_id"]]["height"])
+        gts.append(GroundTruth(ann=ann, box2d=omni3d_gt.gt_box_2d(ann), corners=np.asarray(ann["bbox3D_cam"], float),
+                               ignore=ignore))
+    return images, gts, categories
+
+
+def _items(gts: list[GroundTruth], dets: list[Detection], mode: str) -> tuple[list[ap.Item], list[ap.Item]]:
+    g_items, d_items = [], []
+    for k, g in enumerate(gts):
+        box = g.box2d if g.box2d is not None else np.zeros(4)
+        if mode == "2D":
+            g_items.append(ap.Item(id=k, image_id=g.ann["image_id"], category_id=g.ann["category_id"], box=box,
+                                   range_value=float(box[2] * box[3]), ignore=g.ignore))
+        else:
+            g_items.append(ap.Item(id=k, image_id=g.ann["image_id"], category_id=g.ann["category_id"], box=g.corners,
+                                   range_value=float(g.ann["center_cam"][2]), ignore=g.ignore))
+    for d in dets:
+        if mode == "2D":
+            d_items.append(ap.Item(id=d.index, image_id=d.image_id, category_id=d.category_id, box=d.bbox,
+                                   range_value=float(d.bbox[2] * d.bbox[3]), score=d.score))
+        else:
+            d_items.append(ap.Item(id=d.index, image_id=d.image_id, category_id=d.category_id, box=d.corners,
+                                   range_value=d.depth, score=d.score))
+    return g_items, d_items
+
+
+def summarise(result: ap.Result, mode: str, categories: dict[str, int]) -> dict:
+    """Omni3D's summary numbers (percent) plus per-category APs."""
+    pct = lambda x: float(100.0 * x) if np.isfinite(x) else float("nan")  # noqa: E731
+    reported = tol.REPORTED_3D if mode == "3D" else tol.REPORTED_2D
+    ranges = [r[0] for r in result.params.ranges[1:]]
+    out = {"AP": pct(ap.average_precision(result))}
+    for t in reported:
+        out[f"AP{round(100 * t)}"] = pct(ap.average_precision(result, iou=t))
+    for r in ranges:
+        out[f"AP-{r}"] = pct(ap.average_precision(result, range_label=r))
+    for m in result.params.max_dets:
+        out[f"AR{m}"] = pct(ap.average_recall(result, max_det=m))
+    out["per_category"] = {}
+    for name, cid in categories.items():
+        c = {"AP": pct(ap.average_precision(result, category=cid))}
+        for t in reported:
+            c[f"AP{round(100 * t)}"] = pct(ap.average_precision(result, iou=t, category=cid))
+        c["AR100"] = pct(ap.average_recall(result, max_det=max(result.params.max_dets), category=cid))
+        out["per_category"][name] = c
+    out["iou_thresholds"] = [round(float(t), 2) for t in result.params.iou_thresholds]
+    out["pr_curves"] = {f"{t:.2f}": {name: _nan_list(ap.pr_curve(result, t, cid)[1]) for name, cid in
+                                      {**categories, "overall": None}.items()} for t in reported}
+    return out
+
+
+def _nan_list(a) -> list:
+    return [None if not np.isfinite(v) else round(float(v), 6) for v in a]
+
+
+def outward_cuboid_triangles(corners: np.ndarray) -> np.ndarray:
+    """(12, 3) int triangles of a box's (8, 3) corners, each wound so its normal points outwards."""
+    tris = _CUBOID_TRIANGLES.copy()
+    t = corners[tris]
+    n = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    flip = np.einsum("ij,ij->i", n, t.mean(axis=1) - corners.mean(axis=0)) < 0
+    tris[flip] = tris[flip][:, ::-1]
+    return tris
+
+
+def _det_mesh(det: Detection, meshes: Path | None, frame: str) -> tuple[np.ndarray, np.ndarray]:
+    """The detection's mesh in the Omni3D camera frame: its OBJ, or its predicted cuboid."""
+    if meshes is None:
+        return det.corners, outward_cuboid_triangles(det.corners)
+    path = meshes / det.mesh if det.mesh else meshes / f"{det.image_id}_{det.rank}.obj"
+    if not path.is_file():
+        raise AnalysisError(path, f"missing mesh of detection {det.index} (image {det.image_id}); name it "
+                                  f"<image_id>_<rank>.obj or give 'mesh' in the predictions")
+    v, f = mesh_arrays(path)
+    if frame == "pix3d":
+        v = v @ OMNI_TO_PIX3D.T
+    elif frame == "object":
+        c = det.corners
+        axes = np.stack([c[1] - c[0], c[3] - c[0], c[4] - c[0]], axis=1)
+        R = axes / np.linalg.norm(axes, axis=0)
+        v = v @ R.T + c.mean(axis=0)
+    return v, f
+
+
+def mesh_evaluation(release: Path, gts: list[GroundTruth], dets: list[Detection], categories: dict[str, int],
+                    meshes: Path | None, frame: str, samples: int) -> dict:
+    """Mesh R-CNN metrics of every (detection, ground truth) pair of one image and category whose 2D
+    boxes overlap with IoU > 0.5, the per-category means over each ground truth's best-scoring such
+    detection, and Mesh AP."""
+    by_image: dict[tuple, list[int]] = {}
+    for k, g in enumerate(gts):
+        by_image.setdefault((g.ann["image_id"], g.ann["category_id"]), []).append(k)
+    pairs = []
+    for d in dets:
+        ks = [k for k in by_image.get((d.image_id, d.category_id), []) if gts[k].box2d is not None]
+        if not ks:
+            continue
+        ious = iou_2d_matrix(d.bbox[None], np.array([gts[k].box2d for k in ks]))[0]
+        pairs += [(d, ks[i], float(ious[i])) for i in range(len(ks)) if ious[i] > tol.MESH_AP_BOX_IOU]
+    gt_cache: dict[int, tuple] = {}
+    results = {}
+    with bar(len(pairs), "mesh metrics", unit="pair") as progress:
+        for d, k, iou in pairs:
+            if k not in gt_cache:
+                ann = gts[k].ann
+                v, f = mesh_arrays(release / ann["model"])
+                R, c = np.asarray(ann["R_cam"], float), np.asarray(ann["center_cam"], float)
+                gt_cache[k] = (v @ R.T + c, f, float(max(ann["dimensions"])))
+            gv, gf, ref = gt_cache[k]
+            pv, pf = _det_mesh(d, meshes, frame)
+            seed = zlib.crc32(f"{d.image_id}:{d.index}:{k}".encode())
+            results[(d.index, k)] = {**compare_meshes(pv, pf, gv, gf, ref, samples=samples, seed=seed), "box_iou": iou}
+            progress.update(1)
+    cands = [mesh_ap.MeshCandidate(det=d.index, gt=k, box_iou=iou, f1=results[(d.index, k)][
+        f"f1@{tol.MESH_AP_F1_THRESHOLD:g}"]) for d, k, iou in pairs]
+    aps = mesh_ap.mesh_ap([(d.index, d.image_id, d.category_id, d.score) for d in dets],
+                          [(k, g.ann["image_id"], g.ann["category_id"], g.ignore) for k, g in enumerate(gts)],
+                          cands, list(categories.values()))
+    # each ground truth's best-scoring overlapping detection
+    score = {d.index: d.score for d in dets}
+    best: dict[int, int] = {}
+    for d, k, _ in pairs:
+        if k not in best or score[d.index] > score[best[k]]:
+            best[k] = d.index
+    out = {"source": "predicted meshes" if meshes else "predicted 3D boxes (cuboid meshes)",
+           "frame": frame if meshes else None, "samples": samples, "pairs": len(pairs), "per_category": {}}
+    names = {cid: name for name, cid in categories.items()}
+    for cid, name in names.items():
+        rows = [results[(best[k], k)] for k in best if gts[k].ann["category_id"] == cid and not gts[k].ignore]
+        n_gt = sum(1 for g in gts if g.ann["category_id"] == cid and not g.ignore)
+        entry = {"ground_truths": n_gt, "matched": len(rows), "mesh_AP": _pct(aps[cid]["ap"]),
+                 "mesh_AP_tp": aps[cid]["tp"], "mesh_AP_fp": aps[cid]["fp"]}
+        if rows:
+            for key in rows[0]:
+                entry[key] = float(np.mean([r[key] for r in rows]))
+        out["per_category"][name] = entry
+    out["per_detection"] = [{"detection": d.index, "image_id": d.image_id, "ground_truth_annotation":
+                             gts[k].ann.get("id"), **{kk: round(vv, 6) for kk, vv in results[(d.index, k)].items()}}
+                            for d, k, _ in pairs]
+    return out
+
+
+def _pct(x: float) -> float:
+    return float(100.0 * x) if np.isfinite(x) else float("nan")
+
+
+def run_evaluate(release: Path, split: str, predictions: Path, meshes: Path | None, frame: str, out: Path | None,
+                 samples: int = tol.MESH_SAMPLES) -> dict:
+    from .eval_report import write_outputs
+
+    t0 = time.perf_counter()
+    release = Path(release)
+    doc = load_split(release, split)
+    split_path = release / f"Parcel3D_{split}.json"
+    images, gts, categories = ground_truth(doc, split_path)
+    if meshes is not None and not Path(meshes).is_dir():
+        raise AnalysisError(meshes, "meshes folder does not exist")
+    dets = load_predictions(predictions, images, categories)
+    metrics = {"release": str(release), "split": split, "predictions": str(predictions),
+               "counts": {"images": len(images), "ground_truths": len(gts),
+                          "ignored_ground_truths": sum(g.ignore for g in gts), "detections": len(dets),
+                          "per_category": {name: sum(1 for g in gts if g.ann["category_id"] == cid)
+                                           for name, cid in categories.items()}}}
+    cat_ids = tuple(categories.values())
+    for mode, params, iou_fn in (("2D", ap.params_2d(cat_ids), iou_2d_matrix), ("3D", ap.params_3d(cat_ids), iou_3d_matrix)):
+        g_items, d_items = _items(gts, dets, mode)
+        keys = {(i.image_id, i.category_id) for i in g_items + d_items}
+        with bar(len(keys), f"AP{mode}", unit="image") as progress:
+            def counted(d, g, fn=iou_fn):
+                progress.update(1)
+                return fn(d, g)
+            result = ap.evaluate(g_items, d_items, counted, params)
+            progress.update(len(keys) - progress.n)
+        metrics[f"AP{mode}"] = summarise(result, mode, categories)
+    metrics["mesh"] = mesh_evaluation(release, gts, dets, categories, Path(meshes) if meshes else None, frame, samples)
+    metrics["protocol"] = protocol_notes()
+    metrics["seconds"] = round(time.perf_counter() - t0, 3)
+    out = Path(out) if out else release / "analysis" / "evaluate" / f"{split}-{Path(predictions).stem}"
+    write_outputs(metrics, out)
+    return metrics
+
+
+def protocol_notes() -> dict:
+    return {
+        "AP3D": "Omni3D: IoU 0.05:0.05:0.50, 101 recall points, maxDets 100, depth ranges near [0, 10] m, "
+                "medium [10, 35] m, far [35, 1e5] m; exact oriented-box IoU (convex polyhedron intersection)",
+        "AP2D": "Omni3D 2D mode (COCO): IoU 0.50:0.05:0.95, area ranges small < 32^2 < medium < 96^2 < large; "
+                "ground-truth box = bbox2D_trunc",
+        "ignore": f"Cube R-CNN test filters: visibility <= {tol.IGNORE_VISIBILITY_MAX}, truncation >= "
+                  f"{tol.IGNORE_TRUNCATION_MIN}, 2D height <= {tol.IGNORE_MIN_HEIGHT_FRAC} x image height, "
+                  "behind camera / invalid 3D / depth_error > 0.5",
+        "mesh": "Mesh R-CNN: 10,000 samples per surface, both meshes scaled so the GT box's longest edge is 10 "
+                "(gt-10), Chamfer-L2, normal consistency, precision/recall/F1 at 0.1..0.5 (percent); Mesh AP: "
+                "TP when 2D box IoU > 0.5 with an uncovered GT of the same category and F1@0.3 > 0.5, VOC AP",
+    }
+
+
+def gt_as_predictions(doc: dict) -> list[dict]:
+    """The split's ground truth written as detections (score 1): the sanity check that scores 100."""
+    return [{"image_id": a["image_id"], "category_id": a["category_id"], "score": 1.0,
+             "bbox": omni3d_gt.gt_box_2d(a).tolist(), "center_cam": a["center_cam"], "dimensions": a["dimensions"],
+             "R_cam": a["R_cam"], "bbox3D": a["bbox3D_cam"]} for a in doc["annotations"]]
+
+
+def json_ready(obj):
+    """NaN / infinity -> None (strict JSON), numpy scalars -> Python numbers, recursively."""
+    if isinstance(obj, dict):
+        return {str(k): json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_ready(v) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if np.isfinite(obj) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
+def dump(obj, path: Path) -> None:
+    from parcel3d.core.objio import write_text_atomic
+
+    write_text_atomic(path, json.dumps(json_ready(obj), indent=1) + "\n")
+
