@@ -145,3 +145,19 @@ def test_scaled_dimensions_and_a_shifted_centre(tiny):
     assert m["AP3D"]["per_category"]["damaged box"]["AP"] == pytest.approx(damaged)
     assert m["AP3D"]["AP"] == pytest.approx((100 + damaged) / 2)
     assert m["AP3D"]["AP50"] == pytest.approx((100 + 100 * 51 / 101) / 2)
+
+
+def test_mesh_ap_counts_a_wrong_mesh_as_a_false_positive(tiny):
+    from parcel3d.core.objio import read_obj, write_obj
+
+    tmp_path, doc = tiny
+    write_gt_meshes(tmp_path / "rel", doc, tmp_path / "meshes")
+    wrong = read_obj(tmp_path / "meshes" / "4_0.obj")  # image 4 (damaged, lowest score): a half-size shape
+    c = wrong.vertices.mean(axis=0)
+    write_obj(tmp_path / "meshes" / "4_0.obj", c + 0.5 * (wrong.vertices - c), wrong.faces)
+    m = _evaluate(tmp_path, gt_predictions(doc), tmp_path / "meshes", name="wrong")
+    e = m["mesh"]["per_category"]["damaged box"]
+    assert (e["mesh_AP_tp"], e["mesh_AP_fp"]) == (1, 1)
+    assert e["mesh_AP"] == pytest.approx(50.0)  # TP then FP over 2 positives: VOC AP = 1/2
+    assert m["mesh"]["per_category"]["normal box"]["mesh_AP"] == pytest.approx(100.0)
+    assert m["AP3D"]["AP"] == pytest.approx(100.0)  # boxes untouched
