@@ -58,11 +58,11 @@ MESH_AP_BOX_IOU = 0.5                  # and the 2D box IoU must exceed this (Me
 
 # --- damage quantification -------------------------------------------------------------------------------
 CUBOID_SAMPLES = 10_000                # samples of the original cuboid surface
-DEFORMED_MIN_REL = 0.01                # a sample is deformed when its distance > this * longest edge ...
-DEFORMED_MIN_ABS = 0.002               # ... and > this many metres
+DEFORMED_MIN_REL = 0.02                # a sample is deformed when its distance > this * longest edge ...
+DEFORMED_MIN_ABS = 0.003               # ... and > this many metres
 DBSCAN_EPS_SPACINGS = 3.0              # DBSCAN radius in sample spacings (sqrt(area / samples))
 DBSCAN_MIN_SAMPLES = 8
-REGION_MIN_SAMPLES = 12                # smaller clusters are reported as noise
+REGION_MIN_SAMPLES = 25                # smaller clusters are reported as noise
 VOXEL_RESOLUTION = 64                  # voxels along the cuboid's longest edge
 #: Cell-centre offsets of the voxel grid along x, y, z (fractions of a cell, mutually irrational-ish):
 #: keep centres off axis-aligned planes (the cuboid's faces) and the rays off the diagonal edges of

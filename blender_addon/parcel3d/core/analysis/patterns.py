@@ -1,0 +1,83 @@
+"""Release-level damage patterns: cluster the damaged parcels by how they are damaged.
+
+Each parcel becomes a small feature vector that does not depend on how its box frame happens to be
+labelled (which face is +x): volume loss, deformed area fraction, depth relative to the box size,
+number of regions, and where the deformation sits (share of deformed area on faces, edges, corners
+and its spread over the six faces). Features are standardised and clustered with k-means
+(scikit-learn), k chosen by the silhouette score among 2 .. min(6, n - 1); fewer than 3 parcels make
+one cluster. Each cluster is named after its dominant trait.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+FEATURES = ("volume_loss", "deformed_fraction", "depth_rel", "regions", "face_share", "edge_share",
+            "corner_share", "faces_touched")
+
+
+def features(record: dict) -> np.ndarray:
+    """(len(FEATURES),) float of one :func:`deformation.quantify` record."""
+    e = np.asarray(record["extents_m"], float)
+    regions = record["regions"]
+    area = sum(r["area_m2"] for r in regions) or 1.0
+    share = {k: sum(r["area_m2"] for r in regions if r["location"] == k) / area for k in ("face", "edge", "corner")}
+    touched = {f for r in regions for f, s in r["faces"].items() if s >= 0.1}
+    return np.array([
+        1.0 - record["volume_ratio"],
+        record["deformed_fraction"],
+        record["deformation_max_m"] / float(e.max()),
+        float(len(regions)),
+        share["face"] if regions else 0.0,
+        share["edge"] if regions else 0.0,
+        share["corner"] if regions else 0.0,
+        float(len(touched)),
+    ])
+
+
+def _name(centre: np.ndarray, overall: np.ndarray, spread: np.ndarray) -> str:
+    z = (centre - overall) / np.where(spread > 0, spread, 1.0)
+    location = ("face", "edge", "corner")[int(np.argmax(centre[4:7]))]
+    severity = "deep" if z[2] > 0.5 else "shallow" if z[2] < -0.5 else "moderate"
+    extent = "widespread" if z[1] > 0.5 else "local" if z[1] < -0.5 else ""
+    return " ".join(w for w in (severity, extent, f"{location} damage") if w)
+
+
+def cluster(records: list[dict], seed: int = 0) -> dict:
+    """Cluster damage records.
+
+    Returns
+    -------
+    ``{"k", "labels": [int per record], "silhouette", "clusters": [{"id", "name", "size", "centre": {...}}],
+    "features": FEATURES}``
+    """
+    X = np.array([features(r) for r in records]) if records else np.zeros((0, len(FEATURES)))
+    n = len(X)
+    mean, std = (X.mean(axis=0), X.std(axis=0)) if n else (np.zeros(len(FEATURES)), np.ones(len(FEATURES)))
+    if n < 3:
+        labels, k, sil = np.zeros(n, int), 1 if n else 0, float("nan")
+    else:
+        from sklearn.cluster import KMeans
+        from sklearn.metrics import silhouette_score
+
+        Z = (X - mean) / np.where(std > 0, std, 1.0)
+        best = None
+        for kk in range(2, min(6, n - 1) + 1):
+            lab = KMeans(n_clusters=kk, n_init=10, random_state=seed).fit_predict(Z)
+            if len(set(lab)) < 2:
+                continue
+            s = float(silhouette_score(Z, lab))
+            if best is None or s > best[0] + 1e-12:
+                best = (s, kk, lab)
+        if best is None:
+            labels, k, sil = np.zeros(n, int), 1, float("nan")
+        else:
+            sil, k, labels = best
+    clusters = []
+    for c in range(k):
+        members = X[labels == c]
+        centre = members.mean(axis=0)
+        clusters.append({"id": c, "name": _name(centre, mean, std), "size": int(len(members)),
+                         "centre": {f: round(float(v), 6) for f, v in zip(FEATURES, centre)}})
+    return {"k": int(k), "labels": [int(v) for v in labels], "silhouette": sil, "clusters": clusters,
+            "features": list(FEATURES)}
