@@ -10,6 +10,7 @@ from pathlib import Path
 from parcel3d.core.errors import Parcel3DError
 from parcel3d.core.manifest import load_manifest
 
+from .analysis import commands as analysis_commands
 from .paths import DEFAULT_MANIFEST
 from .progress import default_render_workers, default_workers
 
@@ -33,11 +34,18 @@ stages (each idempotent and resumable):
   addon       the installable Blender extension zip (make addon)
   bench       benchmarks that print figures (make bench)
 
+analysis (outputs under OUT/analysis/ unless --out):
+  evaluate       AP2D / AP3D (Omni3D protocol) and Mesh R-CNN mesh metrics of predictions on a split
+  damage-report  quantify damaged parcels: deformation, DBSCAN regions, voxel difference, damage patterns
+  sides          rectified fixed-scale side views of each parcel's box faces; --compare A B: change maps
+
 examples:
   python -m farm samplepack --out out/sample_pack
   python -m farm catalog --gso ~/datasets/gso --out out/release/catalog.json
   python -m farm variants --catalog out/release/catalog.json --out out/release/assets/scaled
   python -m farm plan --out out/demo && python -m farm render --out out/demo --shard 0 --num-shards 4
+  python -m farm evaluate --release out/demo --split test --predictions preds.json [--meshes DIR]
+  python -m farm damage-report --release out/demo      python -m farm sides --release out/demo
 """
 
 
@@ -185,6 +193,8 @@ def build_parser() -> argparse.ArgumentParser:
                                                                "platform (linux-x64, Python 3.11) into OUT/wheels")
     group.add_argument("--wheels", type=Path, default=None, help="use the .whl files of this folder")
 
+    analysis_commands.add_parsers(sub)
+
     p = sub.add_parser("bench", help="benchmarks (figures, not pass/fail)")
     p.add_argument("what", choices=["catalog", "render", "farm", "damage", "look"], help="which benchmark")
     p.add_argument("--models", type=int, default=1030, help="synthetic catalog size (default: %(default)s)")
@@ -255,6 +265,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _dispatch(args) -> int:
+    handled = analysis_commands.dispatch(args)
+    if handled is not None:
+        return handled
     if args.command == "samplepack":
         from .tools.samplepack import build_sample_pack
 

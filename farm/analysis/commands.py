@@ -1,0 +1,190 @@
+"""Command line of the analysis toolkit: ``evaluate``, ``damage-report``, ``sides`` (all argparse here).
+
+``farm/cli.py`` calls :func:`add_parsers` while building its parser and :func:`dispatch` first when
+running a command (``None`` = not an analysis command).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+COMMANDS = ("evaluate", "damage-report", "sides")
+
+
+def _fmt(p):
+    p.formatter_class = argparse.RawDescriptionHelpFormatter
+    return p
+
+
+def add_parsers(sub) -> None:
+    from parcel3d.core.analysis import tolerances as tol
+
+    from ..progress import default_workers
+
+    p = _fmt(sub.add_parser(
+        "evaluate", help="AP2D / AP3D (Omni3D protocol) and mesh metrics of predictions on a release split",
+        description="Evaluate detections against a release split (OUT/Parcel3D_<split>.json).\n\n"
+                    "Inputs: predictions in the Cube R-CNN / Omni3D results format: a JSON list of detections\n"
+                    "(or of {image_id, instances: [...]}) with image_id, category_id (0 normal box, 1 damaged box)\n"
+                    "or category_name, score, bbox [x, y, w, h], and bbox3D (8 x 3 corners, Omni3D order) or\n"
+                    "center_cam + dimensions [W, H, L] + R_cam (or pose). Optional per detection: a mesh, an OBJ\n"
+                    "in --meshes DIR named <image_id>_<rank>.obj (rank = order of the detection among its image's\n"
+                    "detections in the file) or given by its 'mesh' key. Without --meshes the predicted 3D boxes\n"
+                    "themselves are scored as meshes.\n\n"
+                    "Protocol: AP3D with IoU 0.05:0.05:0.50 (exact oriented-box IoU), 101 recall points,\n"
+                    "maxDets 100, depth ranges near/medium/far; AP2D as Omni3D's 2D mode (COCO IoU 0.50:0.95);\n"
+                    "per category and overall; AP3D@15/25/50. Mesh R-CNN metrics at gt-10 scale with 10,000\n"
+                    "samples (Chamfer-L2, normal consistency, F1@0.1..0.5) and Mesh AP (2D box IoU > 0.5 and\n"
+                    "F1@0.3 > 0.5), for normal and damaged boxes separately.\n\n"
+                    "Outputs (default OUT/analysis/evaluate/<split>-<predictions name>/): report.md,\n"
+                    "metrics.json (every number), pr_curves.png."))
+    p.add_argument("--release", type=Path, required=True, help="release folder (with Parcel3D_<split>.json)")
+    p.add_argument("--split", default="test", help="split to evaluate (default: %(default)s)")
+    p.add_argument("--predictions", type=Path, help="predictions JSON (Cube R-CNN / Omni3D results format)")
+    p.add_argument("--meshes", type=Path, help="folder of predicted meshes (OBJ), see above")
+    p.add_argument("--mesh-frame", choices=["omni3d", "pix3d", "object"], default="omni3d",
+                   help="frame of the predicted meshes: Omni3D camera (x right, y down), Pix3D camera (x left, "
+                        "y up; model_R / model_t style), or each detection's box frame (default: %(default)s)")
+    p.add_argument("--samples", type=int, default=tol.MESH_SAMPLES, help="surface samples per mesh (default: %(default)s)")
+    p.add_argument("--out", type=Path, help="output folder (default: under OUT/analysis/evaluate/)")
+    p.add_argument("--write-gt", type=Path, metavar="DIR",
+                   help="instead: write the split's ground truth as predictions (DIR/predictions.json) and its GT "
+                        "meshes (DIR/meshes/) - the sanity check that scores 100 - and exit")
+
+    p = _fmt(sub.add_parser(
+        "damage-report", help="quantify damaged parcels: deformation, regions, voxel difference, patterns",
+        description="Compare every damaged parcel with its original cuboid (paper, Sec. 6).\n\n"
+                    "Inputs: a release (--release OUT: damaged annotations, their GT meshes in the box frame and\n"
+                    "'dimensions') or a damage stage folder (--damage DIR: <model>/<k>/model.obj + damage.json).\n\n"
+                    "Per parcel: volume ratio; per-point deformation (10,000 samples of the cuboid surface, each\n"
+                    "with its exact distance to the deformed mesh); deformed regions by DBSCAN in (x, y, z,\n"
+                    "distance) with count, area and depth; normalised voxel difference (union - intersection) /\n"
+                    "union. Release level: k-means clustering of damage patterns.\n\n"
+                    "Outputs (default OUT/analysis/damage/ or DIR/analysis/): damage_report.json, damage_report.md,\n"
+                    "parcels/<name>.png (deformation heat map), summary.png (all parcels), patterns.png."))
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--release", type=Path, help="release folder")
+    src.add_argument("--damage", type=Path, metavar="DIR", help="damage stage folder (python -m farm damage --out DIR)")
+    p.add_argument("--split", action="append", default=None, help="split(s) of the release (default: all)")
+    p.add_argument("--samples", type=int, default=tol.CUBOID_SAMPLES, help="cuboid surface samples (default: %(default)s)")
+    p.add_argument("--voxels", type=int, default=tol.VOXEL_RESOLUTION,
+                   help="voxels along the cuboid's longest edge (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="sampling seed (default: %(default)s)")
+    p.add_argument("--out", type=Path, help="output folder")
+    p.add_argument("--workers", type=int, default=default_workers(), help="parallel processes (default: %(default)s)")
+
+    p = _fmt(sub.add_parser(
+        "sides", help="rectified fixed-scale side views of every parcel's box faces; --compare A B",
+        description="Side views for tampering detection (paper, Sec. 6).\n\n"
+                    "For each annotated parcel of the release, each visible face of its 3D box is rectified into an\n"
+                    "image at a fixed scale (--px-per-cm, from the box's metric size), named by the face in the box\n"
+                    "frame (+x/-x: length ends, +y bottom / -y top, +z/-z: width sides), with a validity mask\n"
+                    "(alpha: seen, unoccluded, inside the image).\n"
+                    "Outputs (default OUT/analysis/sides/): <split>/<scene>/face_<f>.png (RGBA), sides.json,\n"
+                    "sheet.png; sides.png (overview), sides.json (index).\n\n"
+                    "--compare A B: two observations of one parcel (scene ids of --release, scene folders or their\n"
+                    "annotations.json): per common face a change map and a score (mean colour difference after\n"
+                    "per-face normalisation; the box frame's half-turn ambiguity is tried too). Outputs (default\n"
+                    "OUT/analysis/sides/compare/A__B/): compare.json, compare.png, change_<f>.png."))
+    p.add_argument("--release", type=Path, help="release folder (required unless --compare gets two scene folders)")
+    p.add_argument("--split", action="append", default=None, help="split(s) (default: all)")
+    p.add_argument("--px-per-cm", type=float, default=tol.PX_PER_CM, help="rectified scale (default: %(default)s)")
+    p.add_argument("--compare", nargs=2, metavar=("A", "B"), help="compare two observations instead")
+    p.add_argument("--out", type=Path, help="output folder")
+
+
+def dispatch(args) -> int | None:
+    """Run an analysis command; None when ``args.command`` is not one."""
+    if getattr(args, "command", None) not in COMMANDS:
+        return None
+    from parcel3d.core.errors import Parcel3DError
+
+    try:
+        return _run(args)
+    except Parcel3DError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        print(f"error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+        return 1
+
+
+def _check_release(path: Path) -> None:
+    from .release_io import AnalysisError
+
+    if not Path(path).is_dir():
+        raise AnalysisError(path, "release folder does not exist")
+
+
+def _run(args) -> int:
+    from .release_io import AnalysisError, release_splits
+
+    if args.command == "evaluate":
+        _check_release(args.release)
+        if args.write_gt:
+            return _write_gt(args)
+        if args.predictions is None:
+            raise AnalysisError(None, "evaluate needs --predictions FILE (or --write-gt DIR)")
+        if args.samples < 100:
+            raise AnalysisError(None, "--samples must be at least 100")
+        from .evaluate import run_evaluate
+
+        m = run_evaluate(args.release, args.split, args.predictions, args.meshes, args.mesh_frame, args.out,
+                         samples=args.samples)
+        print(f"evaluate: AP3D {m['AP3D']['AP']:.1f}  AP3D@15/25/50 {m['AP3D']['AP15']:.1f} / {m['AP3D']['AP25']:.1f} / "
+              f"{m['AP3D']['AP50']:.1f}  AP2D {m['AP2D']['AP']:.1f}  ({m['counts']['detections']} detections, "
+              f"{m['counts']['ground_truths']} ground truths)")
+        return 0
+    if args.command == "damage-report":
+        from parcel3d.core.analysis.deformation import DamageParams
+
+        from .damage_report import run_damage_report
+
+        if args.release is not None:
+            _check_release(args.release)
+        elif not args.damage.is_dir():
+            raise AnalysisError(args.damage, "damage folder does not exist")
+        params = DamageParams(samples=args.samples, voxel_resolution=args.voxels, seed=args.seed)
+        _, failed = run_damage_report(args.release, args.damage, args.split, args.out, params, args.workers)
+        return 1 if failed else 0
+    if args.px_per_cm <= 0:
+        raise AnalysisError(None, "--px-per-cm must be positive")
+    if args.compare:
+        from .sides import run_compare
+
+        if args.release is not None:
+            _check_release(args.release)
+        run_compare(args.release, args.compare[0], args.compare[1], args.out, args.px_per_cm)
+        return 0
+    if args.release is None:
+        raise AnalysisError(None, "sides needs --release OUT (or --compare A B)")
+    _check_release(args.release)
+    from .sides import run_sides
+
+    run_sides(args.release, args.split or release_splits(args.release), args.out, args.px_per_cm)
+    return 0
+
+
+def _write_gt(args) -> int:
+    import numpy as np
+
+    from parcel3d.core.objio import write_obj
+
+    from .evaluate import dump, gt_as_predictions
+    from .release_io import load_split, mesh_arrays
+
+    doc = load_split(args.release, args.split)
+    preds = gt_as_predictions(doc)
+    meshes = args.write_gt / "meshes"
+    rank: dict[int, int] = {}
+    for ann in doc["annotations"]:
+        r = rank.get(ann["image_id"], 0)
+        rank[ann["image_id"]] = r + 1
+        v, f = mesh_arrays(Path(args.release) / ann["model"])
+        write_obj(meshes / f"{ann['image_id']}_{r}.obj", v @ np.asarray(ann["R_cam"]).T + np.asarray(ann["center_cam"]), f)
+    dump(preds, args.write_gt / "predictions.json")
+    print(f"evaluate --write-gt: {len(preds)} ground truths as predictions -> {args.write_gt / 'predictions.json'}, "
+          f"meshes in {meshes}")
+    return 0
