@@ -161,3 +161,37 @@ def test_mesh_ap_counts_a_wrong_mesh_as_a_false_positive(tiny):
     assert e["mesh_AP"] == pytest.approx(50.0)  # TP then FP over 2 positives: VOC AP = 1/2
     assert m["mesh"]["per_category"]["normal box"]["mesh_AP"] == pytest.approx(100.0)
     assert m["AP3D"]["AP"] == pytest.approx(100.0)  # boxes untouched
+
+
+@pytest.mark.parametrize("case, problem", [
+    ("malformed", "not valid JSON: Expecting property name enclosed in double quotes at line 1 column 3"),
+    ("unknown image", "detection 0 (image 99): unknown image id 99"),
+    ("nan", "detection 1 (image 2): 'center_cam' contains NaN or infinite values"),
+    ("not a rotation", "detection 0 (image 1): 'R_cam' is not a rotation matrix"),
+    ("missing mesh", "missing mesh of detection 0 (image 1)"),
+])
+def test_bad_predictions_are_one_line_errors(tiny, capsys, case, problem):
+    from farm.cli import main
+
+    tmp_path, doc = tiny
+    preds = gt_predictions(doc)
+    path = tmp_path / "bad.json"
+    args = ["evaluate", "--release", str(tmp_path / "rel"), "--predictions", str(path), "--out", str(tmp_path / "o")]
+    if case == "malformed":
+        path.write_text("[{")
+    else:
+        if case == "unknown image":
+            preds[0]["image_id"] = 99
+        elif case == "nan":
+            preds[1]["center_cam"] = [0.0, float("nan"), 1.0]
+        elif case == "not a rotation":
+            preds[0]["R_cam"] = (2 * np.eye(3)).tolist()
+        else:
+            (tmp_path / "meshes").mkdir()
+            args += ["--meshes", str(tmp_path / "meshes")]
+        path.write_text(json.dumps(preds))
+    assert main(args) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and problem in err and len(err.splitlines()) == 1, err
+    expected_file = tmp_path / "meshes" / "1_0.obj" if case == "missing mesh" else path
+    assert str(expected_file) in err
