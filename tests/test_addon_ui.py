@@ -15,6 +15,7 @@ bpy = pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not
 POLLS = {
     "import_gso": (True, True), "classify_selected": (False, True), "make_variants": (False, True),
     "simulate_damage": (False, True), "apply_damage": (False, False), "save_damage_preset": (True, True),
+    "quantify_damage": (False, True),
     "import_preset": (True, True), "export_preset": (True, True),
     "apply_cardboard": (False, True), "add_decal": (False, True), "clear_decals": (False, False),
     "sample_scene": (True, True), "load_scene_spec": (False, False), "save_scene_spec": (False, False),
@@ -109,7 +110,7 @@ def test_every_panel_draws_with_existing_properties_and_operators(blender, outpu
     empty = draw_all()
     ops = {r[1] for r in empty if r[0] == "operator"}
     assert {"parcel3d.import_gso", "parcel3d.simulate_damage", "parcel3d.apply_cardboard", "parcel3d.add_decal",
-            "parcel3d.sample_scene", "parcel3d.load_scene_spec", "parcel3d.farm_job"} <= ops
+            "parcel3d.sample_scene", "parcel3d.load_scene_spec", "parcel3d.farm_job", "parcel3d.quantify_damage"} <= ops
     # the states that show more: a cardboard object's shader inputs, a loaded spec, a running job
     ob = _cube(bpy)
     assert bpy.ops.parcel3d.apply_cardboard() == {"FINISHED"}
@@ -143,6 +144,48 @@ def test_every_operator_polls_as_documented(blender):
     _cube(bpy)
     for name, (_, with_cube) in POLLS.items():
         assert getattr(bpy.ops.parcel3d, name).poll() is with_cube, name
+
+
+def test_quantify_colours_a_dented_box_and_shows_its_numbers(blender):
+    import sys
+
+    from parcel3d.bl.mesh import new_mesh
+    from parcel3d.core.sim_mesh import box_template
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from analysis_synth import dent
+
+    ext = np.array([0.4, 0.3, 0.2])
+    v, f = box_template(ext, 20)
+    v = dent(v, 0, 1.0, ext, 0.03, 0.06)  # pressed into the +x face
+    ob = bpy.data.objects.new("Box_damaged", new_mesh("Box_damaged", v, f))
+    bpy.context.scene.collection.objects.link(ob)
+    bpy.context.view_layer.objects.active = ob
+    ob["parcel3d_extents"] = ext.tolist()
+    assert bpy.ops.parcel3d.quantify_damage() == {"FINISHED"}
+    q = json.loads(ob["parcel3d_quantified"])
+    assert len(q["regions"]) == 1 and q["regions"][0]["faces"] == ["+x"]
+    assert q["regions"][0]["depth_cm"] == pytest.approx(3.0, rel=0.1) and q["volume_ratio"] < 1.0  # 2 cm cells
+    attr = ob.data.color_attributes["Deformation"]
+    assert attr.domain == "POINT" and ob.data.color_attributes.active_color.name == "Deformation"
+    rgba = np.empty(len(v) * 4, np.float32)
+    attr.data.foreach_get("color", rgba)
+    rgba = rgba.reshape(-1, 4)
+    on_x = (v[:, 0] > 0) & (np.abs(v[:, 1]) < 0.15 - 1e-6) & (np.abs(v[:, 2]) < 0.1 - 1e-6)  # the +x face inside
+    deepest = int(np.argmin(np.where(on_x, v[:, 0], np.inf)))  # pressed in most
+    assert rgba[deepest, 0] > 0.1 and rgba[deepest, 0] > 5 * max(rgba[deepest, 1], rgba[deepest, 2])  # deep red
+    untouched = int(np.argmin(v[:, 0]))
+    assert np.allclose(rgba[untouched, :3], rgba[untouched, 0], atol=0.02) and rgba[untouched, 0] > 0.8  # white
+    labels = [r[1] for r in draw_all() if r[0] == "label"]
+    assert any(t.startswith(f"Region 1: face +x, {q['regions'][0]['depth_cm']:.1f} cm deep") for t in labels), labels
+    # without a recorded box the mesh's own bounds are the cuboid; a mesh without faces is refused
+    del ob["parcel3d_extents"]
+    assert bpy.ops.parcel3d.quantify_damage() == {"FINISHED"}
+    bare = bpy.data.objects.new("Bare", new_mesh("Bare", np.eye(3), np.zeros((0, 3), int)))
+    bpy.context.scene.collection.objects.link(bare)
+    bpy.context.view_layer.objects.active = bare
+    with pytest.raises(RuntimeError, match="Bare: mesh has no faces to quantify"):
+        bpy.ops.parcel3d.quantify_damage()
 
 
 def test_apply_cardboard_uses_the_presets_draw(blender):

@@ -10,21 +10,19 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from parcel3d.core import raster
+from parcel3d.core.analysis.colors import deformation_colours
 from parcel3d.core.analysis.deformation import surface_depth
 from parcel3d.core.camera import look_at, world_to_omni
 from parcel3d.core.cuboid_frame import CUBOID_EDGES, corners_object
 from parcel3d.core.objio import write_bytes_atomic
 
 BACKGROUND = (30, 30, 34)
-CMAP = "RdBu_r"  # red = dent (inwards), blue = bulge (outwards), white = none
 
 
-def colormap(values: np.ndarray, vmax: float, name: str = CMAP) -> np.ndarray:
-    """(n, 3) float RGB in [0, 1] of values in [-vmax, vmax]."""
-    import matplotlib
-
-    cmap = matplotlib.colormaps[name]
-    return np.asarray(cmap(np.clip(0.5 + 0.5 * np.asarray(values, float) / max(vmax, 1e-12), 0, 1)))[:, :3]
+def colormap(values: np.ndarray, vmax: float) -> np.ndarray:
+    """(n, 3) float RGB in [0, 1]: red = dent (inwards), blue = bulge (outwards), white = none; the
+    add-on's Quantify colours use the same ramp."""
+    return deformation_colours(values, vmax)
 
 
 def _camera(direction, up, extents, size: int):

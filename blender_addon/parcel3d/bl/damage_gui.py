@@ -64,6 +64,7 @@ def apply_damage(drop: bpy.types.Object, preset: dict, seed: int) -> bpy.types.O
     damaged["parcel3d_volume_ratio"] = result["volume_ratio"]
     damaged["parcel3d_impact_face"] = result["impact"]["face"]
     damaged["parcel3d_inlier_ratio"] = result["inlier_ratio"]
+    damaged["parcel3d_extents"] = list(drop["parcel3d_extents"])  # the original cuboid, for Quantify
     for leftover in (drop, bpy.data.objects.get(drop["parcel3d_source"] + "_ground")):
         if leftover is not None:
             bpy.data.objects.remove(leftover, do_unlink=True)

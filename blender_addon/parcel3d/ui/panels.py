@@ -46,6 +46,23 @@ class PARCEL3D_PT_assets(_SidebarPanel, bpy.types.Panel):
         row.operator("parcel3d.make_variants", text="Make Variants", icon="FULLSCREEN_ENTER")
 
 
+def _quantified_box(layout, ob) -> None:
+    """The numbers of the last Quantify on ``ob``."""
+    import json
+
+    q = json.loads(ob["parcel3d_quantified"])
+    box = layout.box()
+    box.label(text=f"Volume {100 * q['volume_ratio']:.1f}% · voxel difference {q['voxel_difference']:.3f}",
+              icon="MOD_PHYSICS")
+    box.label(text=f"Deformed {q['deformed_percent']:.1f}% of the surface, deepest {q['max_depth_cm']:.1f} cm")
+    for k, r in enumerate(q["regions"][:5]):
+        box.label(text=f"Region {k + 1}: {r['location']} {'/'.join(r['faces'])}, {r['depth_cm']:.1f} cm deep, "
+                       f"{r['area_cm2']:.0f} cm²")
+    if len(q["regions"]) > 5:
+        box.label(text=f"... {len(q['regions']) - 5} more region(s)")
+    box.label(text=f"Colours: red dent, blue bulge, ±{q['colour_range_cm']:.1f} cm", icon="GROUP_VCOL")
+
+
 class PARCEL3D_PT_damage(_SidebarPanel, bpy.types.Panel):
     bl_label = "Damage"
     bl_idname = "PARCEL3D_PT_damage"
@@ -70,6 +87,9 @@ class PARCEL3D_PT_damage(_SidebarPanel, bpy.types.Panel):
         elif ob is not None and "parcel3d_impact_face" in ob:
             layout.label(text=f"Damaged: volume {100 * ob['parcel3d_volume_ratio']:.1f}%, "
                               f"impact {ob['parcel3d_impact_face']}")
+        layout.operator("parcel3d.quantify_damage", icon="GROUP_VCOL")
+        if ob is not None and "parcel3d_quantified" in ob:
+            _quantified_box(layout, ob)
 
 
 def _cardboard_node(ob):
