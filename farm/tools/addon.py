@@ -20,7 +20,8 @@ from parcel3d.core.errors import Parcel3DError
 from ..paths import ADDON_DIR, REPO_ROOT
 
 #: Packages the add-on imports that Blender 5.0 does not ship (it ships numpy).
-WHEEL_PACKAGES = ("trimesh", "manifold3d", "scipy", "OpenEXR", "pycocotools", "pillow", "rtree")
+WHEEL_PACKAGES = ("trimesh", "manifold3d", "scipy", "OpenEXR", "pycocotools", "pillow", "rtree",
+                  "scikit-learn", "joblib", "threadpoolctl", "narwhals", "cloudpickle")  # sklearn: Quantify
 #: Blender platform -> the pip platform tags its Python accepts (Blender 5.0 on Linux needs glibc 2.28).
 PLATFORMS = {"linux-x64": ("manylinux_2_28_x86_64", "manylinux_2_27_x86_64", "manylinux_2_24_x86_64",
                            "manylinux_2_17_x86_64", "manylinux2014_x86_64")}
