@@ -57,8 +57,9 @@ def markdown(m: dict, plot_name: str) -> str:
                      + " | ".join(_f(e.get(f'f1@{t:g}')) for t in tol.F1_THRESHOLDS) + " |")
     lines += ["", f"![precision / recall]({plot_name})", "", "## Protocol", ""]
     lines += [f"- **{k}**: {v}" for k, v in m["protocol"].items()]
-    lines += ["- **sampling floor**: an exact cuboid against itself scores Chamfer-L2 ~0.02 and F1@0.1 ~95 at "
-              "10,000 samples (independent samplings; see README); differences below that are noise.", ""]
+    lines += ["- **sampling floor**: two independent 10,000-point samplings of one exact cuboid score Chamfer-L2 "
+              "0.015-0.038, normal consistency ~0.979, F1@0.1 73-41, F1@0.3 100-99.2 (flat 3:2:1 box to cube; "
+              "see README); differences below that are noise.", ""]
     return "\n".join(lines)
 
 

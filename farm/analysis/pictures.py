@@ -115,7 +115,7 @@ def heatmap_picture(model, quantified, size: int = 256) -> Image.Image:
         view = np.array([1.0, -0.6, 0.8])
     view = view / np.linalg.norm(view) + np.array([0.15, -0.35, 0.1])  # a little from above and aside
     views = [render_heat(v, f, face_values, vmax, e, view, model.up, size),
-             render_heat(v, f, face_values, vmax, e, -view * [1, -1, 1], model.up, size),
+             render_heat(v, f, face_values, vmax, e, -view, model.up, size),
              render_samples(quantified.points, quantified.distance, quantified.labels, vmax, e, view, model.up, size)]
     width = 3 * size
     text_h = 58
