@@ -34,15 +34,26 @@ class GroundTruth:
 
 
 def ground_truth(doc: dict, path: Path) -> tuple[dict[int, dict], list[GroundTruth], dict[str, int]]:
-    images = {int(im["id"]): im for im in doc["images"]}
-    categories = {c["name"]: int(c["id"]) for c in doc["categories"]}
+    try:
+        images = {int(im["id"]): im for im in doc["images"]}
+        categories = {c["name"]: int(c["id"]) for c in doc["categories"]}
+    except (KeyError, TypeError, ValueError):
+        raise AnalysisError(path, "images need an 'id', categories an 'id' and a 'name'") from None
     gts = []
-    for ann in doc["annotations"]:
-        if ann["image_id"] not in images:
-            raise AnalysisError(path, f"annotation {ann.get('id')} refers to unknown image {ann['image_id']}")
-        ignore = omni3d_gt.is_ignored(ann, images[ann["image_id"]]["height"])
-        gts.append(GroundTruth(ann=ann, box2d=omni3d_gt.gt_box_2d(ann), corners=np.asarray(ann["bbox3D_cam"], float),
-                               ignore=ignore))
+    for n, ann in enumerate(doc["annotations"]):
+        try:
+            if ann["image_id"] not in images:
+                raise AnalysisError(path, f"annotation {ann.get('id')} refers to unknown image {ann['image_id']}")
+            corners = np.asarray(ann["bbox3D_cam"], float).reshape(8, 3)
+            for key, shape in (("center_cam", (3,)), ("R_cam", (3, 3)), ("dimensions", (3,))):
+                np.asarray(ann[key], float).reshape(shape)
+            if ann["category_id"] not in categories.values():
+                raise AnalysisError(path, f"annotation {ann.get('id')} has unknown category {ann['category_id']}")
+            ignore = omni3d_gt.is_ignored(ann, images[ann["image_id"]]["height"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise AnalysisError(path, f"annotation {n} (id {ann.get('id') if isinstance(ann, dict) else '?'}) is "
+                                      f"malformed: {type(exc).__name__} {exc}") from None
+        gts.append(GroundTruth(ann=ann, box2d=omni3d_gt.gt_box_2d(ann), corners=corners, ignore=ignore))
     return images, gts, categories
 
 
