@@ -11,7 +11,7 @@ from analysis_synth import dent
 from conftest import REPO
 
 from parcel3d.core.analysis import patterns
-from parcel3d.core.analysis.deformation import DamageParams, deformed_threshold, quantify
+from parcel3d.core.analysis.deformation import deformed_threshold, quantify
 from parcel3d.core.analysis.proximity import closest_points
 from parcel3d.core.analysis.voxels import grid_around, normalised_difference, voxelize_box, voxelize_mesh
 from parcel3d.core.objio import write_obj

@@ -11,7 +11,7 @@ import numpy as np
 
 from parcel3d.core.analysis import patterns
 from parcel3d.core.analysis.deformation import DamageParams, quantify
-from parcel3d.core.objio import write_text_atomic
+from parcel3d.core.atomic import write_text_atomic
 
 from ..progress import parallel_map
 from ..report import error_line

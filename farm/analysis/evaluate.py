@@ -269,7 +269,7 @@ def json_ready(obj):
 
 
 def dump(obj, path: Path) -> None:
-    from parcel3d.core.objio import write_text_atomic
+    from parcel3d.core.atomic import write_text_atomic
 
     write_text_atomic(path, json.dumps(json_ready(obj), indent=1) + "\n")
 

@@ -14,7 +14,7 @@ from parcel3d.core.analysis.colors import deformation_colours
 from parcel3d.core.analysis.deformation import surface_depth
 from parcel3d.core.camera import look_at, world_to_omni
 from parcel3d.core.cuboid_frame import CUBOID_EDGES, corners_object
-from parcel3d.core.objio import write_bytes_atomic
+from parcel3d.core.atomic import write_bytes_atomic
 
 BACKGROUND = (30, 30, 34)
 
