@@ -119,7 +119,7 @@ def release_damaged_models(release: Path, splits: list[str]) -> list[DamagedMode
             dmg = ann.get("damage")
             if not dmg:
                 continue
-            key = str(dmg.get("id") or ann.get("scene_id") or ann["id"])
+            key = str(ann.get("target_asset") or dmg.get("id") or ann.get("scene_id") or ann["id"])
             scene = {"split": split, "scene_id": ann.get("scene_id"), "image_id": ann["image_id"]}
             if key in seen:
                 seen[key].record["scenes"].append(scene)

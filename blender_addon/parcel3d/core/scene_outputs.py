@@ -160,6 +160,7 @@ def finish_scene(spec: dict, files, folder: Path, full_ids: np.ndarray, target_i
             lidar_pts=int((visible & np.isfinite(depth)).sum()),
             model_path=f"{rel}/model/model.obj", voxel_path=f"{rel}/model/model.binvox",
             extra={"scene_id": spec["scene_id"], "spec_hash": spec["hash"], "seed": spec["seed"],
+                   "target_asset": spec["target"]["asset"],
                    "source_model": spec["target"]["model"], "variant": spec["target"]["variant"],
                    "distractors": [d["model"] for d in spec["distractors"]], "damage": spec["target"]["damage"],
                    "texture": spec["texture"], "decals": spec["decals"], "occlusion_resamples": resamples,
