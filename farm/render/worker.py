@@ -157,13 +157,14 @@ def shard_todo(specs_path: Path, shard: int, num_shards: int) -> tuple[list[tupl
     return [(w, line) for w, line in todo if w not in dupes], failed
 
 
-def run_worker(specs_path: Path, release: Path, shard: int = 0, num_shards: int = 1) -> dict:
+def run_worker(specs_path: Path, release: Path, shard: int = 0, num_shards: int = 1,
+               scenes: Path | None = None) -> dict:
     """Render this shard's specs in this process; returns the summary."""
     todo, results = shard_todo(specs_path, shard, num_shards)
     start = time.perf_counter()
     with bar(len(todo), f"render shard {shard}/{num_shards}", unit="scene") as progress:
         for where, line in todo:
-            results.append(render_line(Path(release), where, line))
+            results.append(render_line(Path(release), where, line, scenes))
             progress.update(1)
             done = sum(r["status"] == "rendered" for r in results)
             if done:
@@ -203,7 +204,7 @@ def main(argv: list[str]) -> int:
         print(f"error: {specs}: no such spec file (run 'python -m farm plan' first)", file=sys.stderr)
         return 2
     try:
-        summary = run_worker(specs, args.out, args.shard, args.num_shards)
+        summary = run_worker(specs, args.out, args.shard, args.num_shards, args.scenes)
     except Parcel3DError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

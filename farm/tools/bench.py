@@ -89,21 +89,18 @@ def _bench_spec(out: Path, width: int, height: int, samples: int, threshold: flo
     from ..stages.plan import run_plan
 
     overrides = ["scenes.per_group=2", "scenes.preset=grounded"]
-    if SHARED_HDRI.is_file():  # a real environment makes the benchmark scene realistic
-        overrides.append(f'assets.hdri=["{SHARED_HDRI}"]')
+    if SHARED_HDRI.is_file():  # a real environment makes the benchmark scene realistic (one map: shared)
+        overrides += [f'assets.hdri=["{SHARED_HDRI}"]', 'assets.shared_across_splits=["envmaps"]']
     manifest = load_manifest(DEFAULT_MANIFEST, overrides)
     specs_path = out / "plan" / "specs" / "scenes.jsonl"
     if not specs_path.is_file():
         run_plan(manifest, out / "plan", 2)
     specs = [_json.loads(l) for l in specs_path.read_text().splitlines()]
     spec = next((s for s in specs if s["distractors"]), specs[0])
-    scale_spec = dict(spec)
-    scale_spec["render"] = {**spec["render"], "width": width, "height": height, "samples": samples,
-                            "adaptive_threshold": threshold, "denoise": denoise}
-    from parcel3d.core.spec import spec_hash
+    from parcel3d.core.spec import with_hash
 
-    scale_spec["hash"] = spec_hash(scale_spec)
-    return scale_spec
+    return with_hash({**spec, "render": {**spec["render"], "width": width, "height": height, "samples": samples,
+                                          "adaptive_threshold": threshold, "denoise": denoise}})
 
 
 SHARED_HDRI = DEFAULT_MANIFEST.parent.parent / "shared" / "hdri" / "venice_sunset_1k.hdr"
@@ -124,7 +121,7 @@ def bench_render(out: Path, samples: int = 128, fast_samples: int = 32, fast_thr
                                fast_threshold, True)):
         spec = _bench_spec(out, 1080, 720, n, thr, dn)
         t0 = time.perf_counter()
-        _, timings = render_spec(spec, out / label.split(":")[0])
+        _, timings = render_spec(spec, out / "plan", folder=out / label.split(":")[0])
         wall = time.perf_counter() - t0
         rows.append((label, wall, timings))
         print(f"  {label}: {wall:.1f} s", flush=True)
@@ -133,8 +130,8 @@ def bench_render(out: Path, samples: int = 128, fast_samples: int = 32, fast_thr
     for label, n, thr, dn in (("reference", ref_samples, 0.0, False), ("fast", fast_samples, fast_threshold, True),
                               ("paper", samples, 0.0, False)):
         spec = _bench_spec(out, w, h, n, thr, dn)
-        rec, _ = render_spec(spec, out / f"psnr_{label}")
-        images[label] = np.asarray(Image.open(out / f"psnr_{label}" / rec["image"]["file_path"]))
+        render_spec(spec, out / "plan", folder=out / f"psnr_{label}")
+        images[label] = np.asarray(Image.open(out / f"psnr_{label}" / "rgb.png"))
     print()
     env = SHARED_HDRI.name if SHARED_HDRI.is_file() else "procedural sky (no ../shared/hdri)"
     print("== bench: render (1080x720, Cycles CPU, %d cores; grounded preset, %s) ==" % (os.cpu_count() or 1, env))
@@ -149,11 +146,15 @@ def bench_render(out: Path, samples: int = 128, fast_samples: int = 32, fast_thr
 
 
 def _tiny_specs(out: Path, per_group: int, width: int, height: int, samples: int) -> Path:
+    """The spec file of a plan of the demo recipe at another size (renders read its assets)."""
+    from parcel3d.core.layout import SCENES_JSONL
+
     from ..stages.plan import run_plan
 
     manifest = load_manifest(DEFAULT_MANIFEST, [f"scenes.per_group={per_group}", f"render.width={width}",
                                                 f"render.height={height}", f"render.samples={samples}"])
-    return run_plan(manifest, out, 2)
+    run_plan(manifest, out, 2)
+    return out / SCENES_JSONL
 
 
 def bench_farm(out: Path) -> None:
@@ -171,28 +172,29 @@ def bench_farm(out: Path) -> None:
     specs_a = _tiny_specs(out / "a_plan", 2, 540, 360, 16)
     todo = [(f"{specs_a}:{i + 1}", l) for i, l in enumerate(specs_a.read_text().splitlines())]
     scenes_a = len(todo)
-    one = run_local(todo, out / "a1", workers=1)
-    two = run_local(todo, out / "a2", workers=2)
+    release_a = out / "a_plan"
+    one = run_local(todo, release_a, workers=1, scenes=out / "a1")
+    two = run_local(todo, release_a, workers=2, scenes=out / "a2")
     ratio = one["elapsed_s"] / two["elapsed_s"]
     # (b) per-scene overhead: persistent worker vs a fresh process per scene (tiny renders)
     specs_b = _tiny_specs(out / "b_plan", 2, 64, 48, 1)
     lines = specs_b.read_text().splitlines()
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "farm", "worker", "--specs", str(specs_b), "--out", str(out / "b1")],
-                   cwd=REPO_ROOT, capture_output=True, check=True)
+    subprocess.run([sys.executable, "-m", "farm", "worker", "--specs", str(specs_b), "--out", str(out / "b_plan"),
+                    "--scenes", str(out / "b1")], cwd=REPO_ROOT, capture_output=True, check=True)
     persistent = (time.perf_counter() - t0) / len(lines)
     t0 = time.perf_counter()
     for i, line in enumerate(lines):
         single = out / "b2_specs" / f"{i}.jsonl"
         single.parent.mkdir(parents=True, exist_ok=True)
         single.write_text(line + "\n")
-        subprocess.run([sys.executable, "-m", "farm", "worker", "--specs", str(single), "--out", str(out / "b2")],
-                       cwd=REPO_ROOT, capture_output=True, check=True)
+        subprocess.run([sys.executable, "-m", "farm", "worker", "--specs", str(single), "--out", str(out / "b_plan"),
+                        "--scenes", str(out / "b2")], cwd=REPO_ROOT, capture_output=True, check=True)
     naive = (time.perf_counter() - t0) / len(lines)
     # (c) memory over 200 consecutive scenes in one worker
     specs_c = _tiny_specs(out / "c_plan", 34, 64, 48, 1)
     todo = [(f"{specs_c}:{i + 1}", l) for i, l in enumerate(specs_c.read_text().splitlines())][:200]
-    many = run_local(todo, out / "c", workers=1)
+    many = run_local(todo, out / "c_plan", workers=1, scenes=out / "c")
     rss = [r for r in many["rss_mib"] if r]
     base = rss[min(9, len(rss) - 1)]
     growth = 100 * (rss[-1] - base) / base
@@ -237,8 +239,6 @@ def bench_damage(out: Path, count: int = 24) -> None:
 
 def bench_look(out: Path, boards: int = 3, decals: int = 8) -> None:
     """Seconds per baked 1024x1024 board and per decal composited into a real parcel's texture."""
-    import json
-
     from parcel3d.core.decals import place
     from parcel3d.core.objio import read_obj
     from parcel3d.core.parcel_look import read_rgba
@@ -255,8 +255,9 @@ def bench_look(out: Path, boards: int = 3, decals: int = 8) -> None:
                                                 "decals.fragile_p=0"])
     plan = out / "plan"
     run_plan(manifest, plan, 2)
-    catalog = json.loads((plan / "catalog.json").read_text())
-    asset = target_assets(catalog, plan / "assets" / "scaled")[0]
+    from parcel3d.core.registry import Registry
+
+    asset = target_assets(Registry.load(plan))[0]
     mesh = read_obj(asset.mesh)
     label_dir = out / "labels"
     from parcel3d.core.labels import write_label_set
