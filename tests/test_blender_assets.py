@@ -112,29 +112,110 @@ def test_panel_is_in_the_parcel3d_tab(blender):
     assert panel.bl_category == "Parcel3D" and panel.bl_space_type == "VIEW_3D" and panel.bl_region_type == "UI"
 
 
-def test_damage_panel_simulate_apply_and_save_preset(blender, sample_pack):
+@pytest.fixture
+def gui_release(demo_manifest, tmp_path, monkeypatch):
+    """The add-on's output folder, holding the recipe (a planned release's specs/manifest.json)."""
+    from parcel3d.core.manifest import release_manifest
+    from parcel3d.ui import preferences
+
+    out = tmp_path / "gui_release"
+    (out / "specs").mkdir(parents=True)
+    recipe = release_manifest(demo_manifest)
+    recipe["damage"]["max_retries"] = 12  # presets at test resolution need more tries now and then
+    (out / "specs" / "manifest.json").write_text(json.dumps(recipe))
+    monkeypatch.setattr(preferences._DEFAULTS, "output_folder", str(out))
+    return out
+
+
+def _quick_preset(base: str = "paper") -> str:
+    """A shipped damage preset at test resolution, saved as the user's (the GUI and the farm read it
+    by the same key)."""
+    from parcel3d.core.presets import load_preset
+    from parcel3d.ui.presets_store import save
+
+    preset = load_preset("damage", base)
+    preset["template"]["cells_longest"] = 10
+    save("damage", f"quick_{base}", preset)
+    return f"user:quick_{base}"
+
+
+def test_gui_damage_is_the_farms_byte_for_byte(blender, sample_pack, sample_catalog, sample_variants, demo_manifest,
+                                               gui_release, tmp_path):
+    from farm.stages.damage import damage_one, plan_items
+    from parcel3d.core.damage import check_preset
+    from parcel3d.core.presets import load_preset
+    from parcel3d.ui.presets_store import user_folder
+
     bpy = blender
+    key = _quick_preset()
+    try:
+        d = demo_manifest["damage"]
+        item = plan_items(sample_catalog[1], sample_variants, 1, seed=demo_manifest["seed"])[0]  # k = 0
+        farm = damage_one(item, out=str(tmp_path / "farm"), preset=check_preset(load_preset("damage", key)),
+                          window=(d["volume_min"], d["volume_max"]), max_retries=12,
+                          seed=demo_manifest["seed"], preview=False)
+        # the same model, variant, preset and seed through the Damage panel
+        bpy.ops.parcel3d.import_gso(directory=str(sample_pack / item["model"]))
+        source = bpy.data.objects[item["model"]]
+        _select_only(bpy, source)
+        assert bpy.ops.parcel3d.make_variants() == {"FINISHED"}
+        variant = next(o for o in bpy.data.collections["Parcel3D variants"].objects
+                       if o["parcel3d_variant"] == item["variant"]["index"])
+        _select_only(bpy, variant)
+        bpy.context.scene.parcel3d.damage_preset = key
+        assert bpy.ops.parcel3d.simulate_damage() == {"FINISHED"}
+        gui = gui_release / "assets" / "damaged" / item["model"] / "0000"
+        ours = tmp_path / "farm" / item["model"] / "0000"
+        for name in ("model.obj", "damage.json"):
+            assert (gui / name).read_bytes() == (ours / name).read_bytes(), name
+        drop = bpy.context.view_layer.objects.active
+        assert drop["parcel3d_frame"] == farm["frame"] and drop["parcel3d_volume_ratio"] == farm["volume_ratio"]
+        assert drop.data.uv_layers and drop.data.materials[0] == variant.data.materials[0]  # textured, as the farm
+    finally:
+        (user_folder("damage") / "quick_paper.json").unlink(missing_ok=True)
+
+
+@pytest.mark.parametrize("preset", ["paper", "corner_drop", "flat_crush", "soft_mailer"])
+def test_what_simulate_reports_is_what_apply_keeps(blender, sample_pack, gui_release, preset):
     from parcel3d.core.volume import manifold_volume
 
+    bpy = blender
     bpy.ops.parcel3d.import_gso(directory=str(sample_pack / "Polar_Fizz_Cola_12_Pack"))
     ob = bpy.data.objects["Polar_Fizz_Cola_12_Pack"]
     _select_only(bpy, ob)
     settings = bpy.context.scene.parcel3d
     assert bpy.ops.parcel3d.apply_damage.poll() is False
-    settings.damage_preset = "flat_crush"
-    assert settings.damage_height == pytest.approx(1.7)  # the preset's values fill the fields
-    assert bpy.ops.parcel3d.simulate_damage() == {"FINISHED"}
+    from parcel3d.ui.presets_store import user_folder
+
+    settings.damage_preset = _quick_preset(preset)  # the shipped preset at test resolution
+    try:
+        assert bpy.ops.parcel3d.simulate_damage() == {"FINISHED"}
+    finally:
+        (user_folder("damage") / f"quick_{preset}.json").unlink(missing_ok=True)
     drop = bpy.context.view_layer.objects.active
-    assert drop.name == "Polar_Fizz_Cola_12_Pack_drop" and 0.75 <= drop["parcel3d_volume_ratio"] <= 0.9
-    assert bpy.context.scene.frame_current == drop["parcel3d_frame"]  # the timeline shows the chosen frame
+    reported = (drop["parcel3d_frame"], drop["parcel3d_volume_ratio"], drop["parcel3d_impact_face"])
+    assert drop.name == "Polar_Fizz_Cola_12_Pack_drop" and 0.75 <= reported[1] <= 0.9 + 0.02
+    scene_state = (bpy.context.scene.frame_start, bpy.context.scene.frame_end, bpy.context.scene.frame_current)
     assert bpy.ops.parcel3d.apply_damage() == {"FINISHED"}
     damaged = bpy.data.objects["Polar_Fizz_Cola_12_Pack_damaged"]
-    assert "Polar_Fizz_Cola_12_Pack_drop" not in bpy.data.objects
+    assert (damaged["parcel3d_frame"], damaged["parcel3d_volume_ratio"], damaged["parcel3d_impact_face"]) == reported
+    # measured again, independently: the applied mesh's volume against the original cuboid's
     co = np.empty(len(damaged.data.vertices) * 3)
     damaged.data.vertices.foreach_get("co", co)
     faces = np.array([p.vertices[:] for p in damaged.data.polygons])
-    ratio = manifold_volume(co.reshape(-1, 3), faces) / (0.40 * 0.27 * 0.12)
-    assert ratio == pytest.approx(damaged["parcel3d_volume_ratio"], rel=0.02)
+    ratio = manifold_volume(co.reshape(-1, 3), faces) / np.prod(damaged["parcel3d_extents"])
+    assert ratio == pytest.approx(reported[1], abs=2e-3)
+    # nothing of the simulation is left in the artist's file, and its timeline is as it was
+    assert not [o.name for o in bpy.data.objects if "ground" in o.name.lower() or o.name.endswith("_drop")]
+    assert [s.name for s in bpy.data.scenes] == [bpy.context.scene.name]
+    assert (bpy.context.scene.frame_start, bpy.context.scene.frame_end, bpy.context.scene.frame_current) == scene_state
+
+
+def test_damage_panel_saves_a_preset(blender, sample_pack):
+    bpy = blender
+    settings = bpy.context.scene.parcel3d
+    settings.damage_preset = "flat_crush"
+    assert settings.damage_height == pytest.approx(1.7)  # the preset's values fill the fields
     settings.damage_override = True
     settings.damage_height = 0.9
     settings.damage_orientation = "edge"

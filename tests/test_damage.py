@@ -86,7 +86,7 @@ def test_real_drop_lands_in_the_window_and_repeats_bytewise(sample_catalog, samp
     assert manifold_volume(obj.vertices, obj.faces) / np.prod(record["extents_m"]) == pytest.approx(
         record["volume_ratio"], rel=1e-3)
     # the deformed mesh sits in its original cuboid's frame: inside the variant's box, loosely
-    obb = np.asarray(items[0]["entry"]["obb"]["transform"])
+    obb = np.asarray(items[0]["obb"]["transform"])
     local = (obj.vertices - obb[:3, 3]) @ obb[:3, :3]
     bulge = (np.abs(local) / (np.asarray(record["extents_m"]) / 2)).max(axis=0)
     assert (bulge <= 1.3).all(), bulge  # crushed board bulges a little past its original box

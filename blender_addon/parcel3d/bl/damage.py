@@ -17,10 +17,14 @@ from mathutils import Matrix
 from .mesh import new_mesh
 
 
-def _ground(friction: float) -> bpy.types.Object:
+#: Stated, not inherited: the cloth's time step follows the scene's frame rate and gravity.
+SIM_FPS, SIM_GRAVITY = 24, (0.0, 0.0, -9.81)
+
+
+def _ground(scene: bpy.types.Scene, friction: float) -> bpy.types.Object:
     v = np.array([[-20, -20, 0], [20, -20, 0], [20, 20, 0], [-20, 20, 0]], float)
-    ob = bpy.data.objects.new("Ground", new_mesh("Ground", v, np.array([[0, 1, 2], [0, 2, 3]])))
-    bpy.context.scene.collection.objects.link(ob)
+    ob = bpy.data.objects.new("Parcel3D ground", new_mesh("Parcel3D ground", v, np.array([[0, 1, 2], [0, 2, 3]])))
+    scene.collection.objects.link(ob)
     ob.modifiers.new("Collision", "COLLISION")
     ob.collision.cloth_friction = friction
     return ob
@@ -50,10 +54,12 @@ def setup_drop(box: bpy.types.Object, params: dict, rest_volume: float) -> bpy.t
     return mod
 
 
-def world_vertices_at(ob: bpy.types.Object, frame: int) -> np.ndarray:
-    """(n, 3) world coordinates of ``ob``'s evaluated mesh at ``frame`` (steps the simulation)."""
-    bpy.context.scene.frame_set(frame)
-    evaluated = ob.evaluated_get(bpy.context.evaluated_depsgraph_get())
+def _vertices_at(scene: bpy.types.Scene, ob: bpy.types.Object, frame: int) -> np.ndarray:
+    """(n, 3) world coordinates of ``ob``'s evaluated mesh at ``frame`` of ``scene`` (steps the cloth)."""
+    with bpy.context.temp_override(scene=scene, view_layer=scene.view_layers[0]):
+        scene.frame_set(frame)
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+    evaluated = ob.evaluated_get(depsgraph)
     me = evaluated.to_mesh()
     co = np.empty(len(me.vertices) * 3)
     me.vertices.foreach_get("co", co)
@@ -62,27 +68,37 @@ def world_vertices_at(ob: bpy.types.Object, frame: int) -> np.ndarray:
     return co.reshape(-1, 3) @ m[:3, :3].T + m[:3, 3]
 
 
-def simulate_drop(template: np.ndarray, faces: np.ndarray, params: dict, rest_volume: float,
-                  keep_scene: bool = False) -> list[np.ndarray]:
-    """Drop the template (box frame, (n, 3)) and return every frame's world vertices (n, 3).
+def drop_frames(template: np.ndarray, faces: np.ndarray, params: dict, rest_volume: float):
+    """Drop the template (box frame, (n, 3)) and yield every frame's world vertices (n, 3), frame 1 first.
 
-    Resets the session first unless ``keep_scene`` (the GUI keeps the artist's file).
+    The drop runs in a scene of its own (frame rate and gravity stated), removed afterwards, so
+    the farm and an artist's open file simulate bit for bit the same and the file is left as it was.
     """
-    if not keep_scene:
-        bpy.ops.wm.read_factory_settings(use_empty=True)
-    scene = bpy.context.scene
-    scene.frame_start, scene.frame_end = 1, params["frames"]
-    ground = _ground(params["ground_friction"])
-    box = bpy.data.objects.new("Parcel3D drop", new_mesh("Parcel3D drop", template, faces))
-    scene.collection.objects.link(box)
-    setup_drop(box, params, rest_volume)
+    scene = bpy.data.scenes.new("Parcel3D drop")
+    objects = []
     try:
-        frames = [world_vertices_at(box, frame) for frame in range(1, params["frames"] + 1)]
+        scene.render.fps, scene.render.fps_base = SIM_FPS, 1.0
+        scene.use_gravity, scene.gravity = True, SIM_GRAVITY
+        scene.frame_start, scene.frame_end = 1, params["frames"]
+        objects.append(_ground(scene, params["ground_friction"]))
+        box = bpy.data.objects.new("Parcel3D drop", new_mesh("Parcel3D drop", template, faces))
+        scene.collection.objects.link(box)
+        objects.append(box)
+        setup_drop(box, params, rest_volume)
+        for frame in range(1, params["frames"] + 1):
+            yield _vertices_at(scene, box, frame)
     finally:
-        if keep_scene:
-            for ob in (box, ground):
-                bpy.data.objects.remove(ob, do_unlink=True)
-    return frames
+        for ob in objects:
+            data = ob.data
+            bpy.data.objects.remove(ob, do_unlink=True)
+            if data is not None and data.users == 0:
+                bpy.data.meshes.remove(data)
+        bpy.data.scenes.remove(scene)
+
+
+def simulate_drop(template: np.ndarray, faces: np.ndarray, params: dict, rest_volume: float) -> list[np.ndarray]:
+    """Every frame of :func:`drop_frames`."""
+    return list(drop_frames(template, faces, params, rest_volume))
 
 
 def render_preview(vertices: np.ndarray, faces: np.ndarray, path: str, size=(256, 192)) -> None:

@@ -1,71 +1,138 @@
-"""Damage in the GUI: drop the active box with the timeline showing it, then apply the dent.
+"""Damage in the GUI: the farm's damage pipeline (bl/damage_stage.py) on the active box.
 
-Same preset, sampling, simulation and analysis as ``python -m farm damage``.
+The box's input is what the farm would use: an imported GSO model is catalogued and its scaled
+variants written with the farm's own functions into the output (release) folder, so a variant
+object's damaged model is byte for byte the farm's for the same model, preset and seed. A box of
+the artist's own is exported once to ``<output>/gui/sources/`` and damaged as it is.
 """
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import bpy
 import numpy as np
 from mathutils import Matrix
 
-from ..core.damage import analyse, drop_parameters, select_frame, volume
+from ..core import layout
+from ..core.damage import damage_item
 from ..core.errors import Parcel3DError
-from ..core.sim_mesh import box_template
-from ..core.hashing import stable_int
-from .classify import classify_object, model_name
-from .damage import _ground, setup_drop, world_vertices_at
-from .mesh import new_mesh
+from ..core.objio import read_obj
+from .classify import model_name
+from .gso_import import textured_material
+from .mesh import new_mesh, object_mesh_uvs
 
-DROP_SUFFIX, DAMAGED_SUFFIX = "_drop", "_damaged"
-
-
-def simulate_impact(ob: bpy.types.Object, preset: dict, seed: int, window: tuple[float, float]) -> bpy.types.Object:
-    """Add ``<name>_drop`` (the template with a cloth drop) and a ground; pick the frame; show it."""
-    info = classify_object(ob, seed=seed)
-    extents = np.asarray(info["extents"], float)
-    template, faces = box_template(extents, int(preset["template"]["cells_longest"]))
-    rest = volume(template, faces)
-    params = drop_parameters(preset, stable_int(f"{seed}:{model_name(ob)}:gui"))
-    scene = bpy.context.scene
-    scene.frame_start, scene.frame_end = 1, params["frames"]
-    drop = bpy.data.objects.new(ob.name + DROP_SUFFIX, new_mesh(ob.name + DROP_SUFFIX, template, faces))
-    scene.collection.objects.link(drop)
-    ground = _ground(params["ground_friction"])
-    ground.name = ob.name + "_ground"
-    setup_drop(drop, params, rest)
-    frames = [world_vertices_at(drop, frame) for frame in range(1, params["frames"] + 1)]
-    selection = select_frame(frames, faces, rest, *window)
-    if selection is None:
-        raise Parcel3DError(ob.name, f"no frame with volume ratio in [{window[0]}, {window[1]}]; try another seed "
-                                     "or preset")
-    scene.frame_set(selection.frame)
-    drop["parcel3d_source"] = ob.name
-    drop["parcel3d_frame"] = selection.frame
-    drop["parcel3d_volume_ratio"] = selection.ratio
-    drop["parcel3d_template"] = template.ravel().tolist()
-    drop["parcel3d_obb"] = np.asarray(info["obb"].transform).ravel().tolist()
-    drop["parcel3d_extents"] = extents.tolist()
-    return drop
+PREVIEW_SUFFIX, DAMAGED_SUFFIX = "_drop", "_damaged"
+ROLE = "parcel3d_damage"  # "preview" (the simulated result, not yet applied) or "applied"
 
 
-def apply_damage(drop: bpy.types.Object, preset: dict, seed: int) -> bpy.types.Object:
-    """Turn the chosen frame of a drop into ``<source>_damaged`` in the source's box pose."""
-    scene = bpy.context.scene
-    deformed = world_vertices_at(drop, int(drop["parcel3d_frame"]))
-    template = np.asarray(drop["parcel3d_template"], float).reshape(-1, 3)
-    faces = np.array([p.vertices[:] for p in drop.data.polygons])
-    result = analyse(template, faces, deformed, drop["parcel3d_extents"], preset["tracking"], preset["smoothing"], seed)
-    obb = np.asarray(drop["parcel3d_obb"], float).reshape(4, 4)
-    name = drop["parcel3d_source"] + DAMAGED_SUFFIX
-    damaged = bpy.data.objects.new(name, new_mesh(name, result["vertices"], faces))
-    damaged.matrix_world = Matrix(obb.tolist())
-    scene.collection.objects.link(damaged)
-    damaged["parcel3d_volume_ratio"] = result["volume_ratio"]
-    damaged["parcel3d_impact_face"] = result["impact"]["face"]
-    damaged["parcel3d_inlier_ratio"] = result["inlier_ratio"]
-    damaged["parcel3d_extents"] = list(drop["parcel3d_extents"])  # the original cuboid, for Quantify
-    for leftover in (drop, bpy.data.objects.get(drop["parcel3d_source"] + "_ground")):
-        if leftover is not None:
-            bpy.data.objects.remove(leftover, do_unlink=True)
-    return damaged
+def _cuboid(manifest: dict):
+    from ..core.cuboid import CuboidParams
+
+    return CuboidParams.from_dict(manifest["catalog"]["cuboid"])
+
+
+def _variants_record(entry: dict, files: dict, release: Path, manifest: dict) -> dict:
+    from ..core.variants import VariantParams, build_model_variants
+
+    record, _ = build_model_variants(entry, files, Path(release) / layout.SCALED, int(manifest["seed"]),
+                                     VariantParams.from_dict(manifest["variants"]))
+    return record
+
+
+def _own_box(ob: bpy.types.Object, release: Path, manifest: dict) -> tuple[dict, dict]:
+    """An artist's mesh, catalogued: its mesh (object frame) written as an OBJ under ``gui/sources``."""
+    from ..core.catalog import catalog_model
+    from ..core.objio import write_obj
+
+    name = model_name(ob)
+    folder = Path(release) / "gui" / "sources" / name
+    verts, tris, uvs, face_uvs = object_mesh_uvs(ob)
+    write_obj(folder / "meshes" / "model.obj", verts, tris, uvs=uvs, face_uvs=face_uvs,
+              header=f"{name}: exported by the Parcel3D add-on for damage")
+    (folder / "metadata.pbtxt").write_text(f'name: "{name}"\n', encoding="utf-8")
+    entry = catalog_model(folder, extract_root=Path(release) / layout.EXTRACTED, params=_cuboid(manifest),
+                          seed=int(manifest["seed"]))
+    return entry, _unscaled_record(entry)
+
+
+def _unscaled_record(entry: dict) -> dict:
+    """A variants record holding one variant: the model's own mesh file, unscaled."""
+    from ..core.hashing import sha256_file
+
+    mesh = Path(entry["files"]["mesh"]["path"])
+    return {"variants": [{"index": 0, "file": mesh.name, "factors": [1.0, 1.0, 1.0],
+                          "extents_m": entry["obb"]["extents"]}],
+            "texture": None, "outputs": {mesh.name: sha256_file(mesh)}, "obb": entry["obb"], "folder": str(mesh.parent)}
+
+
+def damage_input(ob: bpy.types.Object, release: Path, manifest: dict, k: int = 0) -> dict:
+    """The damage item (as ``farm damage`` builds it) for ``ob``: a variant object of an imported
+    model (the farm's variant file), an imported model itself (its own file, unscaled), or any box
+    (its mesh, exported)."""
+    from ..core.catalog import catalog_model
+
+    source = ob.get("parcel3d_source")
+    if source and Path(source).exists():
+        entry = catalog_model(source, extract_root=Path(release) / layout.EXTRACTED, params=_cuboid(manifest),
+                              seed=int(manifest["seed"]))
+        if "parcel3d_variant" in ob:
+            files = {role: f["path"] for role, f in entry["files"].items()}
+            record = _variants_record(entry, files, release, manifest)
+            folder = Path(release) / layout.SCALED / entry["name"]
+            return damage_item(entry["name"], k, entry["obb"], record, folder, int(ob["parcel3d_variant"]))
+    else:
+        entry = _own_box(ob, release, manifest)[0]
+    record = _unscaled_record(entry)
+    return damage_item(entry["name"], k, entry["obb"], record, record["folder"], 0)
+
+
+def show_result(source: bpy.types.Object, folder: Path, record: dict) -> bpy.types.Object:
+    """The damaged model of ``folder`` as ``<source>_drop``, in the source's place, with its material."""
+    obj = read_obj(folder / "model.obj")
+    name = source.name + PREVIEW_SUFFIX
+    me = new_mesh(name, obj.vertices, obj.faces, obj.uvs, obj.face_uvs)
+    materials = [m for m in source.data.materials if m is not None]
+    if materials:
+        for m in materials:
+            me.materials.append(m)
+    else:
+        texture = next(iter(sorted(folder.glob("texture.*"))), None)
+        me.materials.append(textured_material(name, texture))
+    ob = bpy.data.objects.new(name, me)
+    ob.matrix_world = Matrix(np.array(source.matrix_world).tolist())
+    for collection in source.users_collection:
+        collection.objects.link(ob)
+    ob[ROLE] = "preview"
+    ob["parcel3d_source_object"] = source.name
+    ob["parcel3d_damage_folder"] = str(folder)
+    ob["parcel3d_frame"] = int(record["frame"])
+    ob["parcel3d_volume_ratio"] = float(record["volume_ratio"])
+    ob["parcel3d_impact_face"] = record["impact"]["face"]
+    ob["parcel3d_inlier_ratio"] = float(record["inlier_ratio"])
+    ob["parcel3d_extents"] = [float(e) for e in record["extents_m"]]
+    ob["parcel3d_model"] = record["model"]
+    return ob
+
+
+def apply_damage(preview: bpy.types.Object) -> bpy.types.Object:
+    """Keep the simulated result: the very mesh and record the panel showed, as ``<source>_damaged``."""
+    if preview.get(ROLE) != "preview":
+        raise Parcel3DError(preview.name, "is not a simulated damage preview (run Simulate Impact first)")
+    preview.name = preview.data.name = str(preview["parcel3d_source_object"]) + DAMAGED_SUFFIX
+    preview[ROLE] = "applied"
+    source = bpy.data.objects.get(str(preview["parcel3d_source_object"]))
+    if source is not None:
+        source.hide_set(True)
+        source.hide_render = True
+    return preview
+
+
+def remove_previews(source: bpy.types.Object) -> None:
+    """Earlier, unapplied previews of ``source`` (a new simulation replaces them)."""
+    for ob in list(bpy.data.objects):
+        if ob.get(ROLE) == "preview" and ob.get("parcel3d_source_object") == source.name:
+            data = ob.data
+            bpy.data.objects.remove(ob, do_unlink=True)
+            if data.users == 0:
+                bpy.data.meshes.remove(data)

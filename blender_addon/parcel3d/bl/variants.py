@@ -40,6 +40,8 @@ def make_variants(ob: bpy.types.Object, seed: int, params: VariantParams = Varia
         copy["parcel3d_model"] = name
         copy["parcel3d_variant"] = i
         copy["parcel3d_factors"] = [float(f) for f in factors]
+        if "parcel3d_source" in ob:  # the damage pipeline starts from the model's files
+            copy["parcel3d_source"] = ob["parcel3d_source"]
         coll.objects.link(copy)
         out.append(copy)
     return out

@@ -24,6 +24,31 @@ def _u(rng, lo_hi) -> float:
     return float(rng.uniform(lo, hi)) if hi > lo else float(lo)
 
 
+#: Bump when a damaged model's files change for the same inputs.
+DAMAGE_STAGE = 3
+
+
+def damage_key(item: dict, preset: dict, window, seed: int) -> str:
+    """What a damaged model depends on: its variant's content, the preset, the window, the seed."""
+    from .hashing import content_key
+
+    body = {k: v for k, v in preset.items() if not k.startswith("_")}
+    return content_key({"stage": DAMAGE_STAGE, "model": item["model"], "k": item["k"], "seed": int(seed),
+                        "variant": item["variant"]["file"], "variant_sha256": item["variant_sha256"],
+                        "texture_sha256": item["texture_sha256"], "obb": item["obb"], "preset": body,
+                        "window": [float(w) for w in window]})
+
+
+def damage_item(model: str, k: int, obb: dict, record: dict, folder, variant_index: int) -> dict:
+    """The input of one damaged model: variant ``variant_index`` of a variants record (``variants.json``)
+    in ``folder``, and the model's box ``obb`` (the catalog's)."""
+    variant = next(v for v in record["variants"] if v["index"] == variant_index)
+    texture = record.get("texture")
+    return {"k": int(k), "model": model, "obb": obb, "variant": variant, "folder": str(folder), "texture": texture,
+            "variant_sha256": record["outputs"][variant["file"]],
+            "texture_sha256": record["outputs"].get(texture) if texture else None}
+
+
 def check_preset(preset: dict, source=None) -> dict:
     """Every value within its limits (:data:`preset_limits.DAMAGE`, the panel's limits too)."""
     from .preset_limits import check

@@ -1,9 +1,9 @@
 """Assets and Damage panel operators: import GSO models, classify, scaled variants, drops."""
 
+from pathlib import Path
+
 import bpy
 from bpy.props import StringProperty
-
-from ..core.manifest import DEFAULTS
 
 
 def _select_only(context, objects) -> None:
@@ -15,10 +15,11 @@ def _select_only(context, objects) -> None:
     context.view_layer.objects.active = objects[0]
 
 
-def _cuboid_params():
+def _cuboid_params(context):
     from ..core.cuboid import CuboidParams
+    from .recipe import gui_manifest
 
-    return CuboidParams.from_dict(DEFAULTS["catalog"]["cuboid"])
+    return CuboidParams.from_dict(gui_manifest(context)[0]["catalog"]["cuboid"])
 
 
 class PARCEL3D_OT_import_gso(bpy.types.Operator):
@@ -88,7 +89,9 @@ class PARCEL3D_OT_classify_selected(bpy.types.Operator):
         from ..bl.classify import classify_object
         from ..core.errors import Parcel3DError
 
-        params, seed = _cuboid_params(), context.scene.parcel3d.seed
+        from .recipe import gui_seed
+
+        params, seed = _cuboid_params(context), gui_seed(context)
         counts = {}
         for ob in [o for o in context.selected_objects if o.type == "MESH"]:
             try:
@@ -121,10 +124,13 @@ class PARCEL3D_OT_make_variants(bpy.types.Operator):
         from ..core.errors import Parcel3DError
         from ..core.variants import VariantParams
 
+        from .recipe import gui_manifest, gui_seed
+
         settings = context.scene.parcel3d
-        params = VariantParams.from_dict({**DEFAULTS["variants"], "per_model": settings.variants_per_model})
+        manifest, _ = gui_manifest(context)
+        params = VariantParams.from_dict({**manifest["variants"], "per_model": settings.variants_per_model})
         try:
-            made = make_variants(context.active_object, settings.seed, params, _cuboid_params())
+            made = make_variants(context.active_object, gui_seed(context), params, _cuboid_params(context))
         except Parcel3DError as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
@@ -136,44 +142,119 @@ CLASSES = (PARCEL3D_OT_import_gso, PARCEL3D_OT_classify_selected, PARCEL3D_OT_ma
 
 
 
-def _damage_window():
-    d = DEFAULTS["damage"]
-    return d["volume_min"], d["volume_max"]
-
-
 class PARCEL3D_OT_simulate_damage(bpy.types.Operator):
-    """Drop the active box onto the ground (cloth with pressure); the timeline plays the drop and stops on the
-    chosen frame"""
+    """Drop the active box onto rigid ground with the damage preset: the farm's own pipeline (retries, volume
+    window, quality gates), shown as <name>_drop. Esc stops it"""
 
     bl_idname = "parcel3d.simulate_damage"
     bl_label = "Simulate Impact"
     bl_options = {"REGISTER", "UNDO"}
 
+    _timer = None
+    _steps = None
+
     @classmethod
     def poll(cls, context):
         ob = context.active_object
-        return ob is not None and ob.type == "MESH" and "parcel3d_frame" not in ob
+        return ob is not None and ob.type == "MESH" and "parcel3d_damage" not in ob
 
-    def execute(self, context):
-        from ..bl.damage_gui import simulate_impact
-        from ..core.errors import Parcel3DError
+    def _start(self, context):
+        from ..bl.damage_gui import damage_input
+        from ..bl.damage_stage import damage_steps
+        from ..core import layout
         from .damage_presets import load, with_overrides
+        from .preferences import output_folder
+        from .recipe import gui_recipe
 
         settings = context.scene.parcel3d
-        source = context.active_object
+        manifest = gui_recipe(context)
+        d = manifest["damage"]
+        self._release = Path(output_folder(context))
+        self._source = context.active_object
+        preset = with_overrides(load(settings.damage_preset), settings)
+        self._item = damage_input(self._source, self._release, manifest)
+        self._out = self._release / layout.DAMAGED
+        self._steps = damage_steps(self._item, out=self._out, preset=preset, window=(d["volume_min"], d["volume_max"]),
+                                   max_retries=int(d["max_retries"]), seed=int(manifest["seed"]))
+
+    def _finish(self, context, record) -> set:
+        from ..bl.damage_gui import remove_previews, show_result
+        from ..bl.damage_stage import item_folder
+
+        remove_previews(self._source)
+        drop = show_result(self._source, item_folder(self._out, self._item), record)
+        _select_only(context, [drop])
+        self.report({"INFO"}, f"Frame {record['frame']}: volume ratio {record['volume_ratio']:.3f}, impact on "
+                              f"{record['impact']['face']} ({len(record['attempts'])} tries)")
+        return {"FINISHED"}
+
+    def execute(self, context):
+        """Without a window (scripts, tests): run to the end, blocking."""
+        from ..core.errors import Parcel3DError
+
         try:
-            preset = with_overrides(load(settings.damage_preset), settings)
-            drop = simulate_impact(source, preset, settings.seed, _damage_window())
+            self._start(context)
+            while True:
+                try:
+                    next(self._steps)
+                except StopIteration as done:
+                    return self._finish(context, done.value)
         except Parcel3DError as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
-        _select_only(context, [drop])
-        self.report({"INFO"}, f"Frame {drop['parcel3d_frame']}: volume ratio {drop['parcel3d_volume_ratio']:.3f}")
-        return {"FINISHED"}
+
+    def invoke(self, context, event):
+        from ..core.errors import Parcel3DError
+
+        try:
+            self._start(context)
+        except Parcel3DError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(0.05, window=context.window)
+        wm.modal_handler_add(self)
+        wm.progress_begin(0, 1000)
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        import time
+
+        from ..core.errors import Parcel3DError
+
+        if event.type == "ESC":
+            self._steps.close()  # the drop's own scene is removed; the artist's file is as it was
+            self._cleanup(context)
+            self.report({"WARNING"}, "Simulate Impact: stopped")
+            return {"CANCELLED"}
+        if event.type != "TIMER":
+            return {"PASS_THROUGH"}
+        end = time.perf_counter() + 0.1  # a tenth of a second of simulation per tick keeps the UI live
+        try:
+            while time.perf_counter() < end:
+                attempt, frame, frames = next(self._steps)
+                context.window_manager.progress_update(int(1000 * frame / frames))
+                context.workspace.status_text_set(f"Simulate Impact: try {attempt + 1}, frame {frame}/{frames} "
+                                                  "(Esc stops)")
+        except StopIteration as done:
+            self._cleanup(context)
+            return self._finish(context, done.value)
+        except Parcel3DError as exc:
+            self._cleanup(context)
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        return {"RUNNING_MODAL"}
+
+    def _cleanup(self, context):
+        wm = context.window_manager
+        if self._timer is not None:
+            wm.event_timer_remove(self._timer)
+        wm.progress_end()
+        context.workspace.status_text_set(None)
 
 
 class PARCEL3D_OT_apply_damage(bpy.types.Operator):
-    """Keep the chosen frame of the drop as a damaged mesh in the original box's pose"""
+    """Keep the simulated result (<name>_drop) as <name>_damaged: the very mesh, volume and impact the panel shows"""
 
     bl_idname = "parcel3d.apply_damage"
     bl_label = "Apply Damage"
@@ -182,15 +263,17 @@ class PARCEL3D_OT_apply_damage(bpy.types.Operator):
     @classmethod
     def poll(cls, context):
         ob = context.active_object
-        return ob is not None and "parcel3d_frame" in ob
+        return ob is not None and ob.get("parcel3d_damage") == "preview"
 
     def execute(self, context):
         from ..bl.damage_gui import apply_damage
-        from .damage_presets import load, with_overrides
+        from ..core.errors import Parcel3DError
 
-        settings = context.scene.parcel3d
-        preset = with_overrides(load(settings.damage_preset), settings)
-        damaged = apply_damage(context.active_object, preset, settings.seed)
+        try:
+            damaged = apply_damage(context.active_object)
+        except Parcel3DError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
         _select_only(context, [damaged])
         self.report({"INFO"}, f"{damaged.name}: volume ratio {damaged['parcel3d_volume_ratio']:.3f}, "
                               f"impact on {damaged['parcel3d_impact_face']}")

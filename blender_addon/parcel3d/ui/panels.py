@@ -1,5 +1,7 @@
 """The "Parcel3D" sidebar tab of the 3D viewport, its panels in pipeline order."""
 
+from pathlib import Path
+
 import bpy
 
 
@@ -30,7 +32,17 @@ class PARCEL3D_PT_assets(_SidebarPanel, bpy.types.Panel):
         layout = self.layout
         settings = context.scene.parcel3d
         layout.operator("parcel3d.import_gso", icon="IMPORT")
-        layout.prop(settings, "seed")
+        row = layout.row(align=True)
+        row.prop(settings, "use_own_seed", text="")
+        sub = row.row(align=True)
+        sub.enabled = settings.use_own_seed
+        if settings.use_own_seed:
+            sub.prop(settings, "seed")
+        else:
+            from .recipe import gui_manifest
+
+            manifest, origin = gui_manifest(context)
+            sub.label(text=f"Seed {manifest['seed']} ({Path(origin).name or origin})")
         layout.operator("parcel3d.classify_selected", icon="MESH_CUBE")
         ob = context.active_object
         if ob is not None and "parcel3d_class" in ob:
@@ -80,11 +92,12 @@ class PARCEL3D_PT_damage(_SidebarPanel, bpy.types.Panel):
             col.prop(settings, name)
         layout.operator("parcel3d.simulate_damage", icon="PHYSICS")
         ob = context.active_object
-        if ob is not None and "parcel3d_frame" in ob:
+        if ob is not None and ob.get("parcel3d_damage") == "preview":
             box = layout.box()
-            box.label(text=f"Frame {ob['parcel3d_frame']}: volume {100 * ob['parcel3d_volume_ratio']:.1f}%")
+            box.label(text=f"Frame {ob['parcel3d_frame']}: volume {100 * ob['parcel3d_volume_ratio']:.1f}%, "
+                           f"impact {ob['parcel3d_impact_face']}")
             box.operator("parcel3d.apply_damage", icon="CHECKMARK")
-        elif ob is not None and "parcel3d_impact_face" in ob:
+        elif ob is not None and ob.get("parcel3d_damage") == "applied":
             layout.label(text=f"Damaged: volume {100 * ob['parcel3d_volume_ratio']:.1f}%, "
                               f"impact {ob['parcel3d_impact_face']}")
         layout.operator("parcel3d.quantify_damage", icon="GROUP_VCOL")

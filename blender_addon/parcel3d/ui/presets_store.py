@@ -44,7 +44,11 @@ def user_folder(kind: str) -> Path:
 
 def available(kind: str) -> list[tuple[str, str]]:
     """(key, label) of every preset of ``kind``: shipped first, then the user's."""
-    items = [(name, name.replace("_", " ").title()) for name in shipped(kind)]
+    from ..core.presets import BASES
+
+    # the base preset (the paper's) first: it is what a new scene's panel fields show
+    names = sorted(shipped(kind), key=lambda n: (n != BASES[kind], n))
+    items = [(name, name.replace("_", " ").title()) for name in names]
     items += [(USER_PREFIX + p.stem, p.stem + " (user)") for p in sorted(user_folder(kind).glob("*.json"))
               if _valid_name(p.stem)]
     return items

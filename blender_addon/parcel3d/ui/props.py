@@ -28,6 +28,13 @@ def _preset_items(kind: str):
 damage_preset_items = _preset_items("damage")
 
 
+def _limits(key: str) -> dict:
+    from ..core.preset_limits import bounds
+
+    lo, hi = bounds("damage", key)
+    return {"min": lo, "max": hi}
+
+
 def _load_preset_values(self, context):
     """Show the chosen preset's values (range midpoints) in the editable fields."""
     from .damage_presets import load
@@ -46,7 +53,9 @@ def _load_preset_values(self, context):
 
 
 class PARCEL3D_PG_settings(bpy.types.PropertyGroup):
-    seed: IntProperty(name="Seed", default=DEFAULTS["seed"], min=0,
+    use_own_seed: BoolProperty(name="Own Seed", default=False,
+                               description="Use the seed below instead of the manifest's (the release's)")
+    seed: IntProperty(name="Seed", default=DEFAULTS["seed"], min=0, max=2**31 - 1,
                       description="Release seed: the same seed gives the farm's exact scale factors and scores")
     variants_per_model: IntProperty(name="Variants", default=DEFAULTS["variants"]["per_model"], min=1, max=100,
                                     description="Scaled copies to make of the active model")
@@ -55,22 +64,24 @@ class PARCEL3D_PG_settings(bpy.types.PropertyGroup):
                                             "extension's user folder)")
     damage_override: BoolProperty(name="Edit Parameters", default=False,
                                   description="Use the values below instead of the preset's sampled ranges")
-    damage_height: FloatProperty(name="Drop Height", default=1.0, min=0.05, max=10.0, unit="LENGTH")
-    damage_mass: FloatProperty(name="Vertex Mass", default=0.055, min=0.001, max=1.0, precision=3)
-    damage_pressure: FloatProperty(name="Pressure", default=0.16, min=0.0, max=5.0,
+    # the limits are the preset loader's (core/preset_limits.py): a panel value is always a valid preset
+    damage_height: FloatProperty(name="Drop Height", default=1.0, **_limits("drop.height_m"), unit="LENGTH")
+    damage_mass: FloatProperty(name="Vertex Mass", default=0.055, **_limits("material.mass"), precision=3)
+    damage_pressure: FloatProperty(name="Pressure", default=0.165, **_limits("material.pressure_factor"),
                                    description="How hard the enclosed volume pushes back (pressure factor)")
-    damage_bending: FloatProperty(name="Bending Stiffness", default=10.0, min=0.0, max=100.0)
-    damage_stiffness: FloatProperty(name="Stiffness", default=15.0, min=0.1, max=100.0,
+    damage_bending: FloatProperty(name="Bending Stiffness", default=10.0, **_limits("material.bending_stiffness"))
+    damage_stiffness: FloatProperty(name="Stiffness", default=15.0, **_limits("material.stiffness"),
                                     description="Tension, compression and shear stiffness of the board")
     damage_orientation: EnumProperty(name="First Contact", default="any",
                                      items=[("any", "Any", "Corner, edge or face, at random"),
                                             ("corner", "Corner", "A corner hits the ground first"),
                                             ("edge", "Edge", "An edge hits the ground first"),
                                             ("face", "Face", "A face lands flat")])
-    damage_frames: IntProperty(name="Frames", default=60, min=10, max=500, description="Simulated frames")
-    damage_cells: IntProperty(name="Resolution", default=20, min=2, max=80,
+    damage_frames: IntProperty(name="Frames", default=60, **_limits("drop.frames"), description="Simulated frames")
+    damage_cells: IntProperty(name="Resolution", default=20, **_limits("template.cells_longest"),
                               description="Template cells along the box's longest edge")
-    damage_smoothing: IntProperty(name="Smoothing", default=1, min=0, max=20, description="Taubin smoothing passes")
+    damage_smoothing: IntProperty(name="Smoothing", default=1, **_limits("smoothing.iterations"),
+                                  description="Taubin smoothing passes")
 
     # Material panel
     cardboard_preset: EnumProperty(name="Board", items=_preset_items("cardboard"),
