@@ -19,6 +19,10 @@ import farm  # noqa: E402,F401  (puts blender_addon/ on sys.path)
 
 SHARED = REPO.parent / "shared"
 os.environ.setdefault("PARCEL3D_NO_PROGRESS", "1")
+# the add-on's data folder (user presets, artwork, extracted models) for this test session, not ~/Parcel3D
+import tempfile  # noqa: E402
+
+os.environ.setdefault("PARCEL3D_DATA", tempfile.mkdtemp(prefix="parcel3d-data-"))
 
 
 def pytest_configure(config):

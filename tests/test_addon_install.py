@@ -39,6 +39,12 @@ bpy.ops.preferences.addon_disable(module=module)
 report["left_types"] = sorted(n for n in dir(bpy.types) if n.startswith("PARCEL3D"))
 report["left_scene_prop"] = hasattr(bpy.types.Scene, "parcel3d")
 report["left_ops"] = [n for n in dir(bpy.ops.parcel3d) if not n.startswith("_")]
+installed = Path(home) / "extensions" / "user_default" / "parcel3d"
+report["installed_files"] = sorted(str(p.relative_to(installed)) for p in installed.rglob("*")
+                                   if p.is_file() and "__pycache__" not in p.parts and p.suffix != ".pyc")
+repo = [r.module for r in bpy.context.preferences.extensions.repos].index("user_default")
+report["uninstall"] = sorted(bpy.ops.extensions.package_uninstall(repo_index=repo, pkg_id="parcel3d"))
+report["after_uninstall"] = sorted(str(p.relative_to(home)) for p in Path(home).rglob("*.json"))
 print("REPORT " + json.dumps(report))
 '''
 
@@ -91,10 +97,13 @@ def test_extension_zip_installs_runs_one_operator_per_panel_and_unregisters(plan
     assert report["panels"] == ["PARCEL3D_PT_assets", "PARCEL3D_PT_damage", "PARCEL3D_PT_farm",
                                 "PARCEL3D_PT_material", "PARCEL3D_PT_scene"]
     assert all(v == ["FINISHED"] for v in report["ops"].values()), report["ops"]
-    # user presets land in the extension's user folder, never beside the add-on
-    assert any(p.startswith("extensions/.user/user_default/parcel3d/presets/damage/") for p in report["user_files"])
-    installed = home / "extensions" / "user_default" / "parcel3d"
-    written = {str(p.relative_to(installed)) for p in installed.rglob("*") if p.is_file() and "__pycache__" not in
-               p.parts and p.suffix != ".pyc"}
+    # user presets land in the artist's data folder (outside the extension), never beside the add-on
+    data = tmp_path / "Parcel3D"
+    assert (data / "presets" / "damage" / "from_install_test.json").is_file()
+    assert (data / "releases" / "gui").is_dir()  # the default release folder, made by Open Release Folder
+    # uninstalling removes the extension's code and caches, never the artist's presets or releases
+    assert report["uninstall"] == ["FINISHED"] and not (home / "extensions" / "user_default" / "parcel3d").exists()
+    assert (data / "presets" / "damage" / "from_install_test.json").is_file() and (data / "releases" / "gui").is_dir()
+    written = set(report["installed_files"])
     assert written - set(names) == set(), "files written beside the add-on"
     assert report["left_types"] == [] and report["left_scene_prop"] is False and report["left_ops"] == []

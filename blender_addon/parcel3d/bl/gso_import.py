@@ -11,7 +11,6 @@ from ..core.gso import GsoModel, load_model
 from ..core.mesh import checked_trimesh
 from ..core.objio import read_obj
 from .mesh import new_mesh
-from .paths import user_dir
 
 
 def load_image(path: str | Path, what: str = "image") -> bpy.types.Image:
@@ -43,9 +42,11 @@ def textured_material(name: str, texture: Path | None, image: bpy.types.Image | 
     return mat
 
 
-def import_model(source: str | Path, collection: bpy.types.Collection | None = None) -> tuple[bpy.types.Object, GsoModel]:
-    """Import one GSO model (folder or zip). Raises Parcel3DError naming the file on bad input."""
-    model = load_model(source, user_dir("extracted"))
+def import_model(source: str | Path, extract_root: str | Path,
+                 collection: bpy.types.Collection | None = None) -> tuple[bpy.types.Object, GsoModel]:
+    """Import one GSO model (folder or zip; zips are extracted under ``extract_root``, the artist's
+    data folder, so saved files keep their textures). Raises Parcel3DError naming the file on bad input."""
+    model = load_model(source, extract_root)
     obj = read_obj(model.mesh)
     checked_trimesh(obj.vertices, obj.faces, model.mesh)
     me = new_mesh(model.name, obj.vertices, obj.faces, obj.uvs, obj.face_uvs)

@@ -161,6 +161,7 @@ def repaint(ob: bpy.types.Object) -> bpy.types.Image | None:
         pixels, _ = paint(verts.reshape(-1, 3), tris.reshape(-1, 3), uv.reshape(-1, 2), loops.reshape(-1, 3), box,
                           extents, (PAINTED_SIZE, PAINTED_SIZE), decals=decals, transparent=True)
         layer = image_from_pixels(name, np.rint(pixels * 255).astype(np.uint8))
+        layer.pack()  # a generated image lives in memory only: packed, it is saved with the .blend
         _decal_layer_node(mat, layer)
     me.materials.clear()
     me.materials.append(mat)

@@ -15,6 +15,22 @@ def _select_only(context, objects) -> None:
     context.view_layer.objects.active = objects[0]
 
 
+def _free_x(context) -> float:
+    """Where the next imported model may start along +X: past every object of the scene."""
+    import numpy as np
+
+    ends = [max((np.array(ob.matrix_world) @ np.append(c[:], 1.0))[0] for c in ob.bound_box)
+            for ob in context.scene.objects if ob.type == "MESH"]
+    return max(ends) + 0.1 if ends else 0.0
+
+
+def _place_beside(ob, x: float, gap: float = 0.1) -> float:
+    """Move ``ob`` along +X so its bounding box starts at ``x``; return where the next one may start."""
+    xs = [c[0] for c in ob.bound_box]
+    ob.location.x += x - min(xs)
+    return x + (max(xs) - min(xs)) + gap
+
+
 def _cuboid_params(context):
     from ..core.cuboid import CuboidParams
     from .recipe import gui_manifest
@@ -50,13 +66,17 @@ class PARCEL3D_OT_import_gso(bpy.types.Operator):
         except Parcel3DError as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
+        from .preferences import data_folder
+
         imported, failed = [], []
         wm = context.window_manager
         wm.progress_begin(0, max(1, len(sources)))
+        x = _free_x(context)
         try:
             for i, source in enumerate(sources):
                 try:
-                    ob, model = import_model(source)
+                    ob, model = import_model(source, data_folder("extracted"))
+                    x = _place_beside(ob, x)  # side by side along +X, never piled up at the origin
                     imported.append(ob)
                     for w in model.warnings:
                         self.report({"WARNING"}, f"{model.name}: {w}")

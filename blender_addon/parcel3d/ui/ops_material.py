@@ -4,11 +4,11 @@ import bpy
 
 
 def _label_set(seed: int = 0):
-    """The project's label set, drawn at first use into the extension's user folder."""
-    from ..bl.paths import user_dir
+    """The project's label set, drawn at first use into the data folder."""
     from ..core.labels import write_label_set
+    from .preferences import data_folder
 
-    folder = user_dir("labels")
+    folder = data_folder("labels")
     return folder, write_label_set(folder, seed)
 
 
@@ -61,6 +61,11 @@ class PARCEL3D_OT_add_decal(bpy.types.Operator):
 
         ob = context.active_object
         settings = context.scene.parcel3d
+        scale = tuple(ob.scale)
+        if any(abs(v - 1.0) > 1e-4 for v in scale):  # decals are sized in metres on the mesh's own box
+            self.report({"ERROR"}, f"{ob.name} has an unapplied scale {tuple(round(v, 3) for v in scale)}: the decal "
+                                   "would be stretched; apply the scale first (Object > Apply > Scale)")
+            return {"CANCELLED"}
         was_edit = ob.mode == "EDIT"
         if was_edit:
             bpy.ops.object.mode_set(mode="OBJECT")  # the mesh data is only current outside Edit Mode

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 from types import SimpleNamespace
 
 import bpy
@@ -21,7 +22,11 @@ class PARCEL3D_AP_preferences(bpy.types.AddonPreferences):
                                 description="Environment maps (.hdr / .exr) for scenes; empty: procedural sky")
     output_folder: StringProperty(name="Output Folder", subtype="DIR_PATH", default="",
                                   description="Release folder that plans, renders and baked textures go to "
-                                              "(empty: 'releases/gui' in the extension's user folder)")
+                                              "(empty: 'releases/gui' in the data folder)")
+    data_folder: StringProperty(name="Data Folder", subtype="DIR_PATH", default="",
+                                description="Your Parcel3D data: user presets, the default release folder, models "
+                                            "extracted from zips, decal artwork. Outside the extension, so "
+                                            "uninstalling it keeps them (empty: ~/Parcel3D)")
     workers: IntProperty(name="Workers", default=max(1, (os.cpu_count() or 1) // 8), min=1, max=256,
                          description="Render worker processes for farm jobs")
     checkout: StringProperty(name="Parcel3D Checkout", subtype="DIR_PATH", default="",
@@ -29,14 +34,16 @@ class PARCEL3D_AP_preferences(bpy.types.AddonPreferences):
 
     def draw(self, context):
         layout = self.layout
-        for name in ("gso_roots", "hdri_folder", "output_folder", "workers", "checkout"):
+        for name in ("gso_roots", "hdri_folder", "output_folder", "data_folder", "workers", "checkout"):
             layout.prop(self, name)
         from .presets_store import user_root
 
         layout.label(text=f"User presets: {user_root()}", icon="PRESET")
 
 
-_DEFAULTS = SimpleNamespace(gso_roots="", hdri_folder="", output_folder="", workers=1, checkout="")
+_DEFAULTS = SimpleNamespace(gso_roots="", hdri_folder="", output_folder="", data_folder="", workers=1, checkout="")
+#: The data folder when the preference is empty (``$PARCEL3D_DATA`` overrides it, e.g. for tests).
+DEFAULT_DATA = "~/Parcel3D"
 
 
 def prefs(context=None):
@@ -46,13 +53,20 @@ def prefs(context=None):
     return addon.preferences if addon is not None and addon.preferences is not None else _DEFAULTS
 
 
+def data_folder(*parts: str, context=None) -> Path:
+    """A folder inside the artist's data folder (created): where the add-on keeps what an artist
+    makes, never inside the extension (which uninstalling deletes)."""
+    chosen = prefs(context).data_folder
+    base = Path(bpy.path.abspath(chosen)) if chosen else \
+        Path(os.environ.get("PARCEL3D_DATA", DEFAULT_DATA)).expanduser()
+    folder = base.joinpath(*parts)
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
 def output_folder(context=None) -> str:
     folder = bpy.path.abspath(prefs(context).output_folder) if prefs(context).output_folder else ""
-    if not folder:
-        from ..bl.paths import user_dir
-
-        folder = str(user_dir("releases", "gui"))
-    return folder
+    return folder or str(data_folder("releases", "gui", context=context))
 
 
 CLASSES = (PARCEL3D_AP_preferences,)

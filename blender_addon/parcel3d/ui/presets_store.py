@@ -29,9 +29,9 @@ def _checker(kind: str):
 
 
 def user_root() -> Path:
-    from ..bl.paths import user_dir
+    from .preferences import data_folder
 
-    root = user_dir("presets")
+    root = data_folder("presets")
     os.environ[USER_PRESETS_ENV] = str(root)  # farm jobs started from here resolve user:NAME the same way
     return root
 
