@@ -87,3 +87,34 @@ def test_errors_survive_pickling_between_processes():
 
     err = pickle.loads(pickle.dumps(MeshError("/x/model.obj", "bad\nthing")))
     assert isinstance(err, MeshError) and str(err) == "/x/model.obj: bad thing" and err.path == "/x/model.obj"
+
+
+def test_fast_path_gives_the_careful_parsers_arrays(sample_pack):
+    """The vectorised common case and the line-by-line parser agree on real and odd files."""
+    from parcel3d.core import objio
+
+    texts = [p.read_text() for p in sorted(sample_pack.glob("*/meshes/model.obj"))]
+    texts += ["v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+              "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nusemtl a\nf 1/1 2/2 3/3\nusemtl b\n"
+              "f 3/3 2/2 1/1\n",
+              "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//1\n",
+              "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 4 3\n",       # a quad: the careful parser
+              "v\t0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",                 # a tab: the careful parser
+              "v 0 0 0\nv 1 0 0\nv 0 1 0\nf -3 -2 -1\n"]               # relative indices: the careful parser
+    fast_taken = 0
+    for text in texts:
+        fast = objio._parse_fast(text)
+        original = objio._parse_fast
+        objio._parse_fast = lambda t: None
+        try:
+            careful = objio.parse_obj(text)
+        finally:
+            objio._parse_fast = original
+        if fast is None:
+            continue
+        fast_taken += 1
+        for key in ("vertices", "faces", "uvs", "face_uvs", "normals", "face_normals_idx", "face_material"):
+            a, b = getattr(fast, key), getattr(careful, key)
+            assert (a is None) == (b is None) and (a is None or (a.dtype == b.dtype and np.array_equal(a, b))), key
+        assert fast.material_names == careful.material_names and fast.mtllibs == careful.mtllibs
+    assert fast_taken >= len(texts) - 3  # every regular file took the fast path

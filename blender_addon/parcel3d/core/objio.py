@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import os
 import re
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -57,8 +58,84 @@ def _floats(tokens: list[str], want: int, path, lineno: int, what: str) -> list[
         raise MeshError(path, f"line {lineno}: {what} has a non-number in {' '.join(tokens)!r}") from None
 
 
+_ROW = re.compile(r"^(v|vt|vn|f) (.*)$", re.M)
+#: A line the fast path does not take: anything but a known tag at the line's start, a comment or blank.
+_ODD = re.compile(r"^(?!(?:v|vt|vn|f|o|g|s|l|p|usemtl|mtllib)(?:[ \t]|\r?$)|#|[^\S\n]*$)", re.M)
+_HEADER_LINES = re.compile(r"^#\s*(Vertices|Faces)\s*:\s*(\d+)\s*$", re.M | re.I)
+_USEMTL = re.compile(r"^usemtl(?:[ \t](.*))?$", re.M)
+_MTLLIB = re.compile(r"^mtllib(?:[ \t](.*))?$", re.M)
+
+
+def _numbers(text: str, dtype, count: int) -> np.ndarray | None:
+    """``count`` numbers separated by blanks, parsed in C; None when there are not exactly that many."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)  # only the binary mode of fromstring is deprecated
+            out = np.fromstring(text, dtype=dtype, sep=" ")
+    except ValueError:
+        return None
+    return out if out.size == count and len(text.split()) == count else None
+
+
+def _parse_fast(text: str) -> ObjMesh | None:
+    """The common case, vectorised: triangles with one corner format, positive in-range indices,
+    three numbers per vertex, lines that start with their tag. None for anything else
+    (:func:`parse_obj` then parses line by line and names the problem); both give the same arrays."""
+    if _ODD.search(text) or len(_USEMTL.findall(text)) > 64:
+        return None  # anything unusual (tabs, leading blanks, unknown tags, many materials): the careful parser
+    by_tag: dict[str, list[str]] = {"v": [], "vt": [], "vn": [], "f": []}
+    for tag, rest in _ROW.findall(text):
+        by_tag[tag].append(rest)
+    v, vt, vn, f = by_tag["v"], by_tag["vt"], by_tag["vn"], by_tag["f"]
+    declared = {m.group(1).lower(): int(m.group(2)) for m in _HEADER_LINES.finditer(text)}
+    mat_names, mat_index = [], {}
+    mtllibs = [(m.group(1) or "").strip() for m in _MTLLIB.finditer(text)]
+    f_mat = np.full(len(f), -1, np.int64)
+    for m in _USEMTL.finditer(text):  # a material applies to the faces after it
+        name = (m.group(1) or "").strip()
+        if name not in mat_index:
+            mat_index[name] = len(mat_names)
+            mat_names.append(name)
+        f_mat[text.count("\nf ", 0, m.start()) + text.startswith("f "):] = mat_index[name]
+    arrays = {}
+    for tag, rows, width in (("v", v, 3), ("vt", vt, 2), ("vn", vn, 3)):
+        numbers = _numbers(" ".join(rows), np.float64, width * len(rows))
+        if numbers is None:
+            return None
+        arrays[tag] = numbers.reshape(-1, width)
+    faces_text = " ".join(f)
+    if not f:
+        return None
+    first = faces_text.split(None, 1)[0]
+    corners = 3 * len(f)
+    slashes, double = first.count("/"), "//" in first
+    if faces_text.count("/") != slashes * corners or faces_text.count("//") != (corners if double else 0):
+        return None
+    fields = 2 if double else slashes + 1
+    idx = _numbers(faces_text.replace("//", " ").replace("/", " "), np.int64, fields * corners)
+    if idx is None or (idx <= 0).any():
+        return None
+    idx = idx.reshape(-1, 3, fields) - 1
+    slots = {"v": 0, "vt": 1 if fields >= 2 and not double else None, "vn": 1 if double else 2 if fields == 3 else None}
+    out = {}
+    for tag, slot in slots.items():
+        if slot is None:
+            continue
+        if idx[..., slot].max() >= len(arrays[tag]):
+            return None
+        out[tag] = idx[..., slot]
+    if declared.get("vertices", len(v)) != len(v) or declared.get("faces", len(f)) != len(f):
+        return None
+    return ObjMesh(vertices=arrays["v"], faces=out["v"], uvs=arrays["vt"], face_uvs=out.get("vt"),
+                   normals=arrays["vn"], face_normals_idx=out.get("vn"), face_material=f_mat,
+                   material_names=mat_names, mtllibs=mtllibs)
+
+
 def parse_obj(text: str, path: os.PathLike | str | None = None) -> ObjMesh:
     """Parse OBJ text. Raises :class:`MeshError` (one line: file, line, problem)."""
+    fast = _parse_fast(text)
+    if fast is not None:
+        return fast
     spath = None if path is None else os.fspath(path)
     verts: list[list[float]] = []
     uvs: list[list[float]] = []

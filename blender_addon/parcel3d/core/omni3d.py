@@ -43,6 +43,22 @@ def box_area(b) -> float:
     return max(0.0, b[2] - b[0]) * max(0.0, b[3] - b[1])
 
 
+def projected_box(uv: np.ndarray) -> list[float]:
+    """[x0, y0, x1, y1] around (n, 2) projected points."""
+    return [float(uv[:, 0].min()), float(uv[:, 1].min()), float(uv[:, 0].max()), float(uv[:, 1].max())]
+
+
+def clipped_box(proj, width: int, height: int) -> list[float]:
+    return [min(max(proj[0], 0.0), width), min(max(proj[1], 0.0), height),
+            min(max(proj[2], 0.0), width), min(max(proj[3], 0.0), height)]
+
+
+def truncation_of(uv: np.ndarray, width: int, height: int) -> float:
+    """The fraction of the projected box (of the (8, 2) projected corners) outside the image."""
+    proj = projected_box(uv)
+    return 1.0 - box_area(clipped_box(proj, width, height)) / box_area(proj) if box_area(proj) > 0 else 1.0
+
+
 def image_record(image_id: int, file_path: str, width: int, height: int, K: np.ndarray) -> dict:
     return {
         "id": int(image_id),
@@ -76,10 +92,9 @@ def annotation_record(*, ann_id: int, image_id: int, category: str, K: np.ndarra
     corners = center_cam + corners_object(dimensions) @ R_cam.T
     behind = bool((corners[:, 2] <= 0).any())
     uv = project(K, corners) if not behind else np.full((8, 2), -1.0)
-    proj = [float(uv[:, 0].min()), float(uv[:, 1].min()), float(uv[:, 0].max()), float(uv[:, 1].max())]
-    trunc = [min(max(proj[0], 0.0), width), min(max(proj[1], 0.0), height),
-             min(max(proj[2], 0.0), width), min(max(proj[3], 0.0), height)]
-    truncation = 1.0 - box_area(trunc) / box_area(proj) if box_area(proj) > 0 else 1.0
+    proj = projected_box(uv)
+    trunc = clipped_box(proj, width, height)
+    truncation = truncation_of(uv, width, height)
     tight = tight_box(visible_mask)
     area = int(visible_mask.sum())
     visibility = area / unoccluded_pixels if unoccluded_pixels else 0.0

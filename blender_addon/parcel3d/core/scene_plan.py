@@ -45,7 +45,12 @@ class ScenePlanner:
         self._check_splits(used)
 
     def _check_splits(self, used: list[str]) -> None:
-        m = self.manifest
+        m, p = self.manifest, self.preset
+        if sum(p["target"]["resting"].values()) <= 0:
+            raise ConfigError(p.get("_name"), "scene preset: 'target.resting' weights must not all be 0")
+        if p["occlusion"]["visibility"][0] < 1.0 - p["occlusion"]["max"]:
+            raise ConfigError(p.get("_name"), "scene preset: 'occlusion.visibility' must lie above 1 - occlusion.max "
+                                              f"({1.0 - p['occlusion']['max']:g}): such scenes would be re-drawn")
         shared = "set assets.shared_across_splits to share this kind"
         wanted = [s for s in SPLITS if m["catalog"]["splits"][s] > 0]
         _need({s: sum(self.split_of[g] == s for g in self.groups) for s in SPLITS}, wanted,

@@ -12,13 +12,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import raster
-from .camera import focal_pixels, intrinsics, look_at, orbit_position, world_to_omni
+from .camera import focal_pixels, intrinsics, world_to_omni
+from . import splits
 from .cuboid_frame import box_frame
+from .names import scene_id
 from .objio import read_obj
 from .parcel_look import LOOK_STREAM, LookPools, finish_look, sample_look
-from . import splits
-from .names import scene_id
+from .resting import VISIBLE_HORIZONTAL, choose_rest, face_name, horizontal, rest_for_impact, rest_rotation
 from .rounding import MEASURE, rounded
+from .scene_camera import sample_camera
+from .scene_layout import Layout, place_around, place_occluder
 from .spec import SPEC_VERSION, referenced_assets, with_hash
 
 UP = np.array([0.0, 0.0, 1.0])
@@ -99,20 +102,27 @@ def _obb_corners(asset: Asset, matrix: np.ndarray) -> np.ndarray:
     return box @ matrix[:3, :3].T + matrix[:3, 3]
 
 
-def _footprint_radius(asset: Asset) -> float:
-    """Radius of a vertical cylinder around the asset's box (for non-interpenetration)."""
-    c = _obb_corners(asset, np.eye(4))
+def _footprint_radius(asset: Asset, matrix: np.ndarray | None = None) -> float:
+    """Radius of a vertical cylinder around the asset's box as posed by ``matrix`` (file -> world; a
+    yaw does not change it), for non-interpenetration."""
+    c = _obb_corners(asset, np.eye(4) if matrix is None else np.asarray(matrix, float))
     centre = (c.max(0) + c.min(0)) / 2
     return float(np.linalg.norm((c - centre)[:, :2], axis=1).max())
 
 
-def place_target(asset: Asset) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[float]]:
-    """Target pose: box centred over the origin, its mesh resting on z = 0. Returns (matrix, R, centre, dims)."""
-    R_file, c_file, dims = box_frame(asset.obb, asset.extents)
-    lowest = float(_mesh(asset.mesh)[0][:, 2].min())
+def place_target(asset: Asset, rotation: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[float]]:
+    """Target pose: the mesh turned by ``rotation`` (file frame -> world; default none), its box
+    centred over the origin, its mesh resting on z = 0. Returns (matrix, R_world, centre, dims):
+    the mesh file -> world matrix and the box in the gravity-aligned object frame."""
+    R = np.eye(3) if rotation is None else np.asarray(rotation, float)
+    v = _mesh(asset.mesh)[0] @ R.T
+    box_centre = R @ asset.obb[:3, 3]
     matrix = np.eye(4)
-    matrix[:3, 3] = [-c_file[0], -c_file[1], -lowest]
-    return matrix, R_file, c_file + matrix[:3, 3], dims
+    matrix[:3, :3] = R
+    matrix[:3, 3] = [-box_centre[0], -box_centre[1], -float(v[:, 2].min())]
+    R_world, centre, dims = box_frame(matrix @ asset.obb, asset.extents)
+    return matrix, R_world, centre, dims
 
 
 def place_distractor(asset: Asset, position_xy, yaw: float) -> np.ndarray:
@@ -169,16 +179,34 @@ class OcclusionCheck:
         return 1.0 - float(hidden.sum()) / total
 
 
+def _rest(rng, target: Asset, preset: dict, damaged: bool) -> tuple[np.ndarray, str, np.ndarray | None]:
+    """(file -> world rotation, face down, impact direction in the world or None)."""
+    axis, sign = choose_rest(rng, target.extents, preset["target"]["resting"])
+    yaw = float(rng.uniform(0.0, 360.0))
+    R = rest_rotation(target.obb[:3, :3], axis, sign, yaw)
+    if not damaged:
+        return R, face_name(axis, sign), None
+    impact_box = np.asarray(target.damage["impact_direction_box"], float)
+    d_world = R @ target.obb[:3, :3] @ impact_box
+    if horizontal(d_world) < VISIBLE_HORIZONTAL:  # the dent would face up or down: roll onto a side
+        axis, sign = rest_for_impact(rng, impact_box)
+        R = rest_rotation(target.obb[:3, :3], axis, sign, yaw)
+        d_world = R @ target.obb[:3, :3] @ impact_box
+    return R, face_name(axis, sign), d_world
+
+
 def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], distractors: list[Asset],
                  envmaps: list[str], preset: dict, render: dict, hashes: dict[str, str], damaged: list[Asset] = (),
-                 damaged_fraction: float = 0.0, pools: LookPools | None = None) -> dict:
+                 damaged_fraction: float = 0.0, pools: LookPools | None = None,
+                 env_luminance: dict | None = None) -> dict:
     """One scene spec; deterministic in (seed, index) and the pools.
 
     ``targets`` are the candidate intact targets for this scene (e.g. one group's variants),
     ``damaged`` the group's damaged models (used with probability ``damaged_fraction``),
-    ``distractors`` the distractor models of the scene's split, ``envmaps`` the split's map ids,
-    ``pools`` the split's cardboard boards and decal artwork (none: the target keeps its own
-    texture), ``hashes`` asset id -> content hash (the registry's).
+    ``distractors`` the distractor models of the scene's split, ``envmaps`` the split's map ids
+    (``env_luminance``: id -> mean luminance, to normalise each map's exposure), ``pools`` the
+    split's cardboard boards and decal artwork (none: the target keeps its own texture),
+    ``hashes`` asset id -> content hash (the registry's).
     """
     rng = np.random.default_rng([int(seed), int(index)])
     scene_seed = int(rng.integers(0, 2**31 - 1))
@@ -186,80 +214,47 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
     pool_t = list(damaged) if is_damaged else targets
     target = pool_t[int(rng.integers(len(pool_t)))]
     category = "damaged box" if is_damaged else "normal box"
-    t_matrix, R_file, centre, dims = place_target(target)
-    R_world = t_matrix[:3, :3] @ R_file
-    t_radius = _footprint_radius(target)
+    rotation, resting_face, d_world = _rest(rng, target, preset, is_damaged)
+    t_matrix, R_world, centre, dims = place_target(target, rotation)
+    box = {"R_world": rounded(R_world), "center_world": rounded(centre), "dimensions": rounded(dims)}
+    t_radius = _footprint_radius(target, t_matrix)
 
     cam_p, occ_p, fx = preset["camera"], preset["occlusion"], preset["effects"]
     width, height = int(render["width"]), int(render["height"])
-    elevation = _u(rng, cam_p["elevation_deg"])
-    azimuth = _u(rng, cam_p["azimuth_deg"]) % 360.0
-    damage = None
+    damage, impact_az = None, None
     if is_damaged:
-        # look at the dent: azimuth within +-window of the impact side's horizontal direction
-        d_world = t_matrix[:3, :3] @ target.obb[:3, :3] @ np.asarray(target.damage["impact_direction_box"], float)
-        window = float(cam_p["damaged_azimuth_window_deg"])
-        offset = float(rng.uniform(-window, window))
-        visible = bool(np.hypot(d_world[0], d_world[1]) > 0.3)
-        impact_az = float(np.degrees(np.arctan2(d_world[1], d_world[0])) % 360.0)
-        if visible:
-            azimuth = (impact_az + offset) % 360.0
+        visible = horizontal(d_world) > 0.3
+        azimuth = float(np.degrees(np.arctan2(d_world[1], d_world[0])) % 360.0)
+        impact_az = azimuth if visible else None
         damage = {**{k: v for k, v in target.damage.items() if k != "impact_direction_box"},
                   "impact_direction_world": rounded(d_world, MEASURE),
-                  "impact_azimuth_deg": round(impact_az, 6), "impact_visible": visible}
-    focal = _u(rng, cam_p["focal_mm"])
-    fill = _u(rng, cam_p["fill"])
-    radius = 0.5 * float(np.linalg.norm(dims))
-    f_px = focal_pixels(focal, width, cam_p["sensor_mm"])
-    half_fov = np.arctan(min(width, height) / 2 / f_px)
-    distance = radius / np.sin(fill * half_fov)
-    jitter = rng.uniform(-1, 1, 3) * cam_p["jitter"] * radius
-    look = centre + jitter
-    eye = orbit_position(look, elevation, azimuth, distance)
-    cam = look_at(eye, look, UP)
+                  "impact_azimuth_deg": round(azimuth, 6), "impact_visible": bool(visible)}
+    camera = sample_camera(rng, cam_p, box, width, height, impact_az, preset["truncation"])
+    cam = np.asarray(camera["matrix"], float)
 
     pool = [d for d in distractors if splits.uses(d.split, split)]
     count = int(rng.integers(preset["distractors"]["min"], preset["distractors"]["max"] + 1)) if pool else 0
     chosen = [pool[int(i)] for i in rng.choice(len(pool), size=min(count, len(pool)), replace=False)] if count else []
-
-    def draw_layout():
-        placed, mats = [], []
-        for d in chosen:
-            r = _footprint_radius(d)
-            for _ in range(50):  # rejection sampling on the ground plane
-                gap = _u(rng, preset["distractors"]["gap_m"])
-                angle = rng.uniform(0, 2 * np.pi)
-                dist = t_radius + r + gap + rng.uniform(0, 2 * r)
-                p = centre[:2] + dist * np.array([np.cos(angle), np.sin(angle)])
-                if all(np.linalg.norm(p - q) >= r + rq + 0.01 for q, rq in placed):
-                    break
-            placed.append((p, r))
-            mats.append(place_distractor(d, p, float(rng.uniform(0, 2 * np.pi))))
-        return mats
-
-    scale = float(occ_p["precheck_scale"])
-    small = (max(8, int(width * scale)), max(8, int(height * scale)))
-    K_small = intrinsics(focal, small[0], small[1], cam_p["sensor_mm"])
-    occlusion = OcclusionCheck((target.mesh, t_matrix), cam, K_small, *small) if chosen else None
-    attempts, mats, vis = 0, [], 1.0
-    while True:
-        mats = draw_layout()
-        attempts += 1
-        vis = occlusion.visible([(d.mesh, m) for d, m in zip(chosen, mats)]) if chosen else 1.0
-        if vis >= 1.0 - occ_p["max"] or not chosen:
-            break
-        if attempts >= occ_p["attempts"]:
-            chosen, attempts = chosen[:-1], 0  # give up on one distractor, recorded below
-    dropped = count - len(chosen)
+    occlude = bool(chosen) and rng.uniform() < occ_p["share"]
+    layout, vis, attempts = _layout(rng, chosen, occlude, target, t_matrix, centre, t_radius, cam, camera, preset,
+                                    width, height)
 
     if envmaps:
-        env = {"kind": "map", "asset": envmaps[int(rng.integers(len(envmaps)))]}
+        env_id = envmaps[int(rng.integers(len(envmaps)))]
+        env = {"kind": "map", "asset": env_id, "normalised_from": None}
     else:
         env = {"kind": "procedural", "sun_elevation_deg": float(rng.uniform(25, 70)),
                "sun_azimuth_deg": float(rng.uniform(0, 360))}
-    env["strength"] = _u(rng, preset["environment"]["strength"])
+    strength = _u(rng, preset["environment"]["strength"])
+    if envmaps and env_luminance and env_luminance.get(env_id):
+        # every map lights the parcel alike: its mean luminance scaled to the preset's, then the variation
+        env["normalised_from"] = rounded(env_luminance[env_id], MEASURE)
+        strength *= float(preset["environment"]["luminance"]) / env_luminance[env_id]
+    env["strength"] = rounded(strength, MEASURE)
     env["rotation_deg"] = _u(rng, preset["environment"]["rotation_deg"])
 
+    distance = camera["distance_m"]
+    f_px = focal_pixels(camera["focal_mm"], width, cam_p["sensor_mm"])
     dof = {"fstop": _u(rng, fx["fstop"]), "focus_m": float(distance)} if rng.uniform() < fx["dof_p"] else None
     motion = None
     if rng.uniform() < fx["motion_blur_p"]:
@@ -276,7 +271,6 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
     texture = finish_look(texture, damaged=is_damaged, texture=target.texture, rest=target.rest or target.id,
                           box_to_file=target.obb, extents=target.extents, pools=pools)
 
-    r6 = rounded
     spec = {
         "version": SPEC_VERSION,
         "index": int(index),
@@ -286,23 +280,64 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
         "preset": preset.get("_name", "custom"),
         "category": category,
         "target": {"asset": target.id, "model": target.model, "variant": target.variant,
-                   "matrix": r6(t_matrix), "instance_id": 1, "damage": damage,
-                   "box": {"R_world": r6(R_world), "center_world": r6(centre), "dimensions": r6(dims)}},
-        "distractors": [{"asset": d.id, "model": d.model, "matrix": r6(m), "instance_id": k + 2}
-                        for k, (d, m) in enumerate(zip(chosen, mats))],
+                   "matrix": rounded(t_matrix), "instance_id": 1, "damage": damage, "resting_face": resting_face,
+                   "box": box},
+        "distractors": [{"asset": d.id, "model": d.model, "matrix": rounded(m), "instance_id": k + 2}
+                        for k, (d, m) in enumerate(layout.placed)],
         "environment": env,
-        "camera": {"elevation_deg": elevation, "azimuth_deg": azimuth, "distance_m": float(distance),
-                   "focal_mm": focal, "sensor_mm": float(cam_p["sensor_mm"]), "fill": fill,
-                   "look_at": r6(look), "jitter_m": r6(jitter), "matrix": r6(cam)},
+        "camera": camera,
         "effects": effects,
         "render": {"width": width, "height": height, "samples": int(render["samples"]), "seed": scene_seed % 65536,
                    "adaptive_threshold": float(render["adaptive_threshold"]), "denoise": bool(render["denoise"]),
                    "threads": int(render["threads"]), "device": str(render["device"])},
         "occlusion": {"max": float(occ_p["max"]), "precheck_visibility": round(vis, 6),
-                      "precheck_attempts": attempts, "distractors_dropped": dropped,
-                      "render_resamples": int(occ_p["render_resamples"])},
+                      "precheck_attempts": attempts, "distractors_dropped": count - len(layout.placed),
+                      "render_resamples": int(occ_p["render_resamples"]),
+                      "occluder": None if layout.occluder is None else layout.occluder + 2,
+                      "target_visibility": None if layout.target_visibility is None
+                      else round(layout.target_visibility, 6)},
         "texture": texture,
         "decals": decals,
     }
     spec["assets"] = {i: hashes[i] for i in sorted(referenced_assets(spec))}
     return with_hash(spec)
+
+
+def _layout(rng, chosen, occlude: bool, target: Asset, t_matrix, centre, t_radius: float, cam, camera: dict,
+            preset: dict, width: int, height: int) -> tuple[Layout, float, int]:
+    """Distractor poses (never interpenetrating) whose pre-check visibility of the target is above the
+    preset's limit; in an occlusion scene, one of them in front of the target. Returns (layout,
+    visibility, layouts tried); distractors that could not be placed are simply absent."""
+    occ_p = preset["occlusion"]
+    if not chosen:
+        return Layout(), 1.0, 0
+    scale = float(occ_p["precheck_scale"])
+    small = (max(8, int(width * scale)), max(8, int(height * scale)))
+    K_small = intrinsics(camera["focal_mm"], small[0], small[1], camera["sensor_mm"])
+    check = OcclusionCheck((target.mesh, t_matrix), cam, K_small, *small)
+    visible = lambda placed: check.visible([(d.mesh, m) for d, m in placed])
+    eye = np.asarray(cam, float)[:3, 3]
+    attempts = 0
+    while chosen:
+        attempts += 1
+        footprints = [(np.asarray(centre[:2], float), t_radius)]
+        layout = Layout()
+        others = chosen
+        if occlude:
+            hit = place_occluder(rng, chosen[0], centre[:2], t_radius, eye, occ_p["visibility"], place_distractor,
+                                 _footprint_radius, visible, footprints)
+            if hit is not None:
+                layout.placed.append((chosen[0], hit[0]))
+                layout.occluder, layout.target_visibility = 0, hit[1]
+                others = chosen[1:]
+        layout.placed += place_around(rng, others, centre[:2], t_radius, preset["distractors"]["gap_m"],
+                                      place_distractor, _footprint_radius, footprints)[0]
+        vis = visible(layout.placed) if layout.placed else 1.0
+        if vis >= 1.0 - occ_p["max"]:
+            return layout, vis, attempts
+        if attempts >= occ_p["attempts"]:  # give up on one distractor and try again
+            chosen, attempts = chosen[:-1], 0
+            occlude = occlude and bool(chosen)
+    return Layout(), 1.0, attempts
+
+

@@ -28,19 +28,20 @@ SCHEMA = {
     "render": dict, "occlusion": dict, "texture": dict, "decals": list, "hash": str,
 }
 TARGET = {"asset": _ID, "model": str, "variant": (int, type(None)), "matrix": list, "instance_id": int,
-          "box": dict, "damage": (dict, type(None))}
+          "box": dict, "damage": (dict, type(None)), "resting_face": str}
 DISTRACTOR = {"asset": _ID, "model": str, "matrix": list, "instance_id": int}
 BOX = {"R_world": list, "center_world": list, "dimensions": list}
 DAMAGE = {"volume_ratio": _NUM, "impact_face": str, "preset": str, "impact_direction_world": list,
           "impact_azimuth_deg": _NUM, "impact_visible": bool}
 CAMERA = {"elevation_deg": _NUM, "azimuth_deg": _NUM, "distance_m": _NUM, "focal_mm": _NUM, "sensor_mm": _NUM,
-          "fill": _NUM, "look_at": list, "jitter_m": list, "matrix": list}
+          "fill": _NUM, "roll_deg": _NUM, "truncation_target": _OPT_NUM, "look_at": list, "jitter_m": list,
+          "matrix": list}
 RENDER = {"width": int, "height": int, "samples": int, "seed": int, "adaptive_threshold": _NUM, "denoise": bool,
           "threads": int, "device": str}
-ENV_MAP = {"kind": str, "asset": _ID, "strength": _NUM, "rotation_deg": _NUM}
+ENV_MAP = {"kind": str, "asset": _ID, "strength": _NUM, "rotation_deg": _NUM, "normalised_from": _OPT_NUM}
 ENV_SKY = {"kind": str, "sun_elevation_deg": _NUM, "sun_azimuth_deg": _NUM, "strength": _NUM, "rotation_deg": _NUM}
 OCCLUSION = {"max": _NUM, "precheck_visibility": _NUM, "precheck_attempts": int, "distractors_dropped": int,
-             "render_resamples": int}
+             "render_resamples": int, "occluder": (int, type(None)), "target_visibility": _OPT_NUM}
 TEXTURE_PLAIN = {"kind": str, "compose": bool}
 TEXTURE_COMPOSED = {**TEXTURE_PLAIN, "uv_mesh": _ID, "box_to_file": list, "extents": list, "size": list}
 CARDBOARD = {"asset": _ID, "tile_m": _NUM}
@@ -130,6 +131,8 @@ def validate_spec(spec: dict, source=None) -> dict:
     _numbers(t["box"]["dimensions"], 3, "target.box.dimensions", source)
     if min(t["box"]["dimensions"]) <= 0:
         raise ConfigError(source, "target.box.dimensions must be > 0")
+    if t["resting_face"] not in FACES:
+        raise ConfigError(source, f"target.resting_face {t['resting_face']!r} is not one of {' '.join(FACES)}")
     if t["damage"] is not None:
         _check(t["damage"], DAMAGE, "target.damage", source)
         _numbers(t["damage"]["impact_direction_world"], 3, "target.damage.impact_direction_world", source)
