@@ -87,18 +87,27 @@ def _uses(spec) -> dict[str, set[str]]:
     return out
 
 
-def test_no_asset_of_a_validation_or_test_scene_is_used_by_a_train_scene(stage_records, demo_manifest):
+@pytest.fixture(scope="module")
+def sampled(stage_records, demo_manifest):
+    """(seed, registry, specs) for every seed: a few thousand scenes of the paper preset."""
     rel, records = stage_records
-    manifest = tiny_manifest(demo_manifest, width=64, height=48)
+    # 320x240: the occlusion pre-check (a quarter of the size) must resolve a few percent of the target
+    manifest = tiny_manifest(demo_manifest, width=320, height=240)
     manifest["scenes"].update(per_group=PER_GROUP, damaged_fraction=0.5)
     manifest["textures"]["count"] = 3
     preset = load_preset("scenes", "paper")
-    kinds_seen = set()
-    total = 0
+    out = []
     for seed in SEEDS:
         manifest["seed"] = seed
         registry = _registry(rel, records, seed, manifest["catalog"]["splits"])
-        specs = plan_specs(ScenePlanner(registry, release_manifest(manifest), preset))
+        out.append((seed, registry, plan_specs(ScenePlanner(registry, release_manifest(manifest), preset))))
+    return out
+
+
+def test_no_asset_of_a_validation_or_test_scene_is_used_by_a_train_scene(sampled):
+    kinds_seen = set()
+    total = 0
+    for seed, registry, specs in sampled:
         total += len(specs)
         used = defaultdict(lambda: defaultdict(set))  # kind -> split -> ids
         for s in specs:
@@ -135,3 +144,101 @@ def test_a_split_without_an_asset_of_a_kind_is_an_error_never_a_fallback(stage_r
     with pytest.raises(ConfigError, match="no cardboard board in split"):
         ScenePlanner(_registry(rel, one_board, 23, fractions), release_manifest(manifest),
                      load_preset("scenes", "paper"))
+
+
+# --------------------------------------------------------------------------------------------
+# the sampled distributions follow the preset (a sampling bug fails here, before any rendering)
+
+
+def _all(sampled):
+    return [s for _, _, specs in sampled for s in specs]
+
+
+def _uniform(values, lo, hi):
+    from scipy import stats
+
+    return stats.kstest(np.asarray(values, float), "uniform", args=(lo, hi - lo)).pvalue
+
+
+def _binomial_ok(k: int, n: int, p: float, z: float = 5.0) -> bool:
+    return abs(k - n * p) <= z * np.sqrt(n * p * (1 - p)) + 1
+
+
+def test_camera_draws_follow_the_preset(sampled):
+    specs = _all(sampled)
+    cam = load_preset("scenes", "paper")["camera"]
+    intact = [s for s in specs if s["category"] == "normal box"]
+    for key in ("elevation_deg", "focal_mm", "roll_deg"):
+        values = [s["camera"][key] for s in specs]
+        lo, hi = cam[key]
+        assert min(values) >= lo and max(values) <= hi, key
+        assert _uniform(values, lo, hi) > 1e-4, key  # Kolmogorov-Smirnov against the preset's uniform range
+    assert _uniform([s["camera"]["azimuth_deg"] for s in intact], 0, 360) > 1e-4
+    assert np.mean([abs(s["camera"]["roll_deg"]) > 1.0 for s in specs]) > 0.8  # rolled cameras, not level ones
+    assert all(s["camera"]["truncation_target"] is None for s in specs)  # the paper preset never truncates
+
+
+def test_damaged_parcels_show_their_impact(sampled):
+    damaged = [s for s in _all(sampled) if s["category"] == "damaged box"]
+    visible = [s for s in damaged if s["target"]["damage"]["impact_visible"]]
+    assert len(visible) >= 0.95 * len(damaged)
+    window = load_preset("scenes", "paper")["camera"]["damaged_azimuth_window_deg"]
+    for s in visible:
+        d = s["target"]["damage"]
+        assert abs((s["camera"]["azimuth_deg"] - d["impact_azimuth_deg"] + 180) % 360 - 180) <= window + 1e-6
+        assert np.hypot(*d["impact_direction_world"][:2]) > 0.3
+
+
+def test_resting_faces_follow_the_weights(sampled):
+    weights = load_preset("scenes", "paper")["target"]["resting"]
+    intact = [s for s in _all(sampled) if s["category"] == "normal box"]
+    total = sum(weights.values())
+    for size, w in weights.items():
+        k = sum(s["target"]["resting"]["size"] == size for s in intact)
+        assert _binomial_ok(k, len(intact), w / total), (size, k, len(intact))
+
+
+def test_occluders_hit_their_visibility_range_and_distractors_their_counts(sampled):
+    occ = load_preset("scenes", "paper")["occlusion"]
+    dist = load_preset("scenes", "paper")["distractors"]
+    specs = _all(sampled)
+    with_distractors = [s for s in specs if s["distractors"] or s["occlusion"]["distractors_dropped"]]
+    occluded = [s for s in specs if s["occlusion"]["occluder"] is not None]
+    for s in specs:
+        assert s["occlusion"]["precheck_visibility"] >= 1 - occ["max"]  # the paper's limit, always
+    for s in occluded:
+        lo, hi = occ["visibility"]
+        assert lo <= s["occlusion"]["target_visibility"] <= hi
+        assert any(d["instance_id"] == s["occlusion"]["occluder"] for d in s["distractors"])
+    # an occluder is tried in occlusion.share of the scenes with distractors; most tries succeed
+    share = len(occluded) / len(with_distractors)
+    assert 0.6 * occ["share"] <= share <= occ["share"] + 5 * np.sqrt(occ["share"] * (1 - occ["share"]) /
+                                                                       len(with_distractors))
+    visibilities = np.array([s["occlusion"]["precheck_visibility"] for s in occluded])
+    assert visibilities.std() > 0.03  # spread over the range, not stuck at one value
+    # requested counts (placed + left out) are uniform over min..max
+    requested = [len(s["distractors"]) + s["occlusion"]["distractors_dropped"] for s in specs]
+    n = len(requested)
+    for c in range(dist["min"], dist["max"] + 1):
+        assert _binomial_ok(requested.count(c), n, 1 / (dist["max"] - dist["min"] + 1)), c
+
+
+def test_truncation_hits_its_target_in_the_grounded_preset(stage_records, demo_manifest):
+    from parcel3d.core.camera import intrinsics
+    from parcel3d.core.scene_camera import box_truncation
+
+    rel, records = stage_records
+    manifest = tiny_manifest(demo_manifest, width=64, height=48)
+    manifest["scenes"].update(per_group=50, damaged_fraction=0.0)
+    manifest["textures"]["count"] = 3
+    preset = load_preset("scenes", "grounded")
+    registry = _registry(rel, records, 23, manifest["catalog"]["splits"])
+    specs = plan_specs(ScenePlanner(registry, release_manifest(manifest), preset))
+    truncated = [s for s in specs if s["camera"]["truncation_target"] is not None]
+    assert _binomial_ok(len(truncated), len(specs), preset["truncation"]["share"])
+    lo, hi = preset["truncation"]["range"]
+    for s in truncated:
+        c = s["camera"]
+        K = intrinsics(c["focal_mm"], 64, 48, c["sensor_mm"])
+        got = box_truncation(np.asarray(c["matrix"]), K, s["target"]["box"], 64, 48)
+        assert lo <= c["truncation_target"] <= hi and got == pytest.approx(c["truncation_target"], abs=2e-3)

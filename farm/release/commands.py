@@ -14,6 +14,8 @@ import shutil
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from parcel3d import __version__
 from parcel3d.core import layout
 from parcel3d.core.atomic import temp_suffix, write_bytes_atomic, write_json_atomic, write_text_atomic
@@ -89,11 +91,32 @@ def run_merge(release: Path, plan: Plan | None = None, into: Path | None = None)
     return counts
 
 
+#: No image of a release may have more of its pixels saturated (blown-out highlights) than this.
+MAX_CLIPPED = 0.05
+
+
+def check_exposure(release: Path, plan: Plan) -> list[str]:
+    """Every finished image's clipped fraction, measured again from its rgb.png."""
+    from PIL import Image
+
+    from parcel3d.core.scene_outputs import clipped_fraction
+
+    problems = []
+    for spec in plan.finished:
+        path = Path(release) / layout.scene_dir_rel(spec) / "rgb.png"
+        with Image.open(path) as im:
+            share = clipped_fraction(np.asarray(im.convert("RGB")))
+        if share > MAX_CLIPPED:
+            problems.append(f"{path}: {100 * share:.1f}% of its pixels are clipped (limit {100 * MAX_CLIPPED:g}%)")
+    return problems
+
+
 def run_validate(release: Path, datasets: Path | None = None) -> int:
-    """Every record's geometry and files, and every scene file against its recorded checksum."""
+    """Every record's geometry and files, every scene file against its recorded checksum, exposure."""
     plan = Plan(release)
     checked, problems = validate_release(release, datasets)
     problems += verify_checksums(release, plan)
+    problems += check_exposure(release, plan)
     problems += plan.bad
     for p in problems:
         print(f"  {p}")
@@ -168,7 +191,7 @@ def write_sha256sums(release: Path, plan: Plan, into: Path | None = None) -> Pat
 def run_stats(release: Path, plan: Plan | None = None, into: Path | None = None) -> list[Path]:
     from .stats import write_stats
 
-    paths = write_stats(Path(into or release), [rec for _, rec in (plan or Plan(release)).records()])
+    paths = write_stats(Path(release), [rec for _, rec in (plan or Plan(release)).records()], into=into)
     print(f"stats: {len(paths)} plots in {Path(release) / layout.STATS}")
     return paths
 

@@ -28,6 +28,13 @@ def _versions() -> list[str]:
     return out
 
 
+def _distribution_rows(release: Path, records: list[dict]) -> list[str]:
+    from .stats import _recipe, distributions, summary_table
+
+    manifest, preset = _recipe(release)
+    return summary_table(distributions(records, manifest, preset))
+
+
 def write_datasheet(release: Path, records: list[dict], into: Path | None = None) -> Path:
     release = Path(release)
     specs = [r["spec"] for r in records]

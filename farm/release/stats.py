@@ -10,27 +10,81 @@ import numpy as np
 from parcel3d.core.atomic import write_bytes_atomic
 
 
-def _values(records: list[dict]) -> dict[str, tuple[np.ndarray, tuple | None, str]]:
-    """name -> (values, (lo, hi) target range or None, x label)."""
+def _recipe(release: Path) -> tuple[dict, dict]:
+    """(resolved manifest, scene preset) of the release: the target ranges, never hard-coded."""
+    from parcel3d.core import layout
+    from parcel3d.core.jsonfile import read_json_object
+
+    manifest = read_json_object(Path(release) / layout.RESOLVED_MANIFEST, "resolved manifest")
+    preset = read_json_object(Path(release) / layout.SCENE_PRESET, "scene preset")
+    return manifest, preset
+
+
+def distributions(records: list[dict], manifest: dict, preset: dict) -> dict[str, tuple[np.ndarray, tuple | None, str]]:
+    """name -> (values, (lo, hi) target range from the recipe or None, x label)."""
+    from parcel3d.core.resting import SIZES
+
     specs = [r["spec"] for r in records]
     anns = [r["annotations"][0] for r in records]
     damaged = [s for s in specs if s["target"]["damage"]]
     rel_az = [((s["camera"]["azimuth_deg"] - s["target"]["damage"].get("impact_azimuth_deg", 0) + 180) % 360) - 180
               for s in damaged]
+    cam, occ, trunc = preset["camera"], preset["occlusion"], preset["truncation"]
+    window = cam["damaged_azimuth_window_deg"]
+    d, v = manifest["damage"], manifest["decals"]
+
+    def box_area(r):
+        x0, y0, x1, y1 = r["annotations"][0]["bbox2D_tight"]
+        return max(0.0, x1 - x0) * max(0.0, y1 - y0) / (r["image"]["width"] * r["image"]["height"])
+
     return {
-        "elevation": (np.array([s["camera"]["elevation_deg"] for s in specs]), (20, 60), "camera elevation (deg)"),
+        "elevation": (np.array([s["camera"]["elevation_deg"] for s in specs]), tuple(cam["elevation_deg"]),
+                      "camera elevation (deg)"),
         "azimuth": (np.array([s["camera"]["azimuth_deg"] for s in specs]), (0, 360), "camera azimuth (deg)"),
-        "azimuth_vs_impact": (np.array(rel_az), (-30, 30), "damaged: azimuth relative to impact side (deg)"),
-        "focal": (np.array([s["camera"]["focal_mm"] for s in specs]), (25, 55), "focal length (mm, 36 mm sensor)"),
+        "azimuth_vs_impact": (np.array(rel_az), (-window, window), "damaged: azimuth relative to impact side (deg)"),
+        "focal": (np.array([s["camera"]["focal_mm"] for s in specs]), tuple(cam["focal_mm"]),
+                  f"focal length (mm, {cam['sensor_mm']:g} mm sensor)"),
+        "roll": (np.array([s["camera"]["roll_deg"] for s in specs]), tuple(cam["roll_deg"]), "camera roll (deg)"),
         "dimension_W": (np.array([a["dimensions"][0] for a in anns]), None, "box width W (m)"),
         "dimension_H": (np.array([a["dimensions"][1] for a in anns]), None, "box height H (m)"),
         "dimension_L": (np.array([a["dimensions"][2] for a in anns]), None, "box length L (m)"),
-        "visibility": (np.array([a["visibility"] for a in anns]), (0.7, 1.0), "visible fraction of the target"),
-        "distractors": (np.array([len(s["distractors"]) for s in specs]), (0, 3), "distractors per scene"),
-        "decals": (np.array([len(s["decals"]) for s in specs]), (0, 6), "decals per parcel"),
-        "volume_ratio": (np.array([s["target"]["damage"].get("volume_ratio", np.nan) for s in damaged]), (0.75, 0.9),
-                         "damaged: volume ratio to the intact box"),
+        "visibility": (np.array([a["visibility"] for a in anns]), (1.0 - occ["max"], 1.0),
+                       "visible fraction of the target"),
+        "truncation": (np.array([a["truncation"] for a in anns]), (0.0, max(trunc["range"]) if trunc["share"] else 0.0),
+                       "truncated fraction of the projected box"),
+        "box_area": (np.array([box_area(r) for r in records]), None, "target's 2D box / image area"),
+        "clipped": (np.array([a.get("clipped_fraction") if a.get("clipped_fraction") is not None else np.nan
+                              for a in anns]), (0.0, 0.05), "clipped (saturated) pixels per image"),
+        "resting_face": (np.array([SIZES.index(s["target"]["resting"]["size"]) for s in specs]), (0, 2),
+                         "face down: " + ", ".join(f"{k}={n}" for k, n in enumerate(SIZES))),
+        "impact_visible": (np.array([float(s["target"]["damage"]["impact_visible"]) for s in damaged]), (1, 1),
+                           "damaged: impact visible (1) or up/down (0)"),
+        "distractors": (np.array([len(s["distractors"]) for s in specs]),
+                        (preset["distractors"]["min"], preset["distractors"]["max"]), "distractors per scene"),
+        "decals": (np.array([len(s["decals"]) for s in specs]), (0, v["logos"][1] + 1 + v["fragile"][1]),
+                   "decals per parcel"),
+        "volume_ratio": (np.array([s["target"]["damage"].get("volume_ratio", np.nan) for s in damaged]),
+                         (d["volume_min"], d["volume_max"]), "damaged: volume ratio to the intact box"),
     }
+
+
+def summary_table(dists: dict) -> list[str]:
+    """Markdown rows: each distribution's count, mean, range and share inside its target range."""
+    rows = ["| quantity | n | mean | min | max | target range | in range |", "| --- | --- | --- | --- | --- | --- | --- |"]
+    for name, (values, target, _) in dists.items():
+        values = np.asarray(values, float)
+        values = values[np.isfinite(values)]
+        if not values.size:
+            rows.append(f"| {name} | 0 | - | - | - | {_range(target)} | - |")
+            continue
+        inside = f"{100 * np.mean((values >= target[0] - 1e-9) & (values <= target[1] + 1e-9)):.0f}%" if target else "-"
+        rows.append(f"| {name} | {values.size} | {values.mean():.3g} | {values.min():.3g} | {values.max():.3g} | "
+                    f"{_range(target)} | {inside} |")
+    return rows
+
+
+def _range(target) -> str:
+    return f"[{target[0]:g}, {target[1]:g}]" if target else "-"
 
 
 def _plot(values: np.ndarray, target, label: str, title: str) -> bytes:
@@ -64,19 +118,20 @@ def _plot(values: np.ndarray, target, label: str, title: str) -> bytes:
     return buf.getvalue()
 
 
-def write_stats(release: Path, records: list[dict]) -> list[Path]:
-    """One PNG per distribution under ``release/stats/``; deterministic bytes."""
+def write_stats(release: Path, records: list[dict], into: Path | None = None) -> list[Path]:
+    """One PNG per distribution under ``stats/`` (of ``into``, default the release); deterministic bytes."""
     out = []
+    manifest, preset = _recipe(release)
     texture_kinds: dict[str, int] = {}
     for r in records:
         kind = r["spec"]["texture"]["kind"]
         texture_kinds[kind] = texture_kinds.get(kind, 0) + 1
-    for name, (values, target, label) in _values(records).items():
-        path = Path(release) / "stats" / f"{name}.png"
+    for name, (values, target, label) in distributions(records, manifest, preset).items():
+        path = Path(into or release) / "stats" / f"{name}.png"
         write_bytes_atomic(path, _plot(np.asarray(values, float), target, label, name))
         out.append(path)
     codes = np.array([sorted(texture_kinds).index(r["spec"]["texture"]["kind"]) for r in records], float)
-    path = Path(release) / "stats" / "texture_kind.png"
+    path = Path(into or release) / "stats" / "texture_kind.png"
     write_bytes_atomic(path, _plot(codes, None, "texture: " + ", ".join(f"{i}={k}" for i, k in
                                                                         enumerate(sorted(texture_kinds))), "texture"))
     out.append(path)

@@ -107,8 +107,8 @@ def render_spec(spec: dict, release_root: Path, in_file: bool = False, source=No
             excluded.append(worst)
             resamples.append({"visibility": round(float(visibility), 6), "removed_instance": worst})
         t4 = time.perf_counter()
-        finalize_rgb(tmp / "rgb.png", spec["effects"]["noise_sigma"], spec["seed"])
-        record = finish_scene(spec, files, tmp, full, alone, depth, resamples, device=device)
+        clipped = finalize_rgb(tmp / "rgb.png", spec["effects"]["noise_sigma"], spec["seed"])
+        record = finish_scene(spec, files, tmp, full, alone, depth, resamples, device=device, clipped=clipped)
         timings["annotate"] = time.perf_counter() - t4
         write_complete_marker(tmp, spec, bpy.app.version_string)
         replace_dir(tmp, final)

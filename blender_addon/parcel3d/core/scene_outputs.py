@@ -64,9 +64,15 @@ def mask_png(instance: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
-def finalize_rgb(rgb_path: Path, noise_sigma: float, seed: int) -> None:
+def clipped_fraction(rgb: np.ndarray) -> float:
+    """The share of pixels with a saturated channel ((h, w, 3) uint8): blown-out highlights."""
+    return float((np.asarray(rgb).max(axis=-1) >= 255).mean())
+
+
+def finalize_rgb(rgb_path: Path, noise_sigma: float, seed: int) -> float:
     """Re-encode the rendered PNG without metadata (Cycles writes render times into it), adding
-    seeded Gaussian sensor noise (``noise_sigma`` in [0, 1] units) when asked. In place."""
+    seeded Gaussian sensor noise (``noise_sigma`` in [0, 1] units) when asked. In place; returns
+    the image's :func:`clipped_fraction`."""
     img = np.asarray(Image.open(rgb_path).convert("RGB"))
     if noise_sigma > 0:
         noise = np.random.default_rng(seed).normal(0.0, noise_sigma, img.shape)
@@ -74,6 +80,7 @@ def finalize_rgb(rgb_path: Path, noise_sigma: float, seed: int) -> None:
     buf = io.BytesIO()
     Image.fromarray(img.astype(np.uint8)).save(buf, format="PNG", compress_level=6)
     write_bytes_atomic(rgb_path, buf.getvalue())
+    return clipped_fraction(img)
 
 
 def binvox_bytes(vertices: np.ndarray, faces: np.ndarray, dims, res: int = VOXEL_RES) -> bytes:
@@ -128,7 +135,7 @@ def gt_depth(spec: dict, vertices_obj: np.ndarray, faces: np.ndarray) -> np.ndar
 
 
 def finish_scene(spec: dict, files, folder: Path, full_ids: np.ndarray, target_ids: np.ndarray, depth: np.ndarray,
-                 resamples: list[dict], device: str = "cpu") -> dict:
+                 resamples: list[dict], device: str = "cpu", clipped: float | None = None) -> dict:
     """Write mask.png, depth.exr, model/ and annotations.json into ``folder``; return the record.
 
     Parameters
@@ -164,7 +171,8 @@ def finish_scene(spec: dict, files, folder: Path, full_ids: np.ndarray, target_i
                    "source_model": spec["target"]["model"], "variant": spec["target"]["variant"],
                    "distractors": [d["model"] for d in spec["distractors"]], "damage": spec["target"]["damage"],
                    "texture": spec["texture"], "decals": spec["decals"], "occlusion_resamples": resamples,
-                   "depth_unit": "metres", "visible_pixels_unoccluded": unoccluded, "render_device": device})],
+                   "depth_unit": "metres", "visible_pixels_unoccluded": unoccluded, "render_device": device,
+                   "clipped_fraction": None if clipped is None else round(clipped, 6)})],
         "spec": spec,
     }
     write_json_atomic(folder / ANNOTATIONS, record)

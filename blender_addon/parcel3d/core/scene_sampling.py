@@ -18,10 +18,11 @@ from .cuboid_frame import box_frame
 from .names import scene_id
 from .objio import read_obj
 from .parcel_look import LOOK_STREAM, LookPools, finish_look, sample_look
-from .resting import VISIBLE_HORIZONTAL, choose_rest, face_name, horizontal, rest_for_impact, rest_rotation
+from .resting import (SIZES, VISIBLE_HORIZONTAL, axes_by_size, choose_rest, face_name, horizontal, rest_for_impact,
+                      rest_rotation)
 from .rounding import MEASURE, rounded
 from .scene_camera import sample_camera
-from .scene_layout import Layout, place_around, place_occluder
+from .scene_layout import Layout, outline, place_around, place_occluder
 from .spec import SPEC_VERSION, referenced_assets, with_hash
 
 UP = np.array([0.0, 0.0, 1.0])
@@ -179,20 +180,20 @@ class OcclusionCheck:
         return 1.0 - float(hidden.sum()) / total
 
 
-def _rest(rng, target: Asset, preset: dict, damaged: bool) -> tuple[np.ndarray, str, np.ndarray | None]:
-    """(file -> world rotation, face down, impact direction in the world or None)."""
+def _rest(rng, target: Asset, preset: dict, damaged: bool) -> tuple[np.ndarray, tuple[int, float], np.ndarray | None]:
+    """(file -> world rotation, (OBB axis, sign) of the face down, impact direction in the world or None)."""
     axis, sign = choose_rest(rng, target.extents, preset["target"]["resting"])
     yaw = float(rng.uniform(0.0, 360.0))
     R = rest_rotation(target.obb[:3, :3], axis, sign, yaw)
     if not damaged:
-        return R, face_name(axis, sign), None
+        return R, (axis, sign), None
     impact_box = np.asarray(target.damage["impact_direction_box"], float)
     d_world = R @ target.obb[:3, :3] @ impact_box
     if horizontal(d_world) < VISIBLE_HORIZONTAL:  # the dent would face up or down: roll onto a side
         axis, sign = rest_for_impact(rng, impact_box)
         R = rest_rotation(target.obb[:3, :3], axis, sign, yaw)
         d_world = R @ target.obb[:3, :3] @ impact_box
-    return R, face_name(axis, sign), d_world
+    return R, (axis, sign), d_world
 
 
 def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], distractors: list[Asset],
@@ -214,7 +215,7 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
     pool_t = list(damaged) if is_damaged else targets
     target = pool_t[int(rng.integers(len(pool_t)))]
     category = "damaged box" if is_damaged else "normal box"
-    rotation, resting_face, d_world = _rest(rng, target, preset, is_damaged)
+    rotation, (rest_axis, rest_sign), d_world = _rest(rng, target, preset, is_damaged)
     t_matrix, R_world, centre, dims = place_target(target, rotation)
     box = {"R_world": rounded(R_world), "center_world": rounded(centre), "dimensions": rounded(dims)}
     t_radius = _footprint_radius(target, t_matrix)
@@ -280,7 +281,9 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
         "preset": preset.get("_name", "custom"),
         "category": category,
         "target": {"asset": target.id, "model": target.model, "variant": target.variant,
-                   "matrix": rounded(t_matrix), "instance_id": 1, "damage": damage, "resting_face": resting_face,
+                   "matrix": rounded(t_matrix), "instance_id": 1, "damage": damage,
+                   "resting": {"face": face_name(rest_axis, rest_sign),
+                               "size": SIZES[axes_by_size(target.extents).index(rest_axis)]},
                    "box": box},
         "distractors": [{"asset": d.id, "model": d.model, "matrix": rounded(m), "instance_id": k + 2}
                         for k, (d, m) in enumerate(layout.placed)],
@@ -303,6 +306,15 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
     return with_hash(spec)
 
 
+def _height(asset: Asset) -> float:
+    return float(np.ptp(_obb_corners(asset, np.eye(4))[:, 2]))
+
+
+def _footprint(asset: Asset, matrix: np.ndarray) -> np.ndarray:
+    """The asset's box outline on the ground as posed by ``matrix``."""
+    return outline(_obb_corners(asset, matrix))
+
+
 def _layout(rng, chosen, occlude: bool, target: Asset, t_matrix, centre, t_radius: float, cam, camera: dict,
             preset: dict, width: int, height: int) -> tuple[Layout, float, int]:
     """Distractor poses (never interpenetrating) whose pre-check visibility of the target is above the
@@ -317,21 +329,25 @@ def _layout(rng, chosen, occlude: bool, target: Asset, t_matrix, centre, t_radiu
     check = OcclusionCheck((target.mesh, t_matrix), cam, K_small, *small)
     visible = lambda placed: check.visible([(d.mesh, m) for d, m in placed])
     eye = np.asarray(cam, float)[:3, 3]
+    target_outline = _footprint(target, t_matrix)
     attempts = 0
     while chosen:
         attempts += 1
-        footprints = [(np.asarray(centre[:2], float), t_radius)]
+        outlines = [target_outline]
         layout = Layout()
         others = chosen
-        if occlude:
-            hit = place_occluder(rng, chosen[0], centre[:2], t_radius, eye, occ_p["visibility"], place_distractor,
-                                 _footprint_radius, visible, footprints)
+        # the tallest distractors first: a tall one hides the target from a larger stretch of ground
+        for k in sorted(range(len(chosen)), key=lambda k: -_height(chosen[k])) if occlude else ():
+            hit = place_occluder(rng, chosen[k], centre[:2], target_outline, eye, occ_p["visibility"],
+                                 place_distractor, _footprint, _footprint_radius, visible, outlines,
+                                 height=_height(chosen[k]))
             if hit is not None:
-                layout.placed.append((chosen[0], hit[0]))
+                layout.placed.append((chosen[k], hit[0]))
                 layout.occluder, layout.target_visibility = 0, hit[1]
-                others = chosen[1:]
+                others = chosen[:k] + chosen[k + 1:]
+                break
         layout.placed += place_around(rng, others, centre[:2], t_radius, preset["distractors"]["gap_m"],
-                                      place_distractor, _footprint_radius, footprints)[0]
+                                      place_distractor, _footprint, _footprint_radius, outlines)[0]
         vis = visible(layout.placed) if layout.placed else 1.0
         if vis >= 1.0 - occ_p["max"]:
             return layout, vis, attempts

@@ -28,7 +28,8 @@ SCHEMA = {
     "render": dict, "occlusion": dict, "texture": dict, "decals": list, "hash": str,
 }
 TARGET = {"asset": _ID, "model": str, "variant": (int, type(None)), "matrix": list, "instance_id": int,
-          "box": dict, "damage": (dict, type(None)), "resting_face": str}
+          "box": dict, "damage": (dict, type(None)), "resting": dict}
+RESTING = {"face": str, "size": str}
 DISTRACTOR = {"asset": _ID, "model": str, "matrix": list, "instance_id": int}
 BOX = {"R_world": list, "center_world": list, "dimensions": list}
 DAMAGE = {"volume_ratio": _NUM, "impact_face": str, "preset": str, "impact_direction_world": list,
@@ -131,8 +132,9 @@ def validate_spec(spec: dict, source=None) -> dict:
     _numbers(t["box"]["dimensions"], 3, "target.box.dimensions", source)
     if min(t["box"]["dimensions"]) <= 0:
         raise ConfigError(source, "target.box.dimensions must be > 0")
-    if t["resting_face"] not in FACES:
-        raise ConfigError(source, f"target.resting_face {t['resting_face']!r} is not one of {' '.join(FACES)}")
+    _check(t["resting"], RESTING, "target.resting", source)
+    if t["resting"]["face"] not in FACES or t["resting"]["size"] not in ("largest", "middle", "smallest"):
+        raise ConfigError(source, "target.resting must name a face (+x ... -z) and a size (largest, middle, smallest)")
     if t["damage"] is not None:
         _check(t["damage"], DAMAGE, "target.damage", source)
         _numbers(t["damage"]["impact_direction_world"], 3, "target.damage.impact_direction_world", source)
