@@ -53,7 +53,7 @@ def _envmaps(folder: Path) -> Path:
     for k in range(6):
         h, w = 16, 32
         y = np.linspace(0, 1, h)[:, None, None]
-        rgb = np.broadcast_to((0.2 + y) * np.array([1.0, 0.9 + 0.02 * k, 0.8]), (h, w, 3)).astype(np.float32)
+        rgb = np.broadcast_to((0.4 + 0.2 * y) * np.array([1.0, 0.9 + 0.02 * k, 0.8]), (h, w, 3)).astype(np.float32)
         import OpenEXR
 
         with OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION}, {"RGB": np.ascontiguousarray(rgb)}) as f:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from parcel3d.core.atomic import link_or_copy, write_text_atomic
 from parcel3d.core.catalog import resolved_files
-from parcel3d.core.env_images import SUFFIXES, env_size
+from parcel3d.core.env_images import SUFFIXES, env_luminance, env_size
 from parcel3d.core.errors import ConfigError, Parcel3DError
 from parcel3d.core.hashing import content_key
 from parcel3d.core.jsonfile import read_json_object
@@ -22,7 +22,7 @@ from parcel3d.core.roots import Roots, cached_sha256
 from parcel3d.core.variants import rewrite_mtl
 
 #: Bump when the imported files' layout changes.
-IMPORT_STAGE = 1
+IMPORT_STAGE = 2
 
 
 def import_models(catalog: dict, roots: Roots, out: Path, classes=("distractor",)) -> tuple[dict, list[str]]:
@@ -81,10 +81,11 @@ def import_envmaps(paths: list[str], out: Path) -> tuple[list[dict], list[str]]:
     out = Path(out)
     items, failed, names, copied = [], [], {}, 0
     index = out / "envmaps.json"
-    known = {}  # sha256 -> size, from the previous import (decoding an 8k map takes seconds)
+    known = {}  # sha256 -> (size, luminance), from the previous import (decoding an 8k map takes seconds)
     if index.is_file():
         try:
-            known = {i["sha256"]: i["size"] for i in read_json_object(index, "env map index")["items"]}
+            known = {i["sha256"]: (i["size"], i["luminance"])
+                     for i in read_json_object(index, "env map index")["items"]}
         except (Parcel3DError, KeyError, TypeError):
             known = {}
     for src in envmap_files(paths):
@@ -97,13 +98,15 @@ def import_envmaps(paths: list[str], out: Path) -> tuple[list[dict], list[str]]:
             sha = cached_sha256(src)
             target = out / f"{name}{src.suffix.lower()}"
             if sha in known:
-                width, height = known[sha]
+                (width, height), luminance = known[sha]
             else:
                 width, height = env_size(src)  # decodes: a broken map stops here, naming itself
+                luminance = env_luminance(src)
             if not (target.is_file() and cached_sha256(target) == sha):
                 link_or_copy(src, target)
                 copied += 1
-            items.append({"name": name, "file": target.name, "size": [width, height], "sha256": sha})
+            items.append({"name": name, "file": target.name, "size": [width, height], "sha256": sha,
+                          "luminance": None if luminance is None else round(luminance, 6)})
         except Parcel3DError as exc:
             failed.append(str(exc))
     key = content_key({"stage": IMPORT_STAGE, "items": items})

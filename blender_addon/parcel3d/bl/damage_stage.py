@@ -14,8 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.atomic import link_or_copy, write_json_atomic, write_text_atomic
-from ..core.damage import analyse, damage_key, drop_parameters, select_frame, volume
-from ..core.errors import Parcel3DError
+from ..core.damage import DamageError, analyse, damage_key, drop_parameters, select_frame, volume
 from ..core.hashing import stable_int
 from ..core.mesh import checked_trimesh
 from ..core.objio import read_obj, write_obj
@@ -25,10 +24,6 @@ from ..core.sim_mesh import box_template, map_to_surface, transfer_uvs
 from ..core.validate import DAMAGED_INSIDE_TOL
 from ..core.volume import signed_volume
 from .damage import drop_frames
-
-
-class DamageError(Parcel3DError):
-    """No simulated frame passed the volume window and the quality gates."""
 
 
 def item_folder(out, item: dict) -> Path:

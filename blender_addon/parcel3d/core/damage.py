@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from .errors import Parcel3DError
 from .rigid import ransac_rigid, rotation_angle_deg
 from .sim_mesh import impact_side, laplacian_smooth
 from .volume import manifold_volume, signed_volume
@@ -22,6 +23,13 @@ _FIRST = {"corner": np.array([1.0, 1.0, 1.0]), "edge": np.array([1.0, 1.0, 0.0])
 def _u(rng, lo_hi) -> float:
     lo, hi = lo_hi
     return float(rng.uniform(lo, hi)) if hi > lo else float(lo)
+
+
+class DamageError(Parcel3DError):
+    """No simulated frame passed the volume window and the quality gates.
+
+    Defined here (no bpy): a worker's failure unpickled in the farm's parent must not import Blender.
+    """
 
 
 #: Bump when a damaged model's files change for the same inputs.

@@ -6,6 +6,8 @@ from __future__ import annotations
 import os
 import re
 
+import numpy as np
+
 from .errors import Parcel3DError
 from .safeio import check_regular, open_regular
 
@@ -60,3 +62,53 @@ def env_size(path: os.PathLike | str) -> tuple[int, int]:
     if w < 2 or h < 1:
         raise Parcel3DError(path, f"environment map is {w}x{h}")
     return w, h
+
+
+#: Rows and columns a map is reduced to before its luminance is averaged (a mean needs no more).
+LUMINANCE_SIZE = (256, 512)
+
+
+def mean_luminance(rgb: np.ndarray) -> float:
+    """Solid-angle weighted mean luminance of an equirectangular (h, w, 3) float image: each row
+    weighs by cos(latitude), as the sphere it covers."""
+    rgb = np.asarray(rgb, dtype=np.float64)[..., :3]
+    h = rgb.shape[0]
+    lat = (0.5 - (np.arange(h) + 0.5) / h) * np.pi
+    y = rgb @ np.array([0.2126, 0.7152, 0.0722])
+    y = np.where(np.isfinite(y), np.maximum(y, 0.0), 0.0)
+    w = np.cos(lat)[:, None] * np.ones_like(y)
+    return float((y * w).sum() / w.sum())
+
+
+def _exr_rgb(path) -> np.ndarray:
+    import OpenEXR
+
+    with OpenEXR.File(str(path)) as f:
+        channels = {name: np.asarray(c.pixels) for name, c in f.parts[0].channels.items()}
+    for name in ("RGBA", "RGB"):
+        if name in channels and channels[name].ndim == 3:
+            return channels[name][..., :3]
+    if all(c in channels for c in "RGB"):
+        return np.stack([channels[c] for c in "RGB"], axis=-1)
+    if len(channels) == 1:  # a grey map
+        (only,) = channels.values()
+        return np.repeat(np.asarray(only)[..., None], 3, axis=-1)
+    raise Parcel3DError(path, f"EXR has no RGB channels ({', '.join(sorted(channels))})")
+
+
+def env_luminance(path: os.PathLike | str) -> float | None:
+    """The map's solid-angle weighted mean luminance (None when it cannot be decoded here)."""
+    suffix = os.path.splitext(os.fspath(path))[1].lower()
+    if suffix == ".exr":
+        try:
+            rgb = _exr_rgb(path)
+        except Parcel3DError:
+            raise
+        except Exception as exc:
+            raise Parcel3DError(path, f"cannot read EXR: {' '.join(str(exc).split()) or type(exc).__name__}") \
+                from None
+    else:
+        return None
+    step_y = max(1, rgb.shape[0] // LUMINANCE_SIZE[0])
+    step_x = max(1, rgb.shape[1] // LUMINANCE_SIZE[1])
+    return mean_luminance(rgb[::step_y, ::step_x])

@@ -41,6 +41,7 @@ class ScenePlanner:
         self.per_group = int(manifest["scenes"]["per_group"])
         self.damaged_fraction = float(manifest["scenes"]["damaged_fraction"])
         self.maps = {s: registry.ids("env", s) for s in SPLITS}
+        self.luminance = {i: registry.get(i).get("luminance") for i in registry.ids("env")}
         self.pools = {s: pools_from_registry(registry, s, manifest["textures"], manifest["decals"]) for s in used}
         self._check_splits(used)
 
@@ -91,7 +92,8 @@ class ScenePlanner:
                             distractors=self.distractors, envmaps=self.maps[split], preset=self.preset,
                             render=self.manifest["render"], hashes=self.hashes,
                             damaged=[a for a in self.damaged if a.group == group] if self.damaged_fraction > 0 else [],
-                            damaged_fraction=self.damaged_fraction, pools=self.pools.get(split, LookPools()))
+                            damaged_fraction=self.damaged_fraction, pools=self.pools.get(split, LookPools()),
+                            env_luminance=self.luminance)
 
 
 def planner_from_release(release) -> ScenePlanner:
