@@ -27,6 +27,19 @@ def default_render_workers() -> int:
     return max(1, (os.cpu_count() or 1) // 8)
 
 
+def _die_with_parent() -> None:
+    """Worker initializer: on Linux, a worker ends when the farm process does (a killed or crashed
+    parent must not leave Blender workers waiting forever)."""
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+            import signal
+
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+
+
 def parallel_map(fn: Callable, items: Iterable, *, workers: int, desc: str, unit: str = "model",
                  chunksize: int = 1):
     """Yield ``(item, result, error)`` for each item, in completion order, with a progress bar.
@@ -45,7 +58,7 @@ def parallel_map(fn: Callable, items: Iterable, *, workers: int, desc: str, unit
                 progress.update(1)
             return
         orphans = []  # items whose worker process died (segfault, OOM kill): retried in isolation
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with ProcessPoolExecutor(max_workers=workers, initializer=_die_with_parent) as pool:
             futures = {pool.submit(fn, item): item for item in items}
             for fut in as_completed(futures):
                 item = futures[fut]
@@ -60,7 +73,7 @@ def parallel_map(fn: Callable, items: Iterable, *, workers: int, desc: str, unit
                     yield item, result, None
                 progress.update(1)
         for item in orphans:
-            with ProcessPoolExecutor(max_workers=1) as solo:
+            with ProcessPoolExecutor(max_workers=1, initializer=_die_with_parent) as solo:
                 try:
                     yield item, solo.submit(fn, item).result(), None
                 except BrokenProcessPool:

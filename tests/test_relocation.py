@@ -87,8 +87,8 @@ def _machine_paths(release: Path, forbidden: list[Path]) -> list[str]:
             stack = [doc]
             while stack:
                 v = stack.pop()
-                if isinstance(v, dict):
-                    stack += list(v.values())
+                if isinstance(v, dict):  # (COCO RLE "counts" are text that may hold any character)
+                    stack += [x for k, x in v.items() if k != "counts"]
                 elif isinstance(v, list):
                     stack += v
                 elif isinstance(v, str) and (v.startswith("/") or v.startswith("out/") or "\\" in v or v[1:3] == ":\\"):
