@@ -148,3 +148,28 @@ def test_damage_preset_limits_hold_for_imported_presets(blender, tmp_path):
         bpy.ops.parcel3d.import_preset(kind="damage", filepath=str(path))
     prop = bpy.context.scene.parcel3d.bl_rna.properties["damage_frames"]
     assert (prop.hard_min, prop.hard_max) == (10, 500)  # the panel's limits are the loader's
+
+
+def test_a_stopped_simulation_leaves_the_file_as_it_was(blender, sample_pack, tmp_path, monkeypatch):
+    """What Esc does in the modal Simulate Impact: the pipeline's generator is closed mid-drop."""
+    from parcel3d.bl.damage_gui import damage_input
+    from parcel3d.bl.damage_stage import damage_steps
+    from parcel3d.core.manifest import DEFAULTS
+    from parcel3d.core.presets import load_preset
+    from parcel3d.ui import preferences
+
+    monkeypatch.setattr(preferences._DEFAULTS, "output_folder", str(tmp_path / "rel"))
+    bpy.ops.parcel3d.import_gso(directory=str(sample_pack / "Polar_Fizz_Cola_12_Pack"))
+    ob = bpy.data.objects["Polar_Fizz_Cola_12_Pack"]
+    before = (sorted(o.name for o in bpy.data.objects), [s.name for s in bpy.data.scenes], len(bpy.data.meshes))
+    preset = load_preset("damage", "paper")
+    preset["template"]["cells_longest"] = 8
+    steps = damage_steps(damage_input(ob, tmp_path / "rel", DEFAULTS), out=tmp_path / "rel" / "assets" / "damaged",
+                         preset=preset, window=(0.75, 0.9), max_retries=0, seed=1)
+    progress = [next(steps) for _ in range(5)]
+    assert progress[-1][1] == 5 and progress[-1][2] == preset["drop"]["frames"]  # (attempt, frame, frames)
+    assert len(bpy.data.scenes) == 2  # the drop's own scene, while it runs
+    steps.close()
+    after = (sorted(o.name for o in bpy.data.objects), [s.name for s in bpy.data.scenes], len(bpy.data.meshes))
+    assert after == before
+    assert not list((tmp_path / "rel" / "assets" / "damaged").rglob("damage.json"))  # nothing half-written

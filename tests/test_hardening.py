@@ -209,6 +209,7 @@ def test_spec_ids_cannot_leave_the_release(field, value, message, rel, specs, tm
     changed = {k for k in set(before) | set(after) if before.get(k) != after.get(k)}
     assert all(k.startswith("rel/logs") or k in ("rel", "bad.jsonl") for k in changed), changed
     assert (victim / "precious.txt").read_text() == "keep me"
+    assert message in (rel / "logs" / "render-failures.log").read_text()  # the record of the failure is kept
 
 
 def test_spec_asset_ids_resolve_only_inside_the_release(rel, specs, tmp_path):
