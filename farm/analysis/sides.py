@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from parcel3d.core.layout import ANNOTATIONS
 from parcel3d.core.analysis import tolerances as tol
 from parcel3d.core.analysis.rectify import (HALF_TURN, RectifiedFace, compare_faces, half_turn_image, rectify_face,
                                             visible_faces)
@@ -38,9 +39,9 @@ class Observation:
 def scene_folder(release: Path | None, ref: str) -> Path:
     """A scene folder from a path (folder or its annotations.json) or a scene id inside ``release``."""
     p = Path(ref)
-    if p.name == "annotations.json":
+    if p.name == ANNOTATIONS:
         p = p.parent
-    if (p / "annotations.json").is_file():
+    if (p / ANNOTATIONS).is_file():
         return p
     if release is not None and "/" not in ref:
         found = sorted(Path(release).glob(f"scenes/*/{ref}/annotations.json"))
@@ -51,7 +52,7 @@ def scene_folder(release: Path | None, ref: str) -> Path:
 
 
 def load_observation(folder: Path, index: int = 0) -> Observation:
-    record = read_json(folder / "annotations.json", "scene annotations")
+    record = read_json(folder / ANNOTATIONS, "scene annotations")
     try:
         ann = record["annotations"][index]
         image = record["image"]
@@ -59,7 +60,7 @@ def load_observation(folder: Path, index: int = 0) -> Observation:
         R, c = np.asarray(ann["R_cam"], float).reshape(3, 3), np.asarray(ann["center_cam"], float).reshape(3)
         dims = [float(d) for d in ann["dimensions"]]
     except (KeyError, IndexError, TypeError, ValueError):
-        raise AnalysisError(folder / "annotations.json", "needs image.K and an annotation with R_cam, center_cam, "
+        raise AnalysisError(folder / ANNOTATIONS, "needs image.K and an annotation with R_cam, center_cam, "
                                                          "dimensions") from None
     target = int(record.get("spec", {}).get("target", {}).get("instance_id", 1))
     try:
@@ -118,7 +119,7 @@ def run_sides(release: Path, splits: list[str], out: Path | None, px_per_cm: flo
     with bar(len(todo), "sides", unit="parcel") as progress:
         for split, ann in todo:
             folder = Path(release) / Path(ann["model"]).parent.parent if "model" in ann else None
-            if folder is None or not (folder / "annotations.json").is_file():
+            if folder is None or not (folder / ANNOTATIONS).is_file():
                 raise AnalysisError(Path(release) / str(ann.get("model")), "scene folder of this annotation not found")
             obs = load_observation(folder)
             faces = rectify_all(obs, px_per_cm)

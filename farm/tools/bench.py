@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from parcel3d.core import layout
 from parcel3d.core.manifest import load_manifest
 
 from ..paths import DEFAULT_MANIFEST
@@ -59,7 +60,7 @@ def bench_catalog(models: int, out: Path, workers: int) -> None:
     pack = build_sample_pack(out / "sample_pack", quiet=True)
     root = _synthetic_gso(pack, out / "gso_synthetic", models)
     manifest = load_manifest(None)
-    catalog = out / "catalog.json"
+    catalog = out / layout.CATALOG
     extracted = out / "extracted"
     shutil.rmtree(extracted, ignore_errors=True)
     t0 = time.perf_counter()
@@ -92,7 +93,7 @@ def _bench_spec(out: Path, width: int, height: int, samples: int, threshold: flo
     if SHARED_HDRI.is_file():  # a real environment makes the benchmark scene realistic (one map: shared)
         overrides += [f'assets.hdri=["{SHARED_HDRI}"]', 'assets.shared_across_splits=["envmaps"]']
     manifest = load_manifest(DEFAULT_MANIFEST, overrides)
-    specs_path = out / "plan" / "specs" / "scenes.jsonl"
+    specs_path = out / "plan" / layout.SCENES_JSONL
     if not specs_path.is_file():
         run_plan(manifest, out / "plan", 2)
     specs = [_json.loads(l) for l in specs_path.read_text().splitlines()]
@@ -218,12 +219,12 @@ def bench_damage(out: Path, count: int = 24) -> None:
     out = Path(out) / "damage"
     manifest = load_manifest(DEFAULT_MANIFEST, ["scenes.per_group=1", "scenes.damaged_fraction=0"])
     plan = out / "plan"
-    if not (plan / "catalog.json").is_file():
+    if not (plan / layout.CATALOG).is_file():
         run_plan(manifest, plan, 2)
     results = out / "damaged"
     shutil.rmtree(results, ignore_errors=True)
     t0 = time.perf_counter()
-    summary = run_damage(plan / "catalog.json", plan / "assets" / "scaled", results, "paper", count,
+    summary = run_damage(plan / layout.CATALOG, plan / layout.SCALED, results, "paper", count,
                          int(manifest["seed"]), manifest, workers=2)
     wall = time.perf_counter() - t0
     built = summary["built"]

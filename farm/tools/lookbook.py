@@ -11,6 +11,7 @@ import copy
 import json
 from pathlib import Path
 
+from parcel3d.core import layout
 from parcel3d.core.errors import ConfigError
 from parcel3d.core.parcel_look import pools_from_registry
 from parcel3d.core.presets import load_preset
@@ -79,7 +80,7 @@ def run_lookbook(release: Path, out: Path, manifest: dict, workers: int, size=(3
 
     from ..render.pool import run_local
 
-    if not (release / "assets" / "textures" / "textures.json").is_file():
+    if not (release / layout.TEXTURES / "textures.json").is_file():
         raise ConfigError(release, "has no baked boards in assets/textures; run 'python -m farm plan' first")
     specs = lookbook_specs(release, manifest, *size, samples)
     (out / "specs").mkdir(parents=True, exist_ok=True)
@@ -87,14 +88,14 @@ def run_lookbook(release: Path, out: Path, manifest: dict, workers: int, size=(3
     (out / "specs" / "lookbook.jsonl").write_text("".join(lines), encoding="utf-8")
     run_local([(f"lookbook:{i}", line) for i, line in enumerate(lines)], release, workers, desc="lookbook",
               scenes=out)
-    boards = json.loads((release / "assets" / "textures" / "textures.json").read_text())["items"][:12]
+    boards = json.loads((release / layout.TEXTURES / "textures.json").read_text())["items"][:12]
     cells = []
     for b in boards:  # a 4:3 crop of each board, at the renders' scale
-        board = Image.open(release / "assets" / "textures" / b["file"]).convert("RGB")
+        board = Image.open(release / layout.TEXTURES / b["file"]).convert("RGB")
         cells.append(board.crop((0, 0, board.width, board.width * size[1] // size[0])))
     labels = [f"board {b['index']} {b['params']['preset']}" for b in boards]
     for s in specs:
-        cells.append(Image.open(out / "scenes" / s["split"] / s["scene_id"] / "rgb.png"))
+        cells.append(Image.open(out / layout.scene_dir_rel(s) / "rgb.png"))
         labels.append(f"{s['category'].split()[0]} {s['texture']['kind']} {len(s['decals'])} decals, "
                       f"{s['environment']['asset'].removeprefix('env:')}")
     path = out / "lookbook.png"

@@ -27,6 +27,8 @@ def job_argv(kind: str, context) -> list[str]:
     """The farm command line of a job, from the panels and the preferences."""
     from .preferences import output_folder, prefs
 
+    from ..core import layout
+
     p, settings = prefs(context), context.scene.parcel3d
     out = output_folder(context)
     manifest = manifest_file(context)
@@ -43,7 +45,7 @@ def job_argv(kind: str, context) -> list[str]:
     if kind == "render":
         return ["render", "--out", out, "--shard", str(settings.shard), "--num-shards", str(settings.num_shards),
                 *workers]
-    return ["textures", "--out", str(Path(out) / "assets" / "textures"), "--count", str(settings.bake_count),
+    return ["textures", "--out", str(Path(out) / layout.TEXTURES), "--count", str(settings.bake_count),
             "--size", str(settings.bake_size), "--seed", str(settings.seed), *common, *workers]
 
 
