@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from pathlib import Path
 
-from parcel3d.core.errors import Parcel3DError
+from parcel3d.core.errors import ConfigError, Parcel3DError
 from parcel3d.core.manifest import load_manifest
 
 from .paths import DEFAULT_MANIFEST
@@ -25,6 +26,7 @@ stages (each idempotent and resumable):
   envmaps     six authored environment maps (warehouse aisle, office, hallway, loading dock, doorstep, living room)
   plan        missing asset stages, then every scene spec -> OUT/specs/scenes.jsonl
   render      render a shard of the specs (one persistent Blender session)
+  devices     the GPUs Blender sees and what render.device = cpu | gpu | auto would render on
   merge       per-scene annotations -> Parcel3D_<split>.json (Omni3D)
   validate    geometric and file checks of every record; non-zero exit on problems
   preview     contact sheet of rendered scenes with their projected 3D boxes
@@ -159,13 +161,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shard", type=int, default=None,
                    help="shard index (default: $SLURM_ARRAY_TASK_ID, $JOB_COMPLETION_INDEX, else 0)")
     p.add_argument("--num-shards", type=int, default=1)
-    p.add_argument("--workers", type=int, default=default_render_workers(),
-                   help="persistent Blender worker processes; cores are split between them (default: one per 8 "
-                        "cores, here %(default)s: Cycles itself scales well over threads, see make bench)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="persistent Blender worker processes; cores are split between them (default: one per GPU "
+                        f"with a GPU render.device, else one per 8 cores, here {default_render_workers()}: Cycles "
+                        "itself scales well over threads, see make bench)")
     p.add_argument("--backend", choices=["local", "ray"], default="local", help="local processes or Ray actors")
     p.add_argument("--address", help="Ray cluster address (default: start a local Ray instance)")
     p.add_argument("--retries", type=int, default=2, help="retries of a scene whose worker died (default: 2)")
     p.add_argument("--blender", metavar="PATH", help="run workers in this Blender binary instead of the bpy wheel")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="render.device=cpu|gpu|auto",
+                   help="render.device for this run (default: the plan's manifest, OUT/specs/manifest.json; else cpu)")
+
+    p = sub.add_parser("devices", help="the render devices Blender sees and what each render.device would use")
+    p.add_argument("--blender", metavar="PATH", help="ask this Blender binary instead of the bpy wheel")
 
     for name, text in (("merge", "per-scene annotations -> Parcel3D_<split>.json"),
                        ("validate", "check every record of a release"),
@@ -212,17 +220,67 @@ def _render(args) -> int:
     except OSError as exc:
         print(f"error: {args.out}: output folder is not writable: {exc.strerror or exc}", file=sys.stderr)
         return 1
+    device = render_device(args.out, args.overrides)
     todo = [(f"{specs}:{n}", line) for n, line in read_specs(specs, shard, args.num_shards)]
     desc = f"render shard {shard}/{args.num_shards}"
     if args.backend == "ray":
         from .render.ray_backend import run_ray
 
-        summary = run_ray(todo, args.out, args.workers, args.address, args.retries, desc)
+        if device != "cpu":
+            raise ConfigError(None, f"render.device = {device}: the ray backend renders on the CPU; "
+                                    "use the local backend (one worker per GPU) for GPUs")
+        summary = run_ray(todo, args.out, args.workers or default_render_workers(), args.address, args.retries,
+                          desc)
     else:
         from .render.pool import run_local
 
-        summary = run_local(todo, args.out, args.workers, args.retries, desc, args.blender)
+        summary = run_local(todo, args.out, args.workers, args.retries, desc, args.blender, device)
     return 1 if summary["failed"] else 0
+
+
+def _devices(args) -> int:
+    from parcel3d.core import devices
+
+    from .render.pool import probe_devices
+
+    found = probe_devices(args.blender)
+    for backend in devices.BACKENDS:
+        if backend not in found:
+            print(f"{backend:<7} not built into this Blender")
+            continue
+        names = ", ".join(f"[{k}] {d['name']}" for k, d in enumerate(found[backend])) or "no device"
+        print(f"{backend:<7} {names}")
+    for kind in devices.KINDS:
+        try:
+            choice = devices.choose(kind, found)
+            what = choice.note or (f"{len(choice.devices)} x {choice.backend}, one worker per device"
+                                   if choice.kind == "gpu" else "CPU")
+        except devices.DeviceError as exc:
+            what = f"error: {exc}"
+        print(f"render.device={kind:<5} -> {what}")
+    return 0
+
+
+def render_device(release: Path, overrides: list[str]) -> str:
+    """``render.device`` of a render run: ``--set render.device=...``, else the plan's manifest, else cpu."""
+    from parcel3d.core.devices import check_kind
+    from parcel3d.core.manifest import parse_override
+
+    device, source = "cpu", None
+    planned = Path(release) / "specs" / "manifest.json"
+    if planned.is_file():
+        try:
+            device = json.loads(planned.read_text(encoding="utf-8")).get("render", {}).get("device", "cpu")
+        except (OSError, ValueError) as exc:
+            raise ConfigError(planned, f"unreadable plan manifest: {exc}") from None
+        source = str(planned)
+    for item in overrides:
+        key, value = parse_override(item)
+        if key != "render.device":
+            raise ConfigError(None, f"--set {key}: render takes only render.device; the other keys are fixed "
+                                    "by the plan (set them on 'plan')")
+        device, source = value, "--set render.device"
+    return check_kind(device, source)
 
 
 def shard_from_env() -> int:
@@ -305,6 +363,8 @@ def _dispatch(args) -> int:
         return 0
     if args.command == "render":
         return _render(args)
+    if args.command == "devices":
+        return _devices(args)
     manifest = load_manifest(args.manifest, args.overrides)
     if args.command == "catalog":
         from .stages.catalog import run_catalog

@@ -8,6 +8,7 @@ from importlib import metadata
 from pathlib import Path
 
 from parcel3d import __version__
+from parcel3d.core.devices import describe
 from parcel3d.core.objio import write_text_atomic
 
 PACKAGES = ("bpy", "numpy", "scipy", "trimesh", "manifold3d", "OpenEXR", "pycocotools", "pillow", "matplotlib")
@@ -37,6 +38,7 @@ def write_datasheet(release: Path, records: list[dict]) -> Path:
     catalog = {m["name"]: m for m in json.loads(catalog_path.read_text())["models"]} if catalog_path.is_file() else {}
     used = sorted({s["target"]["model"] for s in specs} | {d["model"] for s in specs for d in s["distractors"]})
     blender = sorted({json.loads(p.read_text()).get("blender", "") for p in (release / "scenes").glob("*/*/_complete.json")})
+    devices = Counter(describe(a.get("render_device") or {"kind": "cpu"}) for r in records for a in r["annotations"][:1])
     lines = [
         f"# Datasheet: {manifest.get('name', release.name)}",
         "",
@@ -65,6 +67,8 @@ def write_datasheet(release: Path, records: list[dict]) -> Path:
     envs = sorted({s["environment"].get("path", "procedural sky") for s in specs})
     lines += ["", "Environment maps: " + ", ".join(Path(e).name for e in envs), "",
               "## Software", "", f"Blender: {', '.join(b for b in blender if b) or 'unknown'}", "",
+              "Render devices: " + ", ".join(f"{d} ({n} images)" for d, n in sorted(devices.items())) + "; pixels "
+              "are reproducible per device kind (the same spec on the same kind of device gives the same image)", "",
               "| package | version |", "| --- | --- |", *_versions(), "",
               "## Parameters", "", "The resolved manifest (paper defaults plus this release's changes):", "",
               "```json", json.dumps({k: v for k, v in manifest.items() if k != "_source"}, indent=1), "```", ""]

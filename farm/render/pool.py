@@ -5,6 +5,10 @@ Each worker is ``python -m farm worker --serve FD`` holding one Blender session;
 Blender's own console output goes to ``OUT/logs/worker-K.log``. A worker that dies (crash,
 SIGKILL, out of memory) is restarted and its scene retried up to ``retries`` times; then the
 scene is recorded as failed with the reason.
+
+Render devices (``render.device``, core/devices.py): for ``gpu`` / ``auto`` the pool asks the
+Blender that renders which GPUs it sees (``worker --probe-devices``), then starts one worker per
+GPU (unless ``workers`` says otherwise), each pinned to its own device through its environment.
 """
 
 from __future__ import annotations
@@ -18,14 +22,52 @@ import threading
 import time
 from pathlib import Path
 
+from parcel3d.core import devices
+from parcel3d.core.errors import Parcel3DError
+
 from ..paths import REPO_ROOT
-from ..progress import bar
-from .worker import print_summary, summarise
+from ..progress import bar, default_render_workers
+from .worker import PROBE_PREFIX, print_summary, summarise
+
+
+def worker_command(args: list[str], blender: str | None = None) -> list[str]:
+    """The command line of a render worker (the bpy wheel, or a real Blender binary through its script)."""
+    if blender:
+        return [blender, "-b", "--factory-startup", "--python-exit-code", "1", "--python",
+                str(REPO_ROOT / "farm" / "render" / "blender_worker.py"), "--"] + args
+    return [sys.executable, "-m", "farm", "worker"] + args
+
+
+def probe_devices(blender: str | None = None) -> dict:
+    """``backend -> devices`` as the rendering Blender sees them (one short worker run)."""
+    try:
+        proc = subprocess.run(worker_command(["--probe-devices"], blender), cwd=REPO_ROOT, capture_output=True,
+                              text=True, timeout=300, env={**os.environ, "PARCEL3D_NO_PROGRESS": "1"})
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        raise Parcel3DError(blender, f"cannot ask Blender for its render devices: {exc}") from None
+    line = next((l for l in proc.stdout.splitlines() if l.startswith(PROBE_PREFIX)), None)
+    if proc.returncode or line is None:
+        tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ["no output"]
+        raise Parcel3DError(blender, f"the device probe failed (exit {proc.returncode}): {tail[0]}")
+    return json.loads(line[len(PROBE_PREFIX):])
+
+
+def plan_devices(device: str, workers: int | None, blender: str | None = None) -> list[dict]:
+    """Each worker's device environment; prints the one line of an ``auto`` fallback."""
+    devices.check_kind(device)
+    choice = devices.choose(device, probe_devices(blender)) if device != "cpu" else devices.Choice("cpu")
+    if choice.note:
+        print(choice.note, file=sys.stderr)
+    elif choice.kind == "gpu":
+        names = ", ".join(f"{k}: {d['name']}" for k, d in enumerate(choice.devices))
+        print(f"render.device = {device}: {choice.backend} ({names})", file=sys.stderr)
+    return devices.worker_envs(choice, workers, default_render_workers())
 
 
 class WorkerProcess:
-    def __init__(self, release: Path, slot: int, threads: int, blender: str | None = None):
+    def __init__(self, release: Path, slot: int, threads: int, blender: str | None = None, env: dict | None = None):
         self.release, self.slot, self.threads, self.blender = release, slot, threads, blender
+        self.env = env or {devices.ENV_DEVICE: "cpu"}
         self.proc = None
         self.reply = None
         self.start()
@@ -34,14 +76,9 @@ class WorkerProcess:
         logs = self.release / "logs"
         logs.mkdir(parents=True, exist_ok=True)
         read_fd, write_fd = os.pipe()
-        env = {**os.environ, "PARCEL3D_THREADS": str(self.threads), "PARCEL3D_NO_PROGRESS": "1"}
+        env = {**os.environ, "PARCEL3D_THREADS": str(self.threads), "PARCEL3D_NO_PROGRESS": "1", **self.env}
         log = open(logs / f"worker-{self.slot}.log", "ab")
-        args = ["--out", str(self.release), "--serve", str(write_fd)]
-        if self.blender:  # a real Blender binary runs the same worker through its script
-            cmd = [self.blender, "-b", "--factory-startup", "--python-exit-code", "1", "--python",
-                   str(REPO_ROOT / "farm" / "render" / "blender_worker.py"), "--"] + args
-        else:
-            cmd = [sys.executable, "-m", "farm", "worker"] + args
+        cmd = worker_command(["--out", str(self.release), "--serve", str(write_fd)], self.blender)
         self.proc = subprocess.Popen(cmd, cwd=REPO_ROOT, stdin=subprocess.PIPE,
                                      stdout=log, stderr=subprocess.STDOUT, pass_fds=(write_fd,), env=env, text=True)
         log.close()
@@ -82,10 +119,13 @@ class WorkerProcess:
         self.proc = None
 
 
-def run_local(todo: list[tuple[str, str]], release: Path, workers: int, retries: int = 2,
-              desc: str = "render", blender: str | None = None) -> dict:
-    """Render ``todo`` [(where, spec line)] with ``workers`` persistent processes."""
+def run_local(todo: list[tuple[str, str]], release: Path, workers: int | None, retries: int = 2,
+              desc: str = "render", blender: str | None = None, device: str = "cpu") -> dict:
+    """Render ``todo`` [(where, spec line)] with persistent processes: ``workers`` of them, or by default
+    one per 8 cores (CPU) / one per GPU; ``device`` is ``render.device``."""
     release = Path(release)
+    envs = plan_devices(device, workers, blender) if todo else []
+    workers = len(envs)
     total_threads = os.cpu_count() or 1
     threads = max(1, total_threads // max(1, workers))
     jobs: queue.Queue = queue.Queue()
@@ -130,7 +170,7 @@ def run_local(todo: list[tuple[str, str]], release: Path, workers: int, retries:
             worker.stop()
 
     try:
-        pool = [WorkerProcess(release, k, threads, blender) for k in range(max(1, workers))] if todo else []
+        pool = [WorkerProcess(release, k, threads, blender, env) for k, env in enumerate(envs)]
     except (RuntimeError, OSError) as exc:  # e.g. a wrong --blender path: fail every scene, loudly
         progress.close()
         summary = summarise([failed(w, f"no render worker: {exc}") for w, _ in todo], time.perf_counter() - start)

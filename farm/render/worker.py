@@ -22,6 +22,9 @@ from parcel3d.core.spec import parse_spec_line
 from ..progress import bar
 from ..report import error_line
 
+#: ``worker --probe-devices`` prints one line: this prefix, then the JSON of ``bl.devices.probe()``.
+PROBE_PREFIX = "PARCEL3D_DEVICES "
+
 
 def read_specs(path: Path, shard: int = 0, num_shards: int = 1) -> list[tuple[int, str]]:
     """(line number, text) of this shard's spec lines: scene line i goes to shard i % num_shards."""
@@ -125,11 +128,24 @@ def main(argv: list[str]) -> int:
 
     p = argparse.ArgumentParser(prog="farm worker", description="Render scene specs in this Blender session.")
     p.add_argument("--specs", type=Path, help="JSONL of scene specs (default: OUT/specs/scenes.jsonl)")
-    p.add_argument("--out", type=Path, required=True, help="release folder")
+    p.add_argument("--out", type=Path, help="release folder (required unless --probe-devices)")
     p.add_argument("--shard", type=int, default=0)
     p.add_argument("--num-shards", type=int, default=1)
     p.add_argument("--serve", type=int, metavar="FD", help="pool mode: answer on this file descriptor")
+    p.add_argument("--probe-devices", action="store_true", help="print the GPU devices this Blender sees and exit")
     args = p.parse_args(argv)
+    from parcel3d.bl import devices
+
+    if args.probe_devices:
+        print(PROBE_PREFIX + json.dumps(devices.probe(), sort_keys=True), flush=True)
+        return 0
+    try:
+        devices.configure()  # the device pin from the environment (PARCEL3D_DEVICE, ...): checked before any scene
+    except Parcel3DError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.out is None:
+        p.error("--out is required")
     if args.serve is not None:
         return serve(args.out, args.serve)
     specs = args.specs or args.out / "specs" / "scenes.jsonl"

@@ -12,6 +12,7 @@ import numpy as np
 
 from ..core import exr
 from ..core.scene_outputs import finalize_rgb, finish_scene, scene_dir_rel, write_complete_marker
+from . import devices
 from .scene import FULL_LAYER, TARGET_LAYER, build_scene, new_scene, remove_scene
 
 
@@ -91,9 +92,10 @@ def render_spec(spec: dict, release_root: Path, in_file: bool = False) -> tuple[
             resamples.append({"visibility": round(float(visibility), 6), "removed_instance": worst})
         t4 = time.perf_counter()
         finalize_rgb(tmp / "rgb.png", spec["effects"]["noise_sigma"], spec["seed"])
-        record = finish_scene(spec, tmp, full, alone, depth, resamples)
+        record = finish_scene(spec, tmp, full, alone, depth, resamples, device=devices.current())
         timings["annotate"] = time.perf_counter() - t4
-        write_complete_marker(tmp, {k: round(v, 4) for k, v in timings.items()}, bpy.app.version_string)
+        write_complete_marker(tmp, {k: round(v, 4) for k, v in timings.items()}, bpy.app.version_string,
+                              devices.current())
         if final.exists():
             shutil.rmtree(final)
         os.replace(tmp, final)

@@ -16,6 +16,7 @@ from mathutils import Matrix
 
 from ..core.errors import Parcel3DError
 from ..core.objio import read_obj
+from . import devices
 from .gso_import import textured_material
 from .mesh import new_mesh
 
@@ -197,7 +198,7 @@ def _floor(collection: bpy.types.Collection) -> None:
 def _render_settings(spec: dict, scene: bpy.types.Scene) -> None:
     r = spec["render"]
     scene.render.engine = "CYCLES"
-    scene.cycles.device = "CPU"
+    devices.apply(scene)  # CPU unless render.device asks for a GPU (bl/devices.py)
     scene.cycles.samples = int(r["samples"])
     scene.cycles.seed = int(r["seed"])
     scene.cycles.use_animated_seed = False

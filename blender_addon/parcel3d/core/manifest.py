@@ -13,6 +13,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+from .devices import check_kind
 from .errors import ConfigError
 from .jsonfile import read_json_object
 
@@ -39,8 +40,9 @@ DEFAULTS: dict[str, Any] = {
                  "presets": ["brown_corrugated", "white_mailer", "grey_recycled"]},
     # Decals per target: 0-3 logos; one shipping label with p = 0.6; 0-2 fragile labels with p = 0.4.
     "decals": {"logos": [0, 3], "shipping_p": 0.6, "fragile": [0, 2], "fragile_p": 0.4},
+    # device: cpu | gpu | auto (core/devices.py); cpu by default, so a release is reproducible on any node.
     "render": {"width": 1080, "height": 720, "samples": 128, "adaptive_threshold": 0.0, "denoise": False,
-               "threads": 0},
+               "threads": 0, "device": "cpu"},
 }
 
 #: Keys whose values are paths (resolved against the manifest's folder).
@@ -150,6 +152,7 @@ def _check_values(m: dict, source: str | None) -> None:
     for key in ("width", "height", "samples"):
         if m["render"][key] < 1:
             raise ConfigError(source, f"'render.{key}' must be >= 1")
+    check_kind(m["render"]["device"], source)
 
 
 def load_manifest(path: os.PathLike | str | None = None, overrides: list[str] = ()) -> dict:

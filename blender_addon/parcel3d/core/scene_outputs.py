@@ -132,7 +132,7 @@ def gt_depth(spec: dict, vertices_obj: np.ndarray, faces: np.ndarray) -> np.ndar
 
 
 def finish_scene(spec: dict, folder: Path, full_ids: np.ndarray, target_ids: np.ndarray, depth: np.ndarray,
-                 resamples: list[dict]) -> dict:
+                 resamples: list[dict], device: dict | None = None) -> dict:
     """Write mask.png, depth.exr, model/ and annotations.json into ``folder``; return the record.
 
     Parameters
@@ -140,6 +140,7 @@ def finish_scene(spec: dict, folder: Path, full_ids: np.ndarray, target_ids: np.
     full_ids : (h, w) int, instance ids of the whole scene (0 background, 1 target, 2.. distractors)
     target_ids : (h, w) int, instance ids with the target alone in the scene
     depth : (h, w) float, z-depth of the whole scene, Cycles' background value or +inf for no hit
+    device : the render device's record (core.devices.record), kept as ``render_device``
     """
     folder = Path(folder)
     depth = np.where(depth >= exr.BACKGROUND_DEPTH, np.inf, depth).astype(np.float32)
@@ -167,18 +168,19 @@ def finish_scene(spec: dict, folder: Path, full_ids: np.ndarray, target_ids: np.
                    "source_model": spec["target"]["model"], "variant": spec["target"]["variant"],
                    "distractors": [d["model"] for d in spec["distractors"]], "damage": spec["target"]["damage"],
                    "texture": spec["texture"], "decals": spec["decals"], "occlusion_resamples": resamples,
-                   "depth_unit": "metres", "visible_pixels_unoccluded": unoccluded})],
+                   "depth_unit": "metres", "visible_pixels_unoccluded": unoccluded,
+                   "render_device": device or {"kind": "cpu"}})],
         "spec": spec,
     }
     write_text_atomic(folder / "annotations.json", json.dumps(record, indent=1, sort_keys=True) + "\n")
     return record
 
 
-def write_complete_marker(folder: Path, timings: dict, blender_version: str = "") -> None:
+def write_complete_marker(folder: Path, timings: dict, blender_version: str = "", device: dict | None = None) -> None:
     """Checksums of every output, written last: a scene is finished iff this file exists."""
     sums = {}
     for p in sorted(folder.rglob("*")):
         if p.is_file() and p.name != "_complete.json":
             sums[str(p.relative_to(folder))] = hashlib.sha256(p.read_bytes()).hexdigest()
-    marker = {"sha256": sums, "timings_s": timings, "blender": blender_version}
+    marker = {"sha256": sums, "timings_s": timings, "blender": blender_version, "device": device or {"kind": "cpu"}}
     write_text_atomic(folder / "_complete.json", json.dumps(marker, indent=1) + "\n")
