@@ -10,6 +10,10 @@ from typing import Callable, Iterable
 
 from tqdm import tqdm
 
+# No tqdm monitor thread: the farm forks worker pools, and forking a multi-threaded process is unsafe
+# (Python 3.12+ warns about it).
+tqdm.monitor_interval = 0
+
 
 def bar(total: int, desc: str, unit: str = "model"):
     """A tqdm bar on stderr; redraws sparsely when stderr is a log file rather than a terminal."""

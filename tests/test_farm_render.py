@@ -171,7 +171,10 @@ def test_release_files(spec_file, sample_catalog, tmp_path):
     listed = (tmp_path / "SHA256SUMS").read_text()
     assert "Parcel3D_train.json" in listed and "stats/elevation.png" in listed and "logs/" not in listed
     sheet = (tmp_path / "DATASHEET.md").read_text()
-    assert "| train |" in sheet and "CC0-1.0" in sheet and "bpy" in sheet and "Blender: 5.0.1" in sheet
+    from importlib.metadata import version
+
+    assert "| train |" in sheet and "CC0-1.0" in sheet and "bpy" in sheet and f"Blender: {version('bpy')}" in sheet
+    assert "Render devices: CPU (" in sheet
     assert Image.open(tmp_path / "preview.jpg").size[0] == 3 * 360
     first = (tmp_path / "stats/elevation.png").read_bytes()
     assert farm("stats", "--out", tmp_path).returncode == 0

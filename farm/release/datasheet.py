@@ -11,7 +11,7 @@ from parcel3d import __version__
 from parcel3d.core.devices import describe
 from parcel3d.core.objio import write_text_atomic
 
-PACKAGES = ("bpy", "numpy", "scipy", "trimesh", "manifold3d", "OpenEXR", "pycocotools", "pillow", "matplotlib")
+PACKAGES = ("bpy", "numpy", "scipy", "trimesh", "manifold3d", "OpenEXR", "pillow", "matplotlib")
 GSO_ATTRIBUTION = ("Google Scanned Objects, Google LLC (Downs et al., \"Google Scanned Objects: A High-Quality "
                    "Dataset of 3D Scanned Household Items\", ICRA 2022), licensed CC BY 4.0: "
                    "https://creativecommons.org/licenses/by/4.0/")

@@ -11,6 +11,8 @@ import math
 
 import bpy
 
+from .compat import new_material
+
 GROUP_NAME = "Parcel3D Cardboard"
 
 #: (name, socket type, default, min, max): the group's inputs in panel order.
@@ -201,7 +203,7 @@ def cardboard_material(name: str, values: dict, coordinates: str = "Object", til
     ``tile_m`` metres, for baking). ``emission_only`` routes the colour to an emission shader,
     which is what a colour bake reads.
     """
-    mat = bpy.data.materials.new(name)
+    mat = new_material(name)
     nt = mat.node_tree
     nt.nodes.clear()
     out = nt.nodes.new("ShaderNodeOutputMaterial")

@@ -14,6 +14,7 @@ import bpy
 import numpy as np
 from mathutils import Matrix
 
+from .compat import new_material, new_world
 from .mesh import new_mesh
 
 
@@ -94,7 +95,7 @@ def render_preview(vertices: np.ndarray, faces: np.ndarray, path: str, size=(256
     v = np.asarray(vertices) - np.asarray(vertices).mean(axis=0)
     me = new_mesh("Damaged", v, faces)
     me.shade_flat()  # creases read better than smooth-shaded pillows
-    mat = bpy.data.materials.new("Board")
+    mat = new_material("Board")
     mat.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value = (0.55, 0.38, 0.2, 1.0)
     me.materials.append(mat)
     scene.collection.objects.link(bpy.data.objects.new("Damaged", me))
@@ -102,7 +103,7 @@ def render_preview(vertices: np.ndarray, faces: np.ndarray, path: str, size=(256
     sun.data.energy = 4.0
     sun.rotation_euler = (0.6, 0.3, 0.8)
     scene.collection.objects.link(sun)
-    scene.world = bpy.data.worlds.new("World")
+    scene.world = new_world("World")
     scene.world.node_tree.nodes["Background"].inputs["Strength"].default_value = 0.6
     cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
     scene.collection.objects.link(cam)

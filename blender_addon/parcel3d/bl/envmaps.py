@@ -14,6 +14,7 @@ import bpy
 import numpy as np
 
 from ..core.envmap_rooms import ROOMS
+from .compat import new_material, new_world, set_output_format
 from .mesh import new_mesh
 
 def _box(name, centre, size, colour, emission=0.0, collection=None):
@@ -22,7 +23,7 @@ def _box(name, centre, size, colour, emission=0.0, collection=None):
     quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
     tris = np.array([t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))])
     ob = bpy.data.objects.new(name, new_mesh(name, v, tris))
-    mat = bpy.data.materials.new(name)
+    mat = new_material(name)
     bsdf = mat.node_tree.nodes["Principled BSDF"]
     bsdf.inputs["Base Color"].default_value = (*colour, 1.0)
     bsdf.inputs["Roughness"].default_value = 0.8
@@ -73,7 +74,7 @@ def render_envmap(kind: str, path: Path, seed: int = 0, size=(1024, 512), sample
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.context.scene
     build_room(kind, seed)
-    scene.world = bpy.data.worlds.new("Sky")
+    scene.world = new_world("Sky")
     scene.world.node_tree.nodes["Background"].inputs["Color"].default_value = (0.6, 0.75, 1.0, 1.0)
     scene.world.node_tree.nodes["Background"].inputs["Strength"].default_value = 0.3
     cam_data = bpy.data.cameras.new("Pano")
@@ -91,7 +92,7 @@ def render_envmap(kind: str, path: Path, seed: int = 0, size=(1024, 512), sample
     scene.render.resolution_x, scene.render.resolution_y = size
     scene.render.resolution_percentage = 100
     settings = scene.render.image_settings
-    settings.file_format = "OPEN_EXR"
+    set_output_format(settings, "OPEN_EXR", "IMAGE")
     settings.color_depth = "32"
     settings.exr_codec = "ZIP"
     for attr in dir(scene.render):

@@ -9,13 +9,14 @@ import bpy
 from ..core.gso import GsoModel, load_model
 from ..core.mesh import checked_trimesh
 from ..core.objio import read_obj
+from .compat import new_material
 from .mesh import new_mesh
 from .paths import user_dir
 
 
 def textured_material(name: str, texture: Path | None, image: bpy.types.Image | None = None) -> bpy.types.Material:
     """Principled BSDF fed by the model's texture file or a given ``image`` (plain grey without either)."""
-    mat = bpy.data.materials.new(name)  # Blender 5 materials always come with a node tree
+    mat = new_material(name)
     bsdf = next(n for n in mat.node_tree.nodes if n.type == "BSDF_PRINCIPLED")
     bsdf.inputs["Roughness"].default_value = 0.6
     if texture is not None or image is not None:

@@ -13,6 +13,7 @@ import numpy as np
 from ..core import exr
 from ..core.scene_outputs import finalize_rgb, finish_scene, scene_dir_rel, write_complete_marker
 from . import devices
+from .compat import OBJECT_INDEX_PASS, pass_channel, set_output_format
 from .scene import FULL_LAYER, TARGET_LAYER, build_scene, new_scene, remove_scene
 
 
@@ -20,14 +21,12 @@ def _save_passes(folder: Path, scene: bpy.types.Scene) -> tuple[np.ndarray, np.n
     """Write rgb.png from the render result; return (full ids, target-alone ids, depth), top row first."""
     result = bpy.data.images["Render Result"]
     settings = scene.render.image_settings
-    settings.media_type = "IMAGE"
-    settings.file_format = "PNG"
+    set_output_format(settings, "PNG", "IMAGE")
     settings.color_mode = "RGB"
     settings.color_depth = "8"
     settings.compression = 15
     result.save_render(str(folder / "rgb.png"), scene=scene)
-    settings.media_type = "MULTI_LAYER_IMAGE"
-    settings.file_format = "OPEN_EXR_MULTILAYER"
+    set_output_format(settings, "OPEN_EXR_MULTILAYER", "MULTI_LAYER_IMAGE")
     settings.color_depth = "32"
     settings.exr_codec = "ZIP"
     passes = folder / ".passes.exr"
@@ -36,9 +35,9 @@ def _save_passes(folder: Path, scene: bpy.types.Scene) -> tuple[np.ndarray, np.n
         ch = exr.read_channels(passes)
     finally:
         passes.unlink(missing_ok=True)
-    full = np.rint(ch[f"{FULL_LAYER}.Object Index.X"]).astype(np.int32)
-    alone = np.rint(ch[f"{TARGET_LAYER}.Object Index.X"]).astype(np.int32)
-    return full, alone, ch[f"{FULL_LAYER}.Depth.Z"].astype(np.float32)
+    full = np.rint(pass_channel(ch, FULL_LAYER, OBJECT_INDEX_PASS, "X")).astype(np.int32)
+    alone = np.rint(pass_channel(ch, TARGET_LAYER, OBJECT_INDEX_PASS, "X")).astype(np.int32)
+    return full, alone, pass_channel(ch, FULL_LAYER, ("Depth",), "Z").astype(np.float32)
 
 
 def render_spec(spec: dict, release_root: Path, in_file: bool = False) -> tuple[dict, dict]:

@@ -17,6 +17,7 @@ from mathutils import Matrix
 from ..core.errors import Parcel3DError
 from ..core.objio import read_obj
 from . import devices
+from .compat import new_world
 from .gso_import import textured_material
 from .mesh import new_mesh
 
@@ -110,7 +111,7 @@ def add_mesh_object(name: str, mesh_path: str, texture: str | None, matrix, pass
 
 
 def _world(spec_env: dict, scene: bpy.types.Scene) -> None:
-    world = bpy.data.worlds.new("Parcel3D world")
+    world = new_world("Parcel3D world")
     scene.world = world
     nt = world.node_tree
     bg = next(n for n in nt.nodes if n.type == "BACKGROUND")
