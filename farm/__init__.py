@@ -1,8 +1,11 @@
 """Parcel3D farm: command line and orchestration (``python -m farm --help``).
 
-The farm imports the add-on's pure ``core`` package (and, inside render workers only, ``bl``);
-``blender_addon/`` is put on ``sys.path`` here so the same code serves the add-on, the farm
-and a real ``blender -b --python`` worker without installing anything.
+The farm imports the add-on's pure ``core`` package (and, inside render workers only, ``bl``).
+From a checkout, ``blender_addon/`` is put on ``sys.path`` here so the same code serves the add-on,
+the farm and a real ``blender -b --python`` worker without installing anything. Shipped inside
+the extension zip, the farm's parent folder *is* the add-on package and is registered as
+``parcel3d``; ``PARCEL3D_SITE`` (set by the add-on's jobs) names the folders of the extension's
+wheels, appended after the interpreter's own packages (so Blender's bundled numpy wins).
 """
 
 import os
@@ -14,7 +17,27 @@ import sys
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
-from .paths import ADDON_DIR  # noqa: E402
+# The farm's Blender sessions get an extensions folder of their own. A factory reset (the farm does
+# one per scene) synchronises the extensions folder's installed wheels with the extensions enabled
+# after the reset -- none -- and so deletes the wheels of the user's extensions, this add-on's
+# included, from under a running Blender. (The bpy wheel shares Blender's user folders.)
+os.environ.setdefault("BLENDER_USER_EXTENSIONS", os.path.join(
+    __import__("tempfile").gettempdir(), f"parcel3d-{getattr(os, 'getuid', lambda: 'user')()}", "blender-extensions"))
 
-if str(ADDON_DIR) not in sys.path:
+from .paths import ADDON_DIR, BUNDLED_IN  # noqa: E402
+
+for _site in os.environ.get("PARCEL3D_SITE", "").split(os.pathsep):
+    if _site and _site not in sys.path:
+        sys.path.append(_site)
+
+if BUNDLED_IN is not None:
+    if "parcel3d" not in sys.modules:
+        import importlib.util
+
+        _spec = importlib.util.spec_from_file_location("parcel3d", BUNDLED_IN / "__init__.py",
+                                                       submodule_search_locations=[str(BUNDLED_IN)])
+        _module = importlib.util.module_from_spec(_spec)
+        sys.modules["parcel3d"] = _module
+        _spec.loader.exec_module(_module)
+elif str(ADDON_DIR) not in sys.path:
     sys.path.insert(0, str(ADDON_DIR))

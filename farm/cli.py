@@ -32,7 +32,7 @@ stages (each idempotent and resumable):
   preview     contact sheet of rendered scenes with their projected 3D boxes
   release     merge + validate + SHA256SUMS, DATASHEET.md, preview.jpg, stats/ plots
   stats       distribution plots (elevation, azimuth, focal, dimensions, visibility, ...)
-  addon       the installable Blender extension zip (make addon)
+  addon       the installable Blender extension zips, one per platform (make addon)
   bench       benchmarks that print figures (make bench)
 
 examples:
@@ -183,15 +183,21 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=text)
         p.add_argument("--out", type=Path, required=True, help="release folder")
 
-    p = sub.add_parser("addon", help="build the installable Blender extension zip",
-                       description="Stage blender_addon/parcel3d with the wheels of the packages Blender does not "
-                                   "ship, and build OUT/parcel3d-<version>.zip with Blender's own extension builder "
-                                   "(which validates blender_manifest.toml).")
+    p = sub.add_parser("addon", help="build the installable Blender extension zips (one per platform)",
+                       description="Stage blender_addon/parcel3d with the farm's orchestration and the wheels of the "
+                                   "packages Blender does not ship, and build OUT/parcel3d-<version>-<platform>.zip "
+                                   "(linux_x64, windows_x64, macos_arm64, macos_x64) with Blender's own extension "
+                                   "builder (which validates blender_manifest.toml); without platform-specific "
+                                   "wheels, one OUT/parcel3d-<version>.zip.")
     p.add_argument("--out", type=Path, default=Path("out/addon"), help="folder (default: %(default)s)")
     group = p.add_mutually_exclusive_group()
-    group.add_argument("--download", action="store_true", help="pip-download the pinned wheels for Blender's "
-                                                               "platform (linux-x64, Python 3.11) into OUT/wheels")
+    group.add_argument("--download", action="store_true", help="pip-download the pinned wheels for every platform "
+                                                               "and Python (3.11, 3.13) into OUT/wheels")
     group.add_argument("--wheels", type=Path, default=None, help="use the .whl files of this folder")
+    p.add_argument("--platform", action="append", default=None, metavar="NAME",
+                   help="only this Blender platform (linux-x64, windows-x64, macos-arm64, macos-x64); repeatable")
+    p.add_argument("--python", action="append", default=None, metavar="X.Y",
+                   help="only this Python (3.11, 3.13); repeatable")
 
     p = sub.add_parser("bench", help="benchmarks (figures, not pass/fail)")
     p.add_argument("what", choices=["catalog", "render", "farm", "damage", "look"], help="which benchmark")
@@ -302,6 +308,9 @@ def main(argv: list[str] | None = None) -> int:
     if not args.command:
         parser.print_help()
         return 2
+    from .progress import install_stop_handler
+
+    install_stop_handler()
     try:
         return _dispatch(args)
     except Parcel3DError as exc:
@@ -331,7 +340,7 @@ def _dispatch(args) -> int:
     if args.command == "addon":
         from .tools.addon import build_addon
 
-        build_addon(args.out, args.wheels, args.download)
+        build_addon(args.out, args.wheels, args.download, args.platform, args.python)
         return 0
     if args.command == "bench":
         from .tools import bench

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import threading
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from typing import Callable, Iterable
@@ -15,10 +17,50 @@ from tqdm import tqdm
 tqdm.monitor_interval = 0
 
 
+# Ctrl-C (or a cancelled GUI job) stops the farm between items, never inside one: the first SIGINT
+# only asks to stop, and the next progress step in the main thread raises KeyboardInterrupt. (A
+# KeyboardInterrupt raised at the signal itself would often land inside Blender's Python callbacks
+# -- Cycles' render and bake are Python -- where Blender prints and swallows it, and the item runs
+# on.) A second SIGINT interrupts at once.
+_STOP = threading.Event()
+
+
+def _on_sigint(signum, frame):
+    if _STOP.is_set():
+        raise KeyboardInterrupt
+    _STOP.set()
+    print("\nstopping after the current item (Ctrl-C again to stop now)", file=sys.stderr, flush=True)
+
+
+def install_stop_handler() -> None:
+    """Route SIGINT to the stop request (call from the main thread of a farm process)."""
+    signal.signal(signal.SIGINT, _on_sigint)
+
+
+def stop_requested() -> bool:
+    return _STOP.is_set()
+
+
+def check_stop() -> None:
+    """Raise KeyboardInterrupt when a stop was asked for (between items, in the main thread)."""
+    if _STOP.is_set() and threading.current_thread() is threading.main_thread():
+        raise KeyboardInterrupt
+
+
+class _Bar(tqdm):
+    def update(self, n=1):
+        shown = super().update(n)
+        check_stop()
+        return shown
+
+
 def bar(total: int, desc: str, unit: str = "model"):
-    """A tqdm bar on stderr; redraws sparsely when stderr is a log file rather than a terminal."""
+    """A tqdm bar on stderr; redraws sparsely when stderr is a log file rather than a terminal.
+
+    Each step is also where a requested stop (:func:`check_stop`) takes effect.
+    """
     tty = sys.stderr.isatty()
-    return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, dynamic_ncols=True,
+    return _Bar(total=total, desc=desc, unit=unit, file=sys.stderr, dynamic_ncols=True,
                 mininterval=0.2 if tty else 5.0, disable=os.environ.get("PARCEL3D_NO_PROGRESS") == "1")
 
 
@@ -35,12 +77,13 @@ def parallel_map(fn: Callable, items: Iterable, *, workers: int, desc: str, unit
                  chunksize: int = 1):
     """Yield ``(item, result, error)`` for each item, in completion order, with a progress bar.
 
-    ``fn`` runs in worker processes (or inline when ``workers == 1``); an exception from one
-    item is returned as its error and never stops the batch.
+    ``fn`` runs in worker processes (or inline when ``workers == 1``, and always inside a process
+    that has imported bpy: forking Blender is unsafe); an exception from one item is returned as
+    its error and never stops the batch.
     """
     items = list(items)
     with bar(len(items), desc, unit) as progress:
-        if workers <= 1 or len(items) <= 1:
+        if workers <= 1 or len(items) <= 1 or "bpy" in sys.modules:
             for item in items:
                 try:
                     yield item, fn(item), None
@@ -51,18 +94,22 @@ def parallel_map(fn: Callable, items: Iterable, *, workers: int, desc: str, unit
         orphans = []  # items whose worker process died (segfault, OOM kill): retried in isolation
         with ProcessPoolExecutor(max_workers=workers) as pool:
             futures = {pool.submit(fn, item): item for item in items}
-            for fut in as_completed(futures):
-                item = futures[fut]
-                try:
-                    result = fut.result()
-                except BrokenProcessPool:
-                    orphans.append(item)
-                    continue
-                except Exception as exc:
-                    yield item, None, exc
-                else:
-                    yield item, result, None
-                progress.update(1)
+            try:
+                for fut in as_completed(futures):
+                    item = futures[fut]
+                    try:
+                        result = fut.result()
+                    except BrokenProcessPool:
+                        orphans.append(item)
+                        continue
+                    except Exception as exc:
+                        yield item, None, exc
+                    else:
+                        yield item, result, None
+                    progress.update(1)
+            except KeyboardInterrupt:  # stop: let running items finish, drop the queued ones
+                pool.shutdown(wait=True, cancel_futures=True)
+                raise
         for item in orphans:
             with ProcessPoolExecutor(max_workers=1) as solo:
                 try:

@@ -103,6 +103,24 @@ def test_sigkill_mid_run_then_rerun_equals_uninterrupted(reference, spec_file, t
     assert not list((tmp_path / "scenes").glob("*/.*"))  # no partial folder left
 
 
+def test_ctrl_c_stops_after_the_scene_in_hand_and_a_rerun_completes(reference, spec_file, tmp_path):
+    proc = subprocess.Popen([sys.executable, "-m", "farm", "render", "--out", str(tmp_path), "--specs", str(spec_file),
+                             "--workers", "1"], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    done = lambda: len(list((tmp_path / "scenes").glob("*/*/_complete.json")))
+    assert _wait_for(lambda: done() >= 1)
+    os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C reaches the farm and its worker (a cancelled GUI job does this)
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 130, stderr
+    assert "stopping after the current item" in stderr and "interrupted; finished items are kept" in stderr
+    stopped_at = done()
+    assert 1 <= stopped_at < 6 and "0 failed" in stdout  # the scene in hand was finished, not cut short
+    assert not list((tmp_path / "scenes").glob("*/.*"))
+    again = render(tmp_path, spec_file, "--workers", "1")
+    assert again.returncode == 0 and f"{stopped_at} already done" in again.stdout
+    assert outputs(tmp_path) == reference
+
+
 def _children(pid: int) -> list[int]:
     """Child processes of ``pid``, whichever of its threads started them."""
     out = []

@@ -3,8 +3,9 @@
     blender -b --factory-startup --python-exit-code 1 --python farm/render/blender_worker.py -- --out OUT [...]
 
 Puts the repository (and, when present, the project's .venv site-packages for trimesh, scipy,
-OpenEXR and pycocotools, which Blender does not bundle) on ``sys.path``, then runs the same
-worker as ``python -m farm worker``.
+OpenEXR, which Blender does not bundle) on ``sys.path``, then runs the same worker as
+``python -m farm worker``. Shipped in the extension, REPO is the extension folder and the
+wheels' folders come from ``PARCEL3D_SITE`` (see farm/__init__.py).
 """
 
 import sys

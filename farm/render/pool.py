@@ -26,7 +26,7 @@ from parcel3d.core import devices
 from parcel3d.core.errors import Parcel3DError
 
 from ..paths import REPO_ROOT
-from ..progress import bar, default_render_workers
+from ..progress import bar, default_render_workers, stop_requested
 from .worker import PROBE_PREFIX, print_summary, summarise
 
 
@@ -35,7 +35,8 @@ def worker_command(args: list[str], blender: str | None = None) -> list[str]:
     if blender:
         return [blender, "-b", "--factory-startup", "--python-exit-code", "1", "--python",
                 str(REPO_ROOT / "farm" / "render" / "blender_worker.py"), "--"] + args
-    return [sys.executable, "-m", "farm", "worker"] + args
+    flags = ["-S"] if sys.flags.no_site else []  # a Python started without site-packages stays so
+    return [sys.executable, *flags, "-m", "farm", "worker"] + args
 
 
 def probe_devices(blender: str | None = None) -> dict:
@@ -64,6 +65,23 @@ def plan_devices(device: str, workers: int | None, blender: str | None = None) -
     return devices.worker_envs(choice, workers, default_render_workers())
 
 
+def _reply_channel(write_fd: int) -> tuple[str, dict]:
+    """(``--serve`` value, Popen arguments) that hand the pipe's write end to the worker.
+
+    POSIX passes the file descriptor; Windows has no ``pass_fds`` and passes the OS handle instead
+    (inheritable, listed in the child's handle list; the worker reopens it with msvcrt).
+    """
+    if os.name != "nt":
+        return str(write_fd), {"pass_fds": (write_fd,)}
+    import msvcrt
+
+    handle = msvcrt.get_osfhandle(write_fd)
+    os.set_handle_inheritable(handle, True)
+    info = subprocess.STARTUPINFO()
+    info.lpAttributeList = {"handle_list": [handle]}
+    return f"handle:{handle}", {"startupinfo": info, "close_fds": True}
+
+
 class WorkerProcess:
     def __init__(self, release: Path, slot: int, threads: int, blender: str | None = None, env: dict | None = None):
         self.release, self.slot, self.threads, self.blender = release, slot, threads, blender
@@ -78,9 +96,10 @@ class WorkerProcess:
         read_fd, write_fd = os.pipe()
         env = {**os.environ, "PARCEL3D_THREADS": str(self.threads), "PARCEL3D_NO_PROGRESS": "1", **self.env}
         log = open(logs / f"worker-{self.slot}.log", "ab")
-        cmd = worker_command(["--out", str(self.release), "--serve", str(write_fd)], self.blender)
+        serve, inherit = _reply_channel(write_fd)
+        cmd = worker_command(["--out", str(self.release), "--serve", serve], self.blender)
         self.proc = subprocess.Popen(cmd, cwd=REPO_ROOT, stdin=subprocess.PIPE,
-                                     stdout=log, stderr=subprocess.STDOUT, pass_fds=(write_fd,), env=env, text=True)
+                                     stdout=log, stderr=subprocess.STDOUT, env=env, text=True, **inherit)
         log.close()
         os.close(write_fd)
         self.reply = os.fdopen(read_fd, "r")
@@ -141,7 +160,7 @@ def run_local(todo: list[tuple[str, str]], release: Path, workers: int | None, r
 
     def slot_loop(worker: WorkerProcess) -> None:
         try:
-            while True:
+            while not stop_requested():  # Ctrl-C / cancel: finish the scene in hand, take no other
                 try:
                     where, line = jobs.get_nowait()
                 except queue.Empty:
@@ -184,6 +203,10 @@ def run_local(todo: list[tuple[str, str]], release: Path, workers: int | None, r
             t.join()
     finally:
         progress.close()
+    if stop_requested():
+        summary = summarise(results, time.perf_counter() - start)
+        print_summary(summary)
+        raise KeyboardInterrupt
     while not jobs.empty():  # every worker gave up: nothing may go unreported
         where, _ = jobs.get_nowait()
         results.append(failed(where, "no render worker left"))

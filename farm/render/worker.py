@@ -19,7 +19,7 @@ from parcel3d.core.errors import Parcel3DError
 from parcel3d.core.scene_outputs import scene_dir_rel
 from parcel3d.core.spec import parse_spec_line
 
-from ..progress import bar
+from ..progress import bar, install_stop_handler, stop_requested
 from ..report import error_line
 
 #: ``worker --probe-devices`` prints one line: this prefix, then the JSON of ``bl.devices.probe()``.
@@ -48,10 +48,13 @@ def rss_mib() -> float:
     try:
         with open("/proc/self/statm") as fh:
             return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
-    except OSError:
-        import resource
-
-        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    except (OSError, ValueError):
+        try:
+            import resource
+        except ImportError:  # Windows
+            return 0.0
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux, bytes on macOS
+        return peak / 2**20 if sys.platform == "darwin" else peak / 1024
 
 
 def render_line(release: Path, where: str, line: str) -> dict:
@@ -111,8 +114,15 @@ def run_worker(specs_path: Path, release: Path, shard: int = 0, num_shards: int 
     return summary
 
 
-def serve(release: Path, reply_fd: int) -> int:
-    """Pool member: one JSON request per stdin line, one JSON answer per line on ``reply_fd``."""
+def serve(release: Path, reply_to: str) -> int:
+    """Pool member: one JSON request per stdin line, one JSON answer per line on ``reply_to`` (a file
+    descriptor, or ``handle:N``, an inherited Windows handle)."""
+    if reply_to.startswith("handle:"):
+        import msvcrt
+
+        reply_fd = msvcrt.open_osfhandle(int(reply_to[len("handle:"):]), os.O_WRONLY)
+    else:
+        reply_fd = int(reply_to)
     with os.fdopen(reply_fd, "w", buffering=1) as reply:
         reply.write(json.dumps({"ready": True, "pid": os.getpid(), "rss_mib": round(rss_mib(), 1)}) + "\n")
         for raw in sys.stdin:
@@ -120,6 +130,8 @@ def serve(release: Path, reply_fd: int) -> int:
                 continue
             request = json.loads(raw)
             reply.write(json.dumps(render_line(release, request["where"], request["line"])) + "\n")
+            if stop_requested():  # Ctrl-C / cancel reached the worker too: that scene was its last
+                break
     return 0
 
 
@@ -131,9 +143,10 @@ def main(argv: list[str]) -> int:
     p.add_argument("--out", type=Path, help="release folder (required unless --probe-devices)")
     p.add_argument("--shard", type=int, default=0)
     p.add_argument("--num-shards", type=int, default=1)
-    p.add_argument("--serve", type=int, metavar="FD", help="pool mode: answer on this file descriptor")
+    p.add_argument("--serve", metavar="FD", help="pool mode: answer on this file descriptor (or handle:N on Windows)")
     p.add_argument("--probe-devices", action="store_true", help="print the GPU devices this Blender sees and exit")
     args = p.parse_args(argv)
+    install_stop_handler()
     from parcel3d.bl import devices
 
     if args.probe_devices:
@@ -152,5 +165,9 @@ def main(argv: list[str]) -> int:
     if not specs.is_file():
         print(f"error: {specs}: no such spec file (run 'python -m farm plan' first)", file=sys.stderr)
         return 2
-    summary = run_worker(specs, args.out, args.shard, args.num_shards)
+    try:
+        summary = run_worker(specs, args.out, args.shard, args.num_shards)
+    except KeyboardInterrupt:
+        print("interrupted; finished scenes are kept and the next run resumes", file=sys.stderr)
+        return 130
     return 1 if summary["failed"] else 0

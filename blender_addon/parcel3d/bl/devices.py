@@ -58,6 +58,21 @@ def configure(pin: core.Pin | None = None) -> core.Pin:
     return pin
 
 
+def configure_request(kind: str) -> str:
+    """Configure this process (the GUI) for ``render.device = kind`` on the first GPU found; returns the
+    one line of an ``auto`` fallback ('' otherwise). ``gpu`` without a GPU raises :class:`DeviceError`."""
+    core.check_kind(kind, key="the Render Device preference")
+    if kind == "cpu":
+        configure(core.Pin("cpu"))
+        return ""
+    choice = core.choose(kind, probe())
+    if choice.kind == "cpu":
+        configure(core.Pin("cpu"))
+        return choice.note
+    configure(core.Pin("gpu", choice.backend, 0, choice.devices[0]["id"]))
+    return ""
+
+
 def apply(scene: bpy.types.Scene) -> dict:
     """Put ``scene`` on the configured device; returns the record of the device used."""
     pin = _STATE["pin"] if _STATE["pin"] is not None else configure()

@@ -11,6 +11,7 @@ import bpy
 import numpy as np
 
 from ..core import exr
+from ..core.errors import Parcel3DError
 from ..core.scene_outputs import finalize_rgb, finish_scene, scene_dir_rel, write_complete_marker
 from . import devices
 from .compat import OBJECT_INDEX_PASS, pass_channel, set_output_format
@@ -69,7 +70,8 @@ def render_spec(spec: dict, release_root: Path, in_file: bool = False) -> tuple[
                 build_scene(spec, exclude_distractors=tuple(excluded), scene=scene)
                 scene = scene or bpy.context.scene
                 t1 = time.perf_counter()
-                bpy.ops.render.render(write_still=False, scene=scene.name)
+                if "FINISHED" not in bpy.ops.render.render(write_still=False, scene=scene.name):
+                    raise Parcel3DError(None, f"{spec['scene_id']}: Cycles did not finish the render (cancelled)")
                 t2 = time.perf_counter()
                 full, alone, depth = _save_passes(tmp, scene)
             finally:

@@ -1,8 +1,16 @@
-"""Farm jobs started from the GUI: ``python -m farm ...`` in a background process, with progress.
+"""Farm jobs started from the GUI: the farm's command line in a background process, with progress.
 
-The farm is the repository's command line; the add-on finds it next to itself (a checkout) or
-where the preferences say, and runs it with the checkout's ``.venv`` Python, which has the bpy
-wheel and the pinned packages. Progress is read from the job's log (tqdm's ``N/M``).
+Two ways to run the farm, the first that applies:
+
+- a **checkout** named in the preferences: ``<checkout>/.venv/bin/python -m farm ...`` (a developer's
+  setup; the venv has the bpy wheel and the pinned packages);
+- the farm **bundled in the extension** (``farm/`` beside this package, shipped in the zip): Blender's
+  own binary, ``bpy.app.binary_path -b --factory-startup --python farm/blender_main.py -- ...``, with
+  the extension's wheels on ``sys.path`` (``PARCEL3D_SITE``); under the bpy module (no binary), the
+  same script with this Python;
+- else the checkout this add-on sits in (``blender_addon/parcel3d`` of a repository).
+
+Progress is read from the job's log (tqdm's ``N/M``).
 """
 
 from __future__ import annotations
@@ -16,21 +24,71 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 _COUNT = re.compile(r"(\d+)/(\d+) \[")
+ADDON_ROOT = Path(__file__).resolve().parents[1]  # the installed extension, or <checkout>/blender_addon/parcel3d
 
 
 def find_checkout(preferred: str = "") -> Path | None:
     """The Parcel3D checkout holding ``farm/``: the preference, else the one this add-on sits in."""
     candidates = [Path(preferred).expanduser()] if preferred else []
-    candidates.append(Path(__file__).resolve().parents[3])  # <checkout>/blender_addon/parcel3d/ui/jobs.py
+    candidates.append(ADDON_ROOT.parents[1])  # <checkout>/blender_addon/parcel3d
     for c in candidates:
         if (c / "farm" / "__main__.py").is_file():
             return c
     return None
 
 
+def bundled_farm() -> Path | None:
+    """The extension folder when the farm ships inside it (an install from the zip)."""
+    return ADDON_ROOT if (ADDON_ROOT / "farm" / "blender_main.py").is_file() else None
+
+
 def farm_python(checkout: Path) -> str:
-    venv = checkout / ".venv" / "bin" / "python"
-    return str(venv) if venv.is_file() else sys.executable
+    for venv in (checkout / ".venv" / "bin" / "python", checkout / ".venv" / "Scripts" / "python.exe"):
+        if venv.is_file():
+            return str(venv)
+    return sys.executable
+
+
+@dataclass(frozen=True)
+class Runner:
+    """How farm commands run: ``argv(command, *args)``, from ``cwd``, with ``env`` added."""
+
+    kind: str  # "checkout" or "bundled"
+    root: Path
+    prefix: tuple
+    env: tuple = ()
+
+    def argv(self, *args: str) -> list[str]:
+        return [*self.prefix, *args]
+
+    @property
+    def label(self) -> str:
+        return f"{self.kind} farm: {self.root}"
+
+
+def _site_folders() -> list[str]:
+    """Folders of this process's packages (Blender's own, the extensions' wheels) for the job's sys.path."""
+    return [p for p in sys.path if p and Path(p).name in ("site-packages", "dist-packages") and Path(p).is_dir()]
+
+
+def find_runner(preferred_checkout: str = "", binary: str = "") -> Runner | None:
+    """The preference's checkout, else the bundled farm, else the checkout around the add-on."""
+    if preferred_checkout:
+        checkout = find_checkout(preferred_checkout)
+        if checkout is not None:
+            return Runner("checkout", checkout, (farm_python(checkout), "-m", "farm"))
+    bundled = bundled_farm()
+    if bundled is not None:
+        entry = str(bundled / "farm" / "blender_main.py")
+        if binary and Path(binary).is_file():  # a real Blender: run the farm inside another one
+            prefix = (binary, "-b", "--factory-startup", "--python-exit-code", "1", "--python", entry, "--")
+        else:  # the bpy module: this Python runs it (and keeps running without site-packages if so started)
+            prefix = (sys.executable, *(["-S"] if sys.flags.no_site else []), entry)
+        return Runner("bundled", bundled, prefix, (("PARCEL3D_SITE", os.pathsep.join(_site_folders())),))
+    checkout = find_checkout(preferred_checkout)
+    if checkout is not None:
+        return Runner("checkout", checkout, (farm_python(checkout), "-m", "farm"))
+    return None
 
 
 @dataclass
@@ -49,8 +107,10 @@ class Job:
         handle = open(self.log, "wb")
         env = {**os.environ, **self.env}
         env.pop("PARCEL3D_NO_PROGRESS", None)  # the progress bar is how we measure progress
+        group = {"creationflags": subprocess.CREATE_NEW_PROCESS_GROUP} if os.name == "nt" else \
+            {"start_new_session": True}  # its own process group: cancel reaches the farm's workers too
         self.process = subprocess.Popen(self.argv, cwd=str(cwd), stdout=handle, stderr=subprocess.STDOUT, env=env,
-                                        start_new_session=True)
+                                        **group)
         handle.close()
 
     def fraction(self) -> float:
@@ -75,6 +135,10 @@ class Job:
 
     def cancel(self) -> None:
         if self.process and self.process.poll() is None:
+            if os.name == "nt":  # no process-group signals: end the job's process tree (finished items are kept)
+                subprocess.run(["taskkill", "/T", "/F", "/PID", str(self.process.pid)], capture_output=True)
+                self.returncode = self.process.wait()
+                return
             try:
                 os.killpg(self.process.pid, signal.SIGINT)  # the farm keeps finished items and exits
                 self.process.wait(timeout=20)
@@ -89,7 +153,3 @@ class Job:
             return ""
         lines = [l.strip() for l in re.split(r"[\r\n]", text) if l.strip() and not l.startswith("Info:")]
         return lines[-1] if lines else ""
-
-
-def farm_argv(checkout: Path, command: str, *args: str) -> list[str]:
-    return [farm_python(checkout), "-m", "farm", command, *args]

@@ -9,17 +9,22 @@ _JOBS: dict[str, object] = {}  # the one running job, by key "job"
 _CANCEL = {"requested": False}
 
 
-def manifest_file(context) -> str:
-    """The Farm panel's manifest, or the checkout's manifest.json."""
-    from .jobs import find_checkout
+def runner(context):
+    """How this session runs farm jobs (jobs.find_runner), or None."""
+    from .jobs import find_runner
     from .preferences import prefs
 
+    return find_runner(prefs(context).checkout, bpy.app.binary_path)
+
+
+def manifest_file(context) -> str:
+    """The Farm panel's manifest, or a checkout's manifest.json (the bundled farm: the paper defaults)."""
     chosen = context.scene.parcel3d.manifest_path
     if chosen:
         return bpy.path.abspath(chosen)
-    checkout = find_checkout(prefs(context).checkout)
-    if checkout is not None and (checkout / "manifest.json").is_file():
-        return str(checkout / "manifest.json")
+    run = runner(context)
+    if run is not None and run.kind == "checkout" and (run.root / "manifest.json").is_file():
+        return str(run.root / "manifest.json")
     return ""
 
 
@@ -42,7 +47,7 @@ def job_argv(kind: str, context) -> list[str]:
         return ["plan", "--out", out, "--num-shards", str(settings.num_shards), *common, *sets, *workers]
     if kind == "render":
         return ["render", "--out", out, "--shard", str(settings.shard), "--num-shards", str(settings.num_shards),
-                *workers]
+                "--set", f"render.device={p.render_device}", *workers]
     return ["textures", "--out", str(Path(out) / "assets" / "textures"), "--count", str(settings.bake_count),
             "--size", str(settings.bake_size), "--seed", str(settings.seed), *common, *workers]
 
@@ -61,21 +66,22 @@ class PARCEL3D_OT_farm_job(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        from .jobs import find_checkout
-        from .preferences import prefs
-
-        return "job" not in _JOBS and find_checkout(prefs(context).checkout) is not None
+        return "job" not in _JOBS and runner(context) is not None
 
     def _start(self, context):
-        from .jobs import Job, farm_argv, find_checkout
-        from .preferences import output_folder, prefs
+        from ..bl.paths import user_dir
+        from .jobs import Job
+        from .preferences import output_folder
         from .presets_store import user_root
 
-        checkout = find_checkout(prefs(context).checkout)
+        run = runner(context)
         log = Path(output_folder(context)) / "logs" / f"gui-{self.kind}.log"
-        job = Job(self.kind, farm_argv(checkout, *job_argv(self.kind, context)), log,
-                  env={"PARCEL3D_USER_PRESETS": str(user_root())})
-        job.start(checkout)
+        # The job's Blender sessions reset to factory settings; with an extensions folder of their own,
+        # that reset cannot uninstall this session's extension wheels (see farm/__init__.py).
+        env = {"PARCEL3D_USER_PRESETS": str(user_root()), **dict(run.env),
+               "BLENDER_USER_EXTENSIONS": str(user_dir("farm", "blender-extensions"))}
+        job = Job(self.kind, run.argv(*job_argv(self.kind, context)), log, env=env)
+        job.start(run.root if run.kind == "checkout" else Path(output_folder(context)))  # nothing beside the add-on
         _JOBS["job"] = job
         _CANCEL["requested"] = False
         settings = context.scene.parcel3d

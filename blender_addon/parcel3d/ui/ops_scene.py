@@ -160,10 +160,14 @@ class PARCEL3D_OT_render_scene_spec(bpy.types.Operator):
         from ..core.scene_outputs import scene_dir_rel
         from .preferences import output_folder
 
+        from ..bl import devices
+        from .preferences import prefs
+
         root = Path(output_folder(context)) / "gui"
         wm = context.window_manager
         wm.progress_begin(0, 1)
         try:
+            note = devices.configure_request(prefs(context).render_device)
             spec = spec_from_scene(context.scene)
             render_spec(spec, root, in_file=True)
         except Parcel3DError as exc:
@@ -171,13 +175,17 @@ class PARCEL3D_OT_render_scene_spec(bpy.types.Operator):
             return {"CANCELLED"}
         finally:
             wm.progress_end()
+        if note:
+            self.report({"WARNING"}, note)
         rgb = root / scene_dir_rel(spec) / "rgb.png"
         image = bpy.data.images.load(str(rgb), check_existing=False)
         image.name = f"Parcel3D {spec['scene_id']}"
         for area in (context.screen.areas if context.screen else []):
             if area.type == "IMAGE_EDITOR":
                 area.spaces.active.image = image
-        self.report({"INFO"}, f"Rendered {rgb}")
+        from ..core.devices import describe
+
+        self.report({"INFO"}, f"Rendered {rgb} on {describe(devices.current())}")
         return {"FINISHED"}
 
 

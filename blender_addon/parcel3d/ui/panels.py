@@ -160,11 +160,12 @@ class PARCEL3D_PT_farm(_SidebarPanel, bpy.types.Panel):
         row = layout.row(align=True)
         row.prop(settings, "shard")
         row.prop(settings, "num_shards")
-        from .jobs import find_checkout
-        from .preferences import prefs
+        from .ops_farm import runner
 
-        if find_checkout(prefs(context).checkout) is None:
-            layout.label(text="Farm jobs need a Parcel3D checkout: set it in the preferences", icon="ERROR")
+        run = runner(context)
+        if run is None:
+            layout.label(text="No farm: install the add-on from its zip, or set a Parcel3D checkout in the "
+                              "preferences", icon="ERROR")
         row = layout.row(align=True)
         row.operator("parcel3d.farm_job", text="Plan", icon="PRESET").kind = "plan"
         row.operator("parcel3d.farm_job", text="Render Shard", icon="RENDER_ANIMATION").kind = "render"

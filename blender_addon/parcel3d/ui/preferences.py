@@ -6,7 +6,7 @@ import os
 from types import SimpleNamespace
 
 import bpy
-from bpy.props import IntProperty, StringProperty
+from bpy.props import EnumProperty, IntProperty, StringProperty
 
 ADDON_ID = __package__.rpartition(".")[0]  # "parcel3d", or "bl_ext.<repo>.parcel3d" as an extension
 
@@ -24,19 +24,28 @@ class PARCEL3D_AP_preferences(bpy.types.AddonPreferences):
                                               "(empty: 'releases/gui' in the extension's user folder)")
     workers: IntProperty(name="Workers", default=max(1, (os.cpu_count() or 1) // 8), min=1, max=256,
                          description="Render worker processes for farm jobs")
+    render_device: EnumProperty(
+        name="Render Device", default="cpu",
+        items=[("cpu", "CPU", "Cycles on the CPU: the same pixels on every machine (the farm's default)"),
+               ("gpu", "GPU", "The first GPU backend with a device (OptiX, CUDA, HIP, oneAPI, Metal); an error "
+                              "without one"),
+               ("auto", "Auto", "A GPU when there is one, else the CPU (says so)")],
+        description="render.device for Preview Render and Render Shard jobs (pixels are reproducible per device kind)")
     checkout: StringProperty(name="Parcel3D Checkout", subtype="DIR_PATH", default="",
-                             description="The repository with farm/ and .venv (empty: the one this add-on is in)")
+                             description="A repository whose farm/ and .venv run the farm jobs (empty: the farm "
+                                         "shipped in this extension, or the checkout the add-on sits in)")
 
     def draw(self, context):
         layout = self.layout
-        for name in ("gso_roots", "hdri_folder", "output_folder", "workers", "checkout"):
+        for name in ("gso_roots", "hdri_folder", "output_folder", "workers", "render_device", "checkout"):
             layout.prop(self, name)
         from .presets_store import user_root
 
         layout.label(text=f"User presets: {user_root()}", icon="PRESET")
 
 
-_DEFAULTS = SimpleNamespace(gso_roots="", hdri_folder="", output_folder="", workers=1, checkout="")
+_DEFAULTS = SimpleNamespace(gso_roots="", hdri_folder="", output_folder="", workers=1, render_device="cpu",
+                            checkout="")
 
 
 def prefs(context=None):
