@@ -10,13 +10,14 @@ NUM_SHARDS ?= 1
 SET     ?=
 SET_ARGS := $(foreach kv,$(SET),--set $(kv))
 
-.PHONY: help venv demo test test-fast bench catalog variants plan render sample-pack envmaps addon clean
+.PHONY: help venv demo test test-fast bench catalog variants plan render sample-pack envmaps addon compat clean
 
 help:
 	@echo "make demo    - set up .venv and run the main job on the shipped sample pack (out/demo)"
 	@echo "make test    - set up .venv and run the whole test suite"
 	@echo "make bench   - benchmarks (prints figures; no pass/fail)"
-	@echo "make addon   - build the installable Blender extension zip (out/addon/parcel3d-<version>.zip)"
+	@echo "make addon   - build the installable Blender extension zips, one per platform (out/addon/)"
+	@echo "make compat  - the add-on and the farm on Blender 4.5, 5.0 and 5.3 (venvs in out/compat/, ~15 min)"
 	@echo "make catalog - catalog the manifest's GSO roots into OUT/catalog.json"
 	@echo "make clean   - remove out/ (keeps .venv)"
 
@@ -69,9 +70,15 @@ bench: sample-pack
 	$(PY) -m farm bench damage
 	$(PY) -m farm bench look
 
-# The Blender extension, with the wheels of the packages Blender does not ship (pip downloads them).
+# The Blender extension, one zip per platform, with the wheels of the packages Blender does not ship
+# (pip downloads them for every platform and Python).
 addon: $(STAMP)
 	$(PY) -m farm addon --out out/addon --download
+
+# Every supported Blender (bpy 4.5.17, 5.0.1, 5.3.1), each in a venv of its own under out/compat/.
+# Needs python3.11 and python3.13 (PATH or pyenv; else PYTHON311=... PYTHON313=...).
+compat: $(STAMP)
+	$(PY) -m farm compat --out out/compat --bench
 
 clean:
 	rm -rf out

@@ -33,6 +33,7 @@ stages (each idempotent and resumable):
   release     merge + validate + SHA256SUMS, DATASHEET.md, preview.jpg, stats/ plots
   stats       distribution plots (elevation, azimuth, focal, dimensions, visibility, ...)
   addon       the installable Blender extension zips, one per platform (make addon)
+  compat      the add-on and the farm on Blender 4.5, 5.0 and 5.3 (make compat)
   bench       benchmarks that print figures (make bench)
 
 examples:
@@ -199,6 +200,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--python", action="append", default=None, metavar="X.Y",
                    help="only this Python (3.11, 3.13); repeatable")
 
+    p = sub.add_parser("compat", help="the add-on and the farm on every supported Blender (make compat)",
+                       description="For bpy 4.5.17, 5.0.1 and 5.3.1, a venv of its own under OUT/<version>/venv, then "
+                                   "(a) the built zip in an isolated session, (b) a tiny plan, render and release, "
+                                   "(c) the 5.0.1 plan rendered and compared with 5.0.1's renders; one table at the "
+                                   "end, exit 1 if a check fails.")
+    p.add_argument("--out", type=Path, default=Path("out/compat"), help="folder (default: %(default)s)")
+    p.add_argument("--engine", action="append", default=None, metavar="VERSION",
+                   help="only this bpy version (repeatable; 5.0.1 is always needed as the reference)")
+    p.add_argument("--bench", action="store_true", help="also time the render bench scene on every engine")
+    p.add_argument("--bench-size", default="540x360x64", metavar="WxHxSAMPLES",
+                   help="bench render size and samples (default: %(default)s)")
+
     p = sub.add_parser("bench", help="benchmarks (figures, not pass/fail)")
     p.add_argument("what", choices=["catalog", "render", "farm", "damage", "look"], help="which benchmark")
     p.add_argument("--models", type=int, default=1030, help="synthetic catalog size (default: %(default)s)")
@@ -342,6 +355,15 @@ def _dispatch(args) -> int:
 
         build_addon(args.out, args.wheels, args.download, args.platform, args.python)
         return 0
+    if args.command == "compat":
+        from .tools.compat import run_compat
+
+        try:
+            size = tuple(int(v) for v in args.bench_size.lower().split("x"))
+            assert len(size) == 3 and min(size) > 0
+        except (ValueError, AssertionError):
+            raise ConfigError(None, f"--bench-size {args.bench_size!r}: expected WIDTHxHEIGHTxSAMPLES") from None
+        return run_compat(args.out, args.engine, args.bench, size)
     if args.command == "bench":
         from .tools import bench
 

@@ -82,13 +82,14 @@ def _psnr(a: np.ndarray, b: np.ndarray) -> float:
     return float("inf") if mse == 0 else 10 * np.log10(255.0 ** 2 / mse)
 
 
-def _bench_spec(out: Path, width: int, height: int, samples: int, threshold: float, denoise: bool) -> dict:
+def _bench_spec(out: Path, width: int, height: int, samples: int, threshold: float, denoise: bool,
+                extra: tuple[str, ...] = ()) -> dict:
     """The first demo scene (with distractors, if any has them) at the given render settings."""
     import json as _json
 
     from ..stages.plan import run_plan
 
-    overrides = ["scenes.per_group=2", "scenes.preset=grounded"]
+    overrides = ["scenes.per_group=2", "scenes.preset=grounded", *extra]
     if SHARED_HDRI.is_file():  # a real environment makes the benchmark scene realistic
         overrides.append(f'assets.hdri=["{SHARED_HDRI}"]')
     manifest = load_manifest(DEFAULT_MANIFEST, overrides)
