@@ -208,9 +208,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("out/compat"), help="folder (default: %(default)s)")
     p.add_argument("--engine", action="append", default=None, metavar="VERSION",
                    help="only this bpy version (repeatable; 5.0.1 is always needed as the reference)")
-    p.add_argument("--bench", action="store_true", help="also time the render bench scene on every engine")
-    p.add_argument("--bench-size", default="540x360x64", metavar="WxHxSAMPLES",
+    p.add_argument("--bench", action="store_true", help="also time the render bench scene on 5.0.1 and 5.3.1")
+    p.add_argument("--bench-size", default="270x180x32", metavar="WxHxSAMPLES",
                    help="bench render size and samples (default: %(default)s)")
+    p.add_argument("--bench-rounds", type=int, default=2, help="bench rounds, engines alternating (default: 2)")
+    p.add_argument("--bench-only", action="store_true", help="only the engine timing")
 
     p = sub.add_parser("bench", help="benchmarks (figures, not pass/fail)")
     p.add_argument("what", choices=["catalog", "render", "farm", "damage", "look"], help="which benchmark")
@@ -363,7 +365,11 @@ def _dispatch(args) -> int:
             assert len(size) == 3 and min(size) > 0
         except (ValueError, AssertionError):
             raise ConfigError(None, f"--bench-size {args.bench_size!r}: expected WIDTHxHEIGHTxSAMPLES") from None
-        return run_compat(args.out, args.engine, args.bench, size)
+        if args.bench_only:
+            from .tools.compat import run_bench_only
+
+            return run_bench_only(args.out, size, args.bench_rounds)
+        return run_compat(args.out, args.engine, args.bench, size, args.bench_rounds)
     if args.command == "bench":
         from .tools import bench
 

@@ -14,7 +14,7 @@ requirements-py313.txt for Python 3.13; pip runs only when the pins change), the
     engine's renders: geometric fields identical (corners, R_cam, K, model_R/t, dimensions,
     center), mask-derived boxes within 1 px, mask IoU and image PSNR printed;
 
-and optionally (``--bench``) the render bench scene on every engine, alternating, same spec.
+and optionally (``--bench``) the render bench scene on 5.0.1 and 5.3.1, alternating, same spec.
 One table (engine x check) at the end; exit 1 when a check fails.
 """
 
@@ -39,6 +39,8 @@ from ..paths import REPO_ROOT
 #: (bpy version, Python) of the supported engines; the first listed 3.11 one matches requirements.txt.
 ENGINES = (("4.5.17", "3.11"), ("5.0.1", "3.11"), ("5.3.1", "3.13"))
 PINNED = "5.0.1"
+#: The engines the farm's default is chosen between (the render bench runs on these, alternating).
+BENCH_ENGINES = ("5.0.1", "5.3.1")
 GEOMETRIC = ("bbox3D_cam", "R_cam", "K", "model_R", "model_t", "dimensions", "center_cam")
 MASK_BOXES = ("bbox2D_tight", "bbox")
 TINY = ["scenes.per_group=1", "variants.per_model=2", "damage.per_model=1", "textures.count=4", "textures.size=64",
@@ -294,17 +296,22 @@ def bench_engines(pythons: dict[str, Path], root: Path, pack: Path, width: int, 
     proc = _run(ref, ["-c", code], bench / "spec.log")
     if proc.returncode:
         raise Parcel3DError(spec_file, f"bench spec: {_fail_line(proc)}")
-    times: dict[str, list[float]] = {e: [] for e in pythons}
+    import resource
+
+    times: dict[str, list[tuple[float, float]]] = {e: [] for e in pythons}
     for k in range(rounds):
         for engine, py in pythons.items():
             out = bench / engine / f"round{k}"
             shutil.rmtree(out, ignore_errors=True)
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
             proc = _farm(py, ["render", "--out", str(out), "--specs", str(spec_file), "--workers", "1"],
                          bench / engine / f"round{k}.log")
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
             marker = next(out.glob("scenes/*/*/_complete.json"), None)
             if proc.returncode or marker is None:
                 raise Parcel3DError(out, f"bench render on {engine}: {_fail_line(proc)}")
-            times[engine].append(json.loads(marker.read_text())["timings_s"]["render"])
+            cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)  # farm + its worker
+            times[engine].append((json.loads(marker.read_text())["timings_s"]["render"], cpu))
     return times
 
 
@@ -317,8 +324,19 @@ def _table(rows: list[list[str]], head: list[str]) -> str:
     return "\n".join([fmt(head), fmt(["-" * w for w in widths]), *map(fmt, rows)])
 
 
+def run_bench_only(root: Path, size: tuple[int, int, int], rounds: int) -> int:
+    """Only the engine timing (venvs as compat makes them)."""
+    from .samplepack import build_sample_pack
+
+    root = Path(root).resolve()
+    pack = build_sample_pack(root / "sample_pack", quiet=True)
+    pythons = {e: ensure_venv(root, e, p)[0] for e, p in ENGINES if e in BENCH_ENGINES}
+    _print_timing(bench_engines(pythons, root, pack, *size, rounds=rounds), size)
+    return 0
+
+
 def run_compat(root: Path, engines: list[str] | None = None, bench: bool = False,
-               bench_size: tuple[int, int, int] = (540, 360, 64)) -> int:
+               bench_size: tuple[int, int, int] = (270, 180, 32), rounds: int = 2) -> int:
     from .samplepack import build_sample_pack
 
     t_start = time.perf_counter()
@@ -387,19 +405,28 @@ def run_compat(root: Path, engines: list[str] | None = None, bench: bool = False
     timing = None
     if bench:
         w, h, n = bench_size
-        print(f"compat: render bench scene at {w}x{h}, {n} samples on every engine, alternating ...", flush=True)
-        timing = bench_engines(pythons, root, pack, w, h, n)
+        print(f"compat: render bench scene at {w}x{h}, {n} samples on {', '.join(BENCH_ENGINES)}, alternating ...",
+              flush=True)
+        timing = bench_engines({e: p for e, p in pythons.items() if e in BENCH_ENGINES}, root, pack, w, h, n,
+                               rounds=rounds)
     print()
     print(f"== compat: {len(results)} engines, linux-x64 zip {zip_path.name} "
           f"({zip_path.stat().st_size / 2**20:.1f} MiB), {time.perf_counter() - t_start:.0f} s ==")
     print(_table(rows, head))
     if timing:
-        w, h, n = bench_size
-        print()
-        print(f"render bench scene (grounded preset, {w}x{h}, {n} samples, Cycles CPU, {os.cpu_count()} cores; "
-              f"Cycles seconds per round, engines alternating):")
-        base = min(timing[PINNED])
-        for engine, ts in timing.items():
-            print(f"  {engine:<8} " + "  ".join(f"{t:6.1f}" for t in ts) + f"   best {min(ts):6.1f} s"
-                  f"   {base / min(ts):4.2f}x {PINNED}'s speed")
+        _print_timing(timing, bench_size)
     return 1 if failed else 0
+
+
+def _print_timing(timing: dict, bench_size: tuple[int, int, int]) -> None:
+    w, h, n = bench_size
+    print()
+    print(f"render bench scene (grounded preset, {w}x{h}, {n} samples, Cycles CPU, {os.cpu_count()} cores; "
+          f"per round, engines alternating: Cycles wall s / CPU s of the whole render process):")
+    base_wall = min(t for t, _ in timing[PINNED])
+    base_cpu = min(c for _, c in timing[PINNED])
+    for engine, ts in timing.items():
+        wall, cpu = min(t for t, _ in ts), min(c for _, c in ts)
+        print(f"  {engine:<8} " + "  ".join(f"{t:6.1f} / {c:6.1f}" for t, c in ts) +
+              f"   best {wall:6.1f} / {cpu:6.1f} s   speed vs {PINNED}: wall {base_wall / wall:4.2f}x, "
+              f"CPU {base_cpu / cpu:4.2f}x")
