@@ -61,10 +61,6 @@ class Runner:
     def argv(self, *args: str) -> list[str]:
         return [*self.prefix, *args]
 
-    @property
-    def label(self) -> str:
-        return f"{self.kind} farm: {self.root}"
-
 
 def _site_folders() -> list[str]:
     """Folders of this process's packages (Blender's own, the extensions' wheels) for the job's sys.path."""
