@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from pathlib import Path
 
-from parcel3d.core.errors import Parcel3DError
+from parcel3d.core.errors import ConfigError, Parcel3DError
 from parcel3d.core.manifest import load_manifest
 
 from .analysis import commands as analysis_commands
@@ -26,12 +27,14 @@ stages (each idempotent and resumable):
   envmaps     six authored environment maps (warehouse aisle, office, hallway, loading dock, doorstep, living room)
   plan        missing asset stages, then every scene spec -> OUT/specs/scenes.jsonl
   render      render a shard of the specs (one persistent Blender session)
+  devices     the GPUs Blender sees and what render.device = cpu | gpu | auto would render on
   merge       per-scene annotations -> Parcel3D_<split>.json (Omni3D)
   validate    geometric and file checks of every record; non-zero exit on problems
   preview     contact sheet of rendered scenes with their projected 3D boxes
   release     merge + validate + SHA256SUMS, DATASHEET.md, preview.jpg, stats/ plots
   stats       distribution plots (elevation, azimuth, focal, dimensions, visibility, ...)
-  addon       the installable Blender extension zip (make addon)
+  addon       the installable Blender extension zips, one per platform (make addon)
+  compat      the add-on and the farm on Blender 4.5, 5.0 and 5.3 (make compat)
   bench       benchmarks that print figures (make bench)
 
 analysis (outputs under OUT/analysis/ unless --out):
@@ -188,9 +191,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shard", type=_int_in(0, 100_000), default=None,
                    help="shard index (default: $SLURM_ARRAY_TASK_ID, $JOB_COMPLETION_INDEX, else 0)")
     p.add_argument("--num-shards", type=POSITIVE, default=1, help="shards the plan is split into (default: 1)")
-    p.add_argument("--workers", type=_int_in(1, 1024), default=default_render_workers(),
-                   help="persistent Blender worker processes; cores are split between them (default: one per 8 "
-                        "cores, here %(default)s: Cycles itself scales well over threads, see make bench)")
+    p.add_argument("--workers", type=_int_in(1, 1024), default=None,
+                   help="persistent Blender worker processes; cores are split between them (default: one per GPU "
+                        f"with a GPU render.device, else one per 8 cores, here {default_render_workers()}: Cycles "
+                        "itself scales well over threads, see make bench)")
     p.add_argument("--backend", choices=["local", "ray"], default="local", help="local processes or Ray actors")
     p.add_argument("--address", help="Ray cluster address (default: start a local Ray instance)")
     p.add_argument("--retries", type=_int_in(0, 100), default=2,
@@ -199,6 +203,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wait", action="store_true", help="wait while another run renders this shard (default: exit)")
     p.add_argument("--force-unlock", action="store_true",
                    help="take the shard's lock even if it names a live run on another host")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="render.device=cpu|gpu|auto",
+                   help="render.device for this run (default: the plan's manifest, OUT/specs/manifest.json; else cpu)")
+
+    p = sub.add_parser("devices", help="the render devices Blender sees and what each render.device would use")
+    p.add_argument("--blender", metavar="PATH", help="ask this Blender binary instead of the bpy wheel")
 
     for name, text in (("merge", "per-scene annotations -> Parcel3D_<split>.json"),
                        ("validate", "check every record of a release"),
@@ -208,15 +217,35 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=text)
         p.add_argument("--out", type=Path, required=True, help="release folder")
 
-    p = sub.add_parser("addon", help="build the installable Blender extension zip",
-                       description="Stage blender_addon/parcel3d with the wheels of the packages Blender does not "
-                                   "ship, and build OUT/parcel3d-<version>.zip with Blender's own extension builder "
-                                   "(which validates blender_manifest.toml).")
+    p = sub.add_parser("addon", help="build the installable Blender extension zips (one per platform)",
+                       description="Stage blender_addon/parcel3d with the farm's orchestration and the wheels of the "
+                                   "packages Blender does not ship, and build OUT/parcel3d-<version>-<platform>.zip "
+                                   "(linux_x64, windows_x64, macos_arm64, macos_x64) with Blender's own extension "
+                                   "builder (which validates blender_manifest.toml); without platform-specific "
+                                   "wheels, one OUT/parcel3d-<version>.zip.")
     p.add_argument("--out", type=Path, default=Path("out/addon"), help="folder (default: %(default)s)")
     group = p.add_mutually_exclusive_group()
-    group.add_argument("--download", action="store_true", help="pip-download the pinned wheels for Blender's "
-                                                               "platform (linux-x64, Python 3.11) into OUT/wheels")
+    group.add_argument("--download", action="store_true", help="pip-download the pinned wheels for every platform "
+                                                               "and Python (3.11, 3.13) into OUT/wheels")
     group.add_argument("--wheels", type=Path, default=None, help="use the .whl files of this folder")
+    p.add_argument("--platform", action="append", default=None, metavar="NAME",
+                   help="only this Blender platform (linux-x64, windows-x64, macos-arm64, macos-x64); repeatable")
+    p.add_argument("--python", action="append", default=None, metavar="X.Y",
+                   help="only this Python (3.11, 3.13); repeatable")
+
+    p = sub.add_parser("compat", help="the add-on and the farm on every supported Blender (make compat)",
+                       description="For bpy 4.5.17, 5.0.1 and 5.3.1, a venv of its own under OUT/<version>/venv, then "
+                                   "(a) the built zip in an isolated session, (b) a tiny plan, render and release, "
+                                   "(c) the 5.0.1 plan rendered and compared with 5.0.1's renders; one table at the "
+                                   "end, exit 1 if a check fails.")
+    p.add_argument("--out", type=Path, default=Path("out/compat"), help="folder (default: %(default)s)")
+    p.add_argument("--engine", action="append", default=None, metavar="VERSION",
+                   help="only this bpy version (repeatable; 5.0.1 is always needed as the reference)")
+    p.add_argument("--bench", action="store_true", help="also time the render bench scene on 5.0.1 and 5.3.1")
+    p.add_argument("--bench-size", default="270x180x32", metavar="WxHxSAMPLES",
+                   help="bench render size and samples (default: %(default)s)")
+    p.add_argument("--bench-rounds", type=int, default=2, help="bench rounds, engines alternating (default: 2)")
+    p.add_argument("--bench-only", action="store_true", help="only the engine timing")
 
     analysis_commands.add_parsers(sub)
 
@@ -256,6 +285,7 @@ def _render(args) -> int:
         print(f"error: {args.out}: a plan is running (pid {planner.get('pid')} on {planner.get('host')}); render "
               "after it finishes", file=sys.stderr)
         return 1
+    device = render_device(args.out, args.overrides)
     name = f"render-shard-{shard:05d}-of-{args.num_shards:05d}"
     with exclusive(args.out, name, f"render of shard {shard}/{args.num_shards} in {args.out}", wait=args.wait,
                    force=args.force_unlock):
@@ -264,14 +294,64 @@ def _render(args) -> int:
         if args.backend == "ray":
             from .render.ray_backend import run_ray
 
-            summary = run_ray(todo, args.out, args.workers, args.address, args.retries, desc, pre_failed=refused)
+            if device != "cpu":
+                raise ConfigError(None, f"render.device = {device}: the ray backend renders on the CPU; "
+                                        "use the local backend (one worker per GPU) for GPUs")
+            summary = run_ray(todo, args.out, args.workers or default_render_workers(), args.address, args.retries,
+                              desc, pre_failed=refused)
         else:
             from .render.pool import run_local
 
-            summary = run_local(todo, args.out, args.workers, args.retries, desc, args.blender, pre_failed=refused)
+            summary = run_local(todo, args.out, args.workers, args.retries, desc, args.blender, device,
+                                pre_failed=refused)
     if summary["failed"]:
         print(f"full tracebacks: {args.out / LOGS / 'render-failures.log'}")
     return 1 if summary["failed"] else 0
+
+
+def _devices(args) -> int:
+    from parcel3d.core import devices
+
+    from .render.pool import probe_devices
+
+    found = probe_devices(args.blender)
+    for backend in devices.BACKENDS:
+        if backend not in found:
+            print(f"{backend:<7} not built into this Blender")
+            continue
+        names = ", ".join(f"[{k}] {d['name']}" for k, d in enumerate(found[backend])) or "no device"
+        print(f"{backend:<7} {names}")
+    for kind in devices.KINDS:
+        try:
+            choice = devices.choose(kind, found)
+            what = choice.note or (f"{len(choice.devices)} x {choice.backend}, one worker per device"
+                                   if choice.kind == "gpu" else "CPU")
+        except devices.DeviceError as exc:
+            what = f"error: {exc}"
+        print(f"render.device={kind:<5} -> {what}")
+    return 0
+
+
+def render_device(release: Path, overrides: list[str]) -> str:
+    """``render.device`` of a render run: ``--set render.device=...``, else the plan's manifest, else cpu."""
+    from parcel3d.core.devices import check_kind
+    from parcel3d.core.manifest import parse_override
+
+    device, source = "cpu", None
+    planned = Path(release) / "specs" / "manifest.json"
+    if planned.is_file():
+        try:
+            device = json.loads(planned.read_text(encoding="utf-8")).get("render", {}).get("device", "cpu")
+        except (OSError, ValueError) as exc:
+            raise ConfigError(planned, f"unreadable plan manifest: {exc}") from None
+        source = str(planned)
+    for item in overrides:
+        key, value = parse_override(item)
+        if key != "render.device":
+            raise ConfigError(None, f"--set {key}: render takes only render.device; the other keys are fixed "
+                                    "by the plan (set them on 'plan')")
+        device, source = value, "--set render.device"
+    return check_kind(device, source)
 
 
 def shard_from_env() -> int:
@@ -293,6 +373,9 @@ def main(argv: list[str] | None = None) -> int:
     if not args.command:
         parser.print_help()
         return 2
+    from .progress import install_stop_handler
+
+    install_stop_handler()
     try:
         return _dispatch(args)
     except Parcel3DError as exc:
@@ -325,8 +408,21 @@ def _dispatch(args) -> int:
     if args.command == "addon":
         from .tools.addon import build_addon
 
-        build_addon(args.out, args.wheels, args.download)
+        build_addon(args.out, args.wheels, args.download, args.platform, args.python)
         return 0
+    if args.command == "compat":
+        from .tools.compat import run_compat
+
+        try:
+            size = tuple(int(v) for v in args.bench_size.lower().split("x"))
+            assert len(size) == 3 and min(size) > 0
+        except (ValueError, AssertionError):
+            raise ConfigError(None, f"--bench-size {args.bench_size!r}: expected WIDTHxHEIGHTxSAMPLES") from None
+        if args.bench_only:
+            from .tools.compat import run_bench_only
+
+            return run_bench_only(args.out, size, args.bench_rounds)
+        return run_compat(args.out, args.engine, args.bench, size, args.bench_rounds)
     if args.command == "bench":
         from .tools import bench
 
@@ -357,6 +453,8 @@ def _dispatch(args) -> int:
         return 0
     if args.command == "render":
         return _render(args)
+    if args.command == "devices":
+        return _devices(args)
     manifest = load_manifest(args.manifest, args.overrides)
     if args.command == "catalog":
         from .stages.catalog import run_catalog

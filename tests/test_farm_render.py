@@ -120,6 +120,24 @@ def test_sigkill_mid_run_then_rerun_equals_uninterrupted(reference, spec_file, t
     assert not list((tmp_path / "scenes").glob("*/.*"))  # no partial folder left
 
 
+def test_ctrl_c_stops_after_the_scene_in_hand_and_a_rerun_completes(reference, spec_file, tmp_path):
+    proc = subprocess.Popen([sys.executable, "-m", "farm", "render", "--out", str(tmp_path), "--specs", str(spec_file),
+                             "--workers", "1"], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    done = lambda: len(list((tmp_path / "scenes").glob("*/*/_complete.json")))
+    assert _wait_for(lambda: done() >= 1)
+    os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C reaches the farm and its worker (a cancelled GUI job does this)
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 130, stderr
+    assert "stopping after the current item" in stderr and "interrupted; finished items are kept" in stderr
+    stopped_at = done()
+    assert 1 <= stopped_at < 6 and "0 failed" in stdout  # the scene in hand was finished, not cut short
+    assert not list((tmp_path / "scenes").glob("*/.*"))
+    again = render(tmp_path, spec_file, "--workers", "1")
+    assert again.returncode == 0 and f"{stopped_at} already done" in again.stdout
+    assert outputs(tmp_path) == reference
+
+
 def _children(pid: int) -> list[int]:
     """Child processes of ``pid``, whichever of its threads started them."""
     out = []
@@ -192,7 +210,10 @@ def test_release_files(spec_file, tmp_path):
     assert sum(json.loads(p.read_text())["images"].__len__() for p in tmp_path.glob("Parcel3D_*.json")) == 4
     assert not any(s["scene_id"] in listed for s in specs[4:])  # scenes of no plan are not part of the release
     sheet = (tmp_path / "DATASHEET.md").read_text()
-    assert "| train |" in sheet and "CC0-1.0" in sheet and "bpy" in sheet and "Blender: 5.0.1" in sheet
+    from importlib.metadata import version
+
+    assert "| train |" in sheet and "CC0-1.0" in sheet and "bpy" in sheet and f"Blender: {version('bpy')}" in sheet
+    assert "Render devices: CPU (" in sheet
     assert Image.open(tmp_path / "preview.jpg").size[0] == 3 * 360
     first = (tmp_path / "stats/elevation.png").read_bytes()
     assert farm("stats", "--out", tmp_path).returncode == 0

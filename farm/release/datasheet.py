@@ -10,9 +10,10 @@ from pathlib import Path
 from parcel3d import __version__
 from parcel3d.core import layout
 from parcel3d.core.atomic import write_text_atomic
+from parcel3d.core.devices import describe
 from parcel3d.core.jsonfile import read_json_object
 
-PACKAGES = ("bpy", "numpy", "scipy", "trimesh", "manifold3d", "OpenEXR", "pycocotools", "pillow", "matplotlib")
+PACKAGES = ("bpy", "numpy", "scipy", "trimesh", "manifold3d", "OpenEXR", "pillow", "matplotlib")
 GSO_ATTRIBUTION = ("Google Scanned Objects, Google LLC (Downs et al., \"Google Scanned Objects: A High-Quality "
                    "Dataset of 3D Scanned Household Items\", ICRA 2022), licensed CC BY 4.0: "
                    "https://creativecommons.org/licenses/by/4.0/")
@@ -48,7 +49,7 @@ def write_datasheet(release: Path, records: list[dict], into: Path | None = None
     used = sorted({s["target"]["model"] for s in specs} | {d["model"] for s in specs for d in s["distractors"]})
     blender = sorted({read_json_object(release / layout.scene_dir_rel(s) / layout.COMPLETE, "marker").get("blender", "")
                       for s in specs})
-    devices = sorted({r["annotations"][0].get("render_device", "cpu") for r in records})
+    devices = Counter(describe(a.get("render_device") or {"kind": "cpu"}) for r in records for a in r["annotations"][:1])
     lines = [
         f"# Datasheet: {manifest.get('name', release.name)}",
         "",
@@ -83,8 +84,13 @@ def write_datasheet(release: Path, records: list[dict], into: Path | None = None
               f"({' / '.join(str(v) for v in manifest.get('catalog', {}).get('splits', {}).values())}); "
               "a scene of a split uses only assets of that split"
               + (f", except these kinds, shared across splits on purpose: {', '.join(shared)}." if shared else "."),
-              "", "## Software", "", f"Blender: {', '.join(b for b in blender if b) or 'unknown'}; "
-              f"render device: {', '.join(devices)} (images are pixel-identical per device kind)", "",
+              "", "## Distributions", "",
+              "Sampled and measured per scene, against the target ranges of this release's recipe "
+              "(`specs/manifest.json`, `specs/scene_preset.json`); plots in `stats/`.", "",
+              *_distribution_rows(release, records), "",
+              "## Software", "", f"Blender: {', '.join(b for b in blender if b) or 'unknown'}", "",
+              "Render devices: " + ", ".join(f"{d} ({n} images)" for d, n in sorted(devices.items())) + "; pixels "
+              "are reproducible per device kind (the same spec on the same kind of device gives the same image)", "",
               "| package | version |", "| --- | --- |", *_versions(), "",
               "## Parameters", "", "The resolved manifest (paper defaults plus this release's changes):", "",
               "```json", json.dumps({k: v for k, v in manifest.items() if k != "_source"}, indent=1), "```", ""]

@@ -24,8 +24,11 @@ from parcel3d.core.limits import MAX_SPECS_BYTES
 from parcel3d.core.safeio import read_bytes
 from parcel3d.core.spec import parse_spec_line
 
-from ..progress import bar
+from ..progress import bar, install_stop_handler, stop_requested
 from ..report import error_line, log_failure
+
+#: ``worker --probe-devices`` prints one line: this prefix, then the JSON of ``bl.devices.probe()``.
+PROBE_PREFIX = "PARCEL3D_DEVICES "
 
 
 def read_specs(path: Path, shard: int = 0, num_shards: int = 1) -> list[tuple[int, str]]:
@@ -94,10 +97,13 @@ def rss_mib() -> float:
     try:
         with open("/proc/self/statm") as fh:
             return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
-    except OSError:
-        import resource
-
-        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    except (OSError, ValueError):
+        try:
+            import resource
+        except ImportError:  # Windows
+            return 0.0
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux, bytes on macOS
+        return peak / 2**20 if sys.platform == "darwin" else peak / 1024
 
 
 def render_line(release: Path, where: str, line: str, scenes: Path | None = None) -> dict:
@@ -174,8 +180,15 @@ def run_worker(specs_path: Path, release: Path, shard: int = 0, num_shards: int 
     return summary
 
 
-def serve(release: Path, reply_fd: int, scenes: Path | None = None) -> int:
-    """Pool member: one JSON request per stdin line, one JSON answer per line on ``reply_fd``."""
+def serve(release: Path, reply_to: str, scenes: Path | None = None) -> int:
+    """Pool member: one JSON request per stdin line, one JSON answer per line on ``reply_to`` (a file
+    descriptor, or ``handle:N``, an inherited Windows handle)."""
+    if reply_to.startswith("handle:"):
+        import msvcrt
+
+        reply_fd = msvcrt.open_osfhandle(int(reply_to[len("handle:"):]), os.O_WRONLY)
+    else:
+        reply_fd = int(reply_to)
     with os.fdopen(reply_fd, "w", buffering=1) as reply:
         reply.write(json.dumps({"ready": True, "pid": os.getpid(), "rss_mib": round(rss_mib(), 1)}) + "\n")
         for raw in sys.stdin:
@@ -183,6 +196,8 @@ def serve(release: Path, reply_fd: int, scenes: Path | None = None) -> int:
                 continue
             request = json.loads(raw)
             reply.write(json.dumps(render_line(release, request["where"], request["line"], scenes)) + "\n")
+            if stop_requested():  # Ctrl-C / cancel reached the worker too: that scene was its last
+                break
     return 0
 
 
@@ -191,12 +206,26 @@ def main(argv: list[str]) -> int:
 
     p = argparse.ArgumentParser(prog="farm worker", description="Render scene specs in this Blender session.")
     p.add_argument("--specs", type=Path, help="JSONL of scene specs (default: OUT/specs/scenes.jsonl)")
-    p.add_argument("--out", type=Path, required=True, help="release folder")
+    p.add_argument("--out", type=Path, help="release folder (required unless --probe-devices)")
     p.add_argument("--shard", type=int, default=0)
     p.add_argument("--num-shards", type=int, default=1)
-    p.add_argument("--serve", type=int, metavar="FD", help="pool mode: answer on this file descriptor")
+    p.add_argument("--serve", metavar="FD", help="pool mode: answer on this file descriptor (or handle:N on Windows)")
     p.add_argument("--scenes", type=Path, help="write scene folders here instead of into OUT (assets still from OUT)")
+    p.add_argument("--probe-devices", action="store_true", help="print the GPU devices this Blender sees and exit")
     args = p.parse_args(argv)
+    install_stop_handler()
+    from parcel3d.bl import devices
+
+    if args.probe_devices:
+        print(PROBE_PREFIX + json.dumps(devices.probe(), sort_keys=True), flush=True)
+        return 0
+    try:
+        devices.configure()  # the device pin from the environment (PARCEL3D_DEVICE, ...): checked before any scene
+    except Parcel3DError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.out is None:
+        p.error("--out is required")
     if args.serve is not None:
         return serve(args.out, args.serve, args.scenes)
     specs = args.specs or args.out / SCENES_JSONL
@@ -208,4 +237,7 @@ def main(argv: list[str]) -> int:
     except Parcel3DError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print("interrupted; finished scenes are kept and the next run resumes", file=sys.stderr)
+        return 130
     return 1 if summary["failed"] else 0

@@ -11,11 +11,14 @@ import numpy as np
 
 from ..core import exr
 from ..core.atomic import replace_dir, temp_suffix
+from ..core.errors import Parcel3DError
 from ..core.layout import scene_dir_rel
 from ..core.procs import host, pid_alive
 from ..core.registry import Registry
 from ..core.scene_outputs import finalize_rgb, finish_scene, write_complete_marker
 from ..core.spec_files import resolve
+from . import devices
+from .compat import OBJECT_INDEX_PASS, pass_channel, set_output_format
 from .scene import FULL_LAYER, TARGET_LAYER, build_scene, new_scene, remove_scene
 
 
@@ -23,14 +26,12 @@ def _save_passes(folder: Path, scene: bpy.types.Scene) -> tuple[np.ndarray, np.n
     """Write rgb.png from the render result; return (full ids, target-alone ids, depth), top row first."""
     result = bpy.data.images["Render Result"]
     settings = scene.render.image_settings
-    settings.media_type = "IMAGE"
-    settings.file_format = "PNG"
+    set_output_format(settings, "PNG", "IMAGE")
     settings.color_mode = "RGB"
     settings.color_depth = "8"
     settings.compression = 15
     result.save_render(str(folder / "rgb.png"), scene=scene)
-    settings.media_type = "MULTI_LAYER_IMAGE"
-    settings.file_format = "OPEN_EXR_MULTILAYER"
+    set_output_format(settings, "OPEN_EXR_MULTILAYER", "MULTI_LAYER_IMAGE")
     settings.color_depth = "32"
     settings.exr_codec = "ZIP"
     passes = folder / ".passes.exr"
@@ -39,9 +40,9 @@ def _save_passes(folder: Path, scene: bpy.types.Scene) -> tuple[np.ndarray, np.n
         ch = exr.read_channels(passes)
     finally:
         passes.unlink(missing_ok=True)
-    full = np.rint(ch[f"{FULL_LAYER}.Object Index.X"]).astype(np.int32)
-    alone = np.rint(ch[f"{TARGET_LAYER}.Object Index.X"]).astype(np.int32)
-    return full, alone, ch[f"{FULL_LAYER}.Depth.Z"].astype(np.float32)
+    full = np.rint(pass_channel(ch, FULL_LAYER, OBJECT_INDEX_PASS, "X")).astype(np.int32)
+    alone = np.rint(pass_channel(ch, TARGET_LAYER, OBJECT_INDEX_PASS, "X")).astype(np.int32)
+    return full, alone, pass_channel(ch, FULL_LAYER, ("Depth",), "Z").astype(np.float32)
 
 
 def _clear_stale_partials(final: Path) -> None:
@@ -85,8 +86,8 @@ def render_spec(spec: dict, release_root: Path, in_file: bool = False, source=No
                 build_scene(spec, files, exclude_distractors=tuple(excluded), scene=scene)
                 scene = scene or bpy.context.scene
                 t1 = time.perf_counter()
-                bpy.ops.render.render(write_still=False, scene=scene.name)
-                device = _device_used(scene)
+                if "FINISHED" not in bpy.ops.render.render(write_still=False, scene=scene.name):
+                    raise Parcel3DError(None, f"{spec['scene_id']}: Cycles did not finish the render (cancelled)")
                 t2 = time.perf_counter()
                 full, alone, depth = _save_passes(tmp, scene)
             finally:
@@ -108,15 +109,12 @@ def render_spec(spec: dict, release_root: Path, in_file: bool = False, source=No
             resamples.append({"visibility": round(float(visibility), 6), "removed_instance": worst})
         t4 = time.perf_counter()
         clipped = finalize_rgb(tmp / "rgb.png", spec["effects"]["noise_sigma"], spec["seed"])
-        record = finish_scene(spec, files, tmp, full, alone, depth, resamples, device=device, clipped=clipped)
+        record = finish_scene(spec, files, tmp, full, alone, depth, resamples, device=devices.current(),
+                              clipped=clipped)
         timings["annotate"] = time.perf_counter() - t4
-        write_complete_marker(tmp, spec, bpy.app.version_string)
+        write_complete_marker(tmp, spec, bpy.app.version_string, devices.current())
         replace_dir(tmp, final)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return record, {k: round(v, 4) for k, v in timings.items()}
-
-
-def _device_used(scene) -> str:
-    return "gpu" if getattr(scene.cycles, "device", "CPU") == "GPU" else "cpu"

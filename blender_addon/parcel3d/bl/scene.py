@@ -15,6 +15,8 @@ from mathutils import Matrix
 
 from ..core.objio import read_obj
 from ..core.spec_files import SceneFiles
+from . import devices
+from .compat import new_world
 from .gso_import import textured_material
 from .mesh import new_mesh
 
@@ -106,7 +108,7 @@ def add_mesh_object(name: str, mesh_path, texture, matrix, pass_index: int,
 
 
 def _world(spec_env: dict, scene: bpy.types.Scene, envmap: Path | None) -> None:
-    world = bpy.data.worlds.new("Parcel3D world")
+    world = new_world("Parcel3D world")
     scene.world = world
     nt = world.node_tree
     bg = next(n for n in nt.nodes if n.type == "BACKGROUND")
@@ -191,7 +193,7 @@ def _floor(collection: bpy.types.Collection) -> None:
 def _render_settings(spec: dict, scene: bpy.types.Scene) -> None:
     r = spec["render"]
     scene.render.engine = "CYCLES"
-    scene.cycles.device = "CPU"
+    devices.apply(scene)  # CPU unless render.device asks for a GPU (bl/devices.py)
     scene.cycles.samples = int(r["samples"])
     scene.cycles.seed = int(r["seed"])
     scene.cycles.use_animated_seed = False

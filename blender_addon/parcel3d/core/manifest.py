@@ -45,6 +45,7 @@ DEFAULTS: dict[str, Any] = {
                  "presets": ["brown_corrugated", "white_mailer", "grey_recycled"]},
     # Decals per target: 0-3 logos; one shipping label with p = 0.6; 0-2 fragile labels with p = 0.4.
     "decals": {"logos": [0, 3], "shipping_p": 0.6, "fragile": [0, 2], "fragile_p": 0.4},
+    # device: cpu | gpu | auto (core/devices.py); cpu by default, so a release is reproducible on any node.
     "render": {"width": 1080, "height": 720, "samples": 128, "adaptive_threshold": 0.0, "denoise": False,
                "threads": 0, "device": "cpu"},
     # A stage (variants, damage) may fail for at most this fraction of its items before plan stops.

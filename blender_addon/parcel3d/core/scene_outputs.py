@@ -135,7 +135,7 @@ def gt_depth(spec: dict, vertices_obj: np.ndarray, faces: np.ndarray) -> np.ndar
 
 
 def finish_scene(spec: dict, files, folder: Path, full_ids: np.ndarray, target_ids: np.ndarray, depth: np.ndarray,
-                 resamples: list[dict], device: str = "cpu", clipped: float | None = None) -> dict:
+                 resamples: list[dict], device: dict | None = None, clipped: float | None = None) -> dict:
     """Write mask.png, depth.exr, model/ and annotations.json into ``folder``; return the record.
 
     Parameters
@@ -143,6 +143,7 @@ def finish_scene(spec: dict, files, folder: Path, full_ids: np.ndarray, target_i
     full_ids : (h, w) int, instance ids of the whole scene (0 background, 1 target, 2.. distractors)
     target_ids : (h, w) int, instance ids with the target alone in the scene
     depth : (h, w) float, z-depth of the whole scene, Cycles' background value or +inf for no hit
+    device : the render device's record (core.devices.record), kept as ``render_device``
     """
     folder = Path(folder)
     depth = np.where(depth >= exr.BACKGROUND_DEPTH, np.inf, depth).astype(np.float32)
@@ -171,7 +172,8 @@ def finish_scene(spec: dict, files, folder: Path, full_ids: np.ndarray, target_i
                    "source_model": spec["target"]["model"], "variant": spec["target"]["variant"],
                    "distractors": [d["model"] for d in spec["distractors"]], "damage": spec["target"]["damage"],
                    "texture": spec["texture"], "decals": spec["decals"], "occlusion_resamples": resamples,
-                   "depth_unit": "metres", "visible_pixels_unoccluded": unoccluded, "render_device": device,
+                   "depth_unit": "metres", "visible_pixels_unoccluded": unoccluded,
+                   "render_device": device or {"kind": "cpu"},
                    "clipped_fraction": None if clipped is None else round(clipped, 6)})],
         "spec": spec,
     }
@@ -179,14 +181,15 @@ def finish_scene(spec: dict, files, folder: Path, full_ids: np.ndarray, target_i
     return record
 
 
-def write_complete_marker(folder: Path, spec: dict, blender_version: str = "") -> None:
-    """Checksums of every output and the spec hash, written last: the scene is finished.
-
-    No timings here (they go to ``OUT/logs/timings``): two renders of one spec give the same bytes.
+def write_complete_marker(folder: Path, spec: dict, blender_version: str = "", device: dict | None = None) -> None:
+    """Checksums of every output, the spec hash, the engine and the device, written last: the scene
+    is finished. No timings here (they go to ``OUT/logs/timings``): two renders of one spec give the
+    same bytes.
     """
     sums = {}
     for p in sorted(folder.rglob("*")):
         if p.is_file() and p.name != COMPLETE:
             sums[p.relative_to(folder).as_posix()] = sha256_file(p)
-    marker = {"sha256": sums, "spec_hash": spec["hash"], "blender": blender_version}
+    marker = {"sha256": sums, "spec_hash": spec["hash"], "blender": blender_version,
+              "device": device or {"kind": "cpu"}}
     write_json_atomic(folder / COMPLETE, marker)

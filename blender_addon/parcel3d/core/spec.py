@@ -38,7 +38,7 @@ CAMERA = {"elevation_deg": _NUM, "azimuth_deg": _NUM, "distance_m": _NUM, "focal
           "fill": _NUM, "roll_deg": _NUM, "truncation_target": _OPT_NUM, "look_at": list, "jitter_m": list,
           "matrix": list}
 RENDER = {"width": int, "height": int, "samples": int, "seed": int, "adaptive_threshold": _NUM, "denoise": bool,
-          "threads": int, "device": str}
+          "threads": int}
 ENV_MAP = {"kind": str, "asset": _ID, "strength": _NUM, "rotation_deg": _NUM, "normalised_from": _OPT_NUM}
 ENV_SKY = {"kind": str, "sun_elevation_deg": _NUM, "sun_azimuth_deg": _NUM, "strength": _NUM, "rotation_deg": _NUM}
 OCCLUSION = {"max": _NUM, "precheck_visibility": _NUM, "precheck_attempts": int, "distractors_dropped": int,
@@ -166,8 +166,6 @@ def validate_spec(spec: dict, source=None) -> dict:
     _range(r["samples"], 1, MAX_SAMPLES, "render.samples", source)
     _range(r["adaptive_threshold"], 0, 1, "render.adaptive_threshold", source)
     _range(r["threads"], 0, 1024, "render.threads", source)
-    if r["device"] not in ("cpu", "gpu", "auto"):
-        raise ConfigError(source, f"render.device {r['device']!r} is not cpu, gpu or auto")
     fx = spec["effects"]
     _check(fx, EFFECTS, "effects", source)
     if fx["dof"] is not None:

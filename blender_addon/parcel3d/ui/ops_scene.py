@@ -156,9 +156,13 @@ class PARCEL3D_OT_render_scene_spec(bpy.types.Operator):
         from ..core.errors import Parcel3DError
         from ..bl.spec_gui import RELEASE_KEY
 
+        from ..bl import devices
+        from .preferences import prefs
+
         wm = context.window_manager
         wm.progress_begin(0, 1)
         try:
+            note = devices.configure_request(prefs(context).render_device)
             spec = spec_from_scene(context.scene)
             release = Path(context.scene[RELEASE_KEY])
             # one folder per edit: a second preview of another edit never overwrites the first
@@ -169,13 +173,17 @@ class PARCEL3D_OT_render_scene_spec(bpy.types.Operator):
             return {"CANCELLED"}
         finally:
             wm.progress_end()
+        if note:
+            self.report({"WARNING"}, note)
         rgb = folder / "rgb.png"
         image = bpy.data.images.load(str(rgb), check_existing=False)
         image.name = f"Parcel3D {spec['scene_id']}"
         for area in (context.screen.areas if context.screen else []):
             if area.type == "IMAGE_EDITOR":
                 area.spaces.active.image = image
-        self.report({"INFO"}, f"Rendered {rgb}")
+        from ..core.devices import describe
+
+        self.report({"INFO"}, f"Rendered {rgb} on {describe(devices.current())}")
         return {"FINISHED"}
 
 
