@@ -53,12 +53,13 @@ def _wheel_set(folder):
     folder.mkdir(parents=True, exist_ok=True)
     pins = dict(p.split("==") for p in addon.pinned())
     _wheel(folder, "trimesh", pins["trimesh"], "py3", "none", "any")
-    _wheel(folder, "tqdm", pins["tqdm"], "py3", "none", "any")
+    for pure in ("tqdm", "joblib", "threadpoolctl", "narwhals", "cloudpickle"):
+        _wheel(folder, pure, pins[pure], "py3", "none", "any")
     for platform, tag in TAGS.items():
         _wheel(folder, "rtree", pins["rtree"], "py3", "none", tag)  # one wheel, every Python 3
         for python in addon.pythons_for(platform):
             cp = "cp" + python.replace(".", "")
-            for name in ("manifold3d", "scipy", "OpenEXR", "pillow"):
+            for name in ("manifold3d", "scipy", "OpenEXR", "pillow", "scikit-learn"):
                 plat = "macosx_12_0_arm64" if (name, platform) == ("scipy", "macos-arm64") else tag
                 _wheel(folder, name.lower() if name == "OpenEXR" else name, pins[name], cp, cp, plat)
     return folder
