@@ -17,7 +17,7 @@ import trimesh
 from PIL import Image
 from scipy import ndimage
 
-from . import exr, raster
+from . import binvox, exr, raster
 from .camera import intrinsics, world_to_omni
 from .objio import read_obj, write_bytes_atomic, write_obj, write_text_atomic
 from .omni3d import annotation_record, image_record
@@ -83,8 +83,15 @@ def finalize_rgb(rgb_path: Path, noise_sigma: float, seed: int) -> None:
 def binvox_bytes(vertices: np.ndarray, faces: np.ndarray, dims, res: int = VOXEL_RES) -> bytes:
     """Occupancy of the GT mesh on a res^3 grid spanning its box's largest edge (binvox).
 
-    Surface voxels from dense surface samples, then the enclosed interior filled: solid for
-    closed meshes, a shell for open ones.
+    Parameters
+    ----------
+    vertices : (n, 3) float, the GT mesh in the object frame (metres)
+    faces : (m, 3) int
+    dims : [W, H, L] of its box
+
+    A voxel is occupied when the surface passes through it (dense surface samples) or it is
+    enclosed: solid for closed meshes, a shell for open ones. The header follows the binvox
+    convention (see :mod:`.binvox`): ``translate`` is the grid's minimum corner, ``scale`` its edge.
     """
     mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
     side = float(max(dims)) * 1.0001
@@ -95,11 +102,7 @@ def binvox_bytes(vertices: np.ndarray, faces: np.ndarray, dims, res: int = VOXEL
     grid = np.zeros((res, res, res), dtype=bool)
     grid[idx[:, 0], idx[:, 1], idx[:, 2]] = True
     grid = ndimage.binary_fill_holes(grid)
-    transform = np.eye(4)
-    transform[:3, :3] *= pitch
-    transform[:3, 3] = -side / 2 + pitch / 2
-    vox = trimesh.voxel.VoxelGrid(trimesh.voxel.encoding.DenseEncoding(grid), transform=transform)
-    return trimesh.exchange.binvox.export_binvox(vox)
+    return binvox.encode(grid, translate=(-side / 2,) * 3, scale=side)
 
 
 def write_gt_model(spec: dict, folder: Path) -> tuple[np.ndarray, np.ndarray]:
