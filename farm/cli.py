@@ -186,7 +186,7 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--wheels", type=Path, default=None, help="use the .whl files of this folder")
 
     p = sub.add_parser("bench", help="benchmarks (figures, not pass/fail)")
-    p.add_argument("what", choices=["catalog", "render", "farm", "damage", "look"], help="which benchmark")
+    p.add_argument("what", choices=["catalog", "render", "farm", "damage", "look", "envmap"], help="which benchmark")
     p.add_argument("--models", type=int, default=1030, help="synthetic catalog size (default: %(default)s)")
     p.add_argument("--out", type=Path, default=Path("out/bench"), help="scratch folder (default: %(default)s)")
     _workers_arg(p)
@@ -286,6 +286,8 @@ def _dispatch(args) -> int:
             bench.bench_damage(args.out)
         elif args.what == "look":
             bench.bench_look(args.out)
+        elif args.what == "envmap":
+            bench.bench_envmap(args.out)
         else:
             bench.bench_render(args.out)
         return 0

@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections import OrderedDict
 from pathlib import Path
 
 import bpy
@@ -23,10 +24,122 @@ FULL_LAYER, TARGET_LAYER = "Full", "Target"
 DISTRACTORS, FLOOR = "Distractors", "Floor"
 
 
-def reset() -> None:
-    """Empty factory scene and no orphan data: each scene starts from the same state."""
+#: Environment maps stay loaded between the scenes of one worker, up to this many MiB of decoded
+#: pixels (an 8192x4096 float map is 512 MiB); 0 turns the cache off. Env: PARCEL3D_ENVMAP_CACHE_MIB.
+ENVMAP_CACHE_MIB = 1024.0
+#: Width of the world's importance map for environment maps (Cycles' manual setting; height = width / 2).
+ENVMAP_IMPORTANCE_RES = 1024
+_PRISTINE = "Parcel3D pristine scene"  # an untouched copy of the factory scene, the template of every scene
+_UI_DATA = ("window_managers", "workspaces", "screens")
+_ENVMAPS: OrderedDict[str, dict] = OrderedDict()  # resolved path -> {"key", "image", "mib"}, least recent first
+
+
+def envmap_cache_mib() -> float:
+    try:
+        return float(os.environ.get("PARCEL3D_ENVMAP_CACHE_MIB", ENVMAP_CACHE_MIB))
+    except ValueError:
+        return ENVMAP_CACHE_MIB
+
+
+def _hard_reset() -> None:
     bpy.ops.wm.read_factory_settings(use_empty=True)
     bpy.data.orphans_purge(do_local_ids=True, do_linked_ids=True, do_recursive=True)
+    _ENVMAPS.clear()
+    if envmap_cache_mib() > 0:
+        pristine = bpy.context.scene.copy()
+        pristine.name = _PRISTINE
+        pristine.use_fake_user = True
+
+
+def reset() -> None:
+    """Empty factory scene and no orphan data: each scene starts from the same state.
+
+    Environment maps loaded by earlier scenes are kept (see :data:`ENVMAP_CACHE_MIB`): then,
+    instead of re-reading the factory file, every datablock except those images is removed
+    and the new scene is a copy of a factory scene kept untouched since the last factory
+    reset, so it has the factory settings, and a spec renders the same pixels either way.
+    """
+    pristine = bpy.data.scenes.get(_PRISTINE)
+    kept = [bpy.data.images.get(e["image"]) for e in _ENVMAPS.values()]
+    if pristine is None or not any(kept) or envmap_cache_mib() <= 0:
+        _hard_reset()
+        return
+    scene = pristine.copy()
+    bpy.context.window.scene = scene
+    keep = {pristine.name_full, scene.name_full, *(i.name_full for i in kept if i is not None)}
+    doomed = []
+    for attr in dir(bpy.data):
+        coll = getattr(bpy.data, attr, None)
+        if attr in _UI_DATA or not isinstance(coll, bpy.types.bpy_prop_collection):
+            continue
+        doomed += [i for i in coll if isinstance(i, bpy.types.ID) and i.name_full not in keep]
+    bpy.data.batch_remove(doomed)
+    scene.name = "Scene"
+    scene.use_fake_user = True  # a window's scene may count no user: keep it through the purge
+    bpy.data.orphans_purge(do_local_ids=True, do_linked_ids=True, do_recursive=True)
+    scene.use_fake_user = False
+    for path in [p for p, e in _ENVMAPS.items() if e["image"] not in bpy.data.images]:
+        del _ENVMAPS[path]
+
+
+def cached_envmaps() -> list[str]:
+    """Paths of the environment maps this session keeps loaded, least recently used first."""
+    return list(_ENVMAPS)
+
+
+def _file_key(path: Path) -> tuple[int, int]:
+    st = path.stat()
+    return st.st_size, st.st_mtime_ns
+
+
+def load_envmap(path: Path, cache: bool = True) -> bpy.types.Image:
+    """The environment map at ``path``; a broken file raises a one-line :class:`Parcel3DError` naming it.
+
+    ``cache`` (the farm): decoded once per session while it fits :data:`ENVMAP_CACHE_MIB` and its
+    file's size and modification time are unchanged. Without (the GUI), an image of the open file
+    with that path is reused and nothing is kept beyond the scene that uses it.
+    """
+    path = Path(path)
+    if not cache or envmap_cache_mib() <= 0:
+        try:
+            image = bpy.data.images.load(str(path), check_existing=True)
+            image.update()
+            if not image.has_data:
+                raise RuntimeError("no image data")
+        except RuntimeError as exc:
+            raise Parcel3DError(path, f"cannot load environment map: {exc}") from None
+        return image
+    real = os.path.realpath(path)
+    try:
+        key = _file_key(path)
+    except OSError as exc:
+        raise Parcel3DError(path, f"cannot load environment map: {exc.strerror or exc}") from None
+    entry = _ENVMAPS.get(real)
+    if entry is not None and entry["key"] == key and entry["image"] in bpy.data.images:
+        _ENVMAPS.move_to_end(real)
+        return bpy.data.images[entry["image"]]
+    if entry is not None:  # the file changed: drop the stale copy
+        del _ENVMAPS[real]
+        if entry["image"] in bpy.data.images:
+            bpy.data.images.remove(bpy.data.images[entry["image"]])
+    try:
+        image = bpy.data.images.load(str(path), check_existing=False)
+        image.update()  # decode now, so a broken file fails here, naming itself
+        if not image.has_data:
+            raise RuntimeError("no image data")
+    except RuntimeError as exc:
+        raise Parcel3DError(path, f"cannot load environment map: {exc}") from None
+    w, h = image.size
+    image.use_fake_user = True
+    # Blender drops a file image's decoded pixels after each render and decodes the file again for
+    # the next one (~2-4 s for 8k); a packed image keeps them (the packed file bytes cost its size).
+    image.pack()
+    _ENVMAPS[real] = {"key": key, "image": image.name, "mib": w * h * image.channels * (4 if image.is_float else 1) / 2**20}
+    while len(_ENVMAPS) > 1 and sum(e["mib"] for e in _ENVMAPS.values()) > envmap_cache_mib():
+        _, old = _ENVMAPS.popitem(last=False)  # least recently used; never the one just loaded
+        if old["image"] in bpy.data.images:
+            bpy.data.images.remove(bpy.data.images[old["image"]])
+    return image
 
 
 def new_scene(name: str) -> bpy.types.Scene:
@@ -108,7 +221,7 @@ def add_mesh_object(name: str, mesh_path: str, texture: str | None, matrix, pass
     return ob
 
 
-def _world(spec_env: dict, scene: bpy.types.Scene) -> None:
+def _world(spec_env: dict, scene: bpy.types.Scene, cache_maps: bool = False) -> None:
     world = bpy.data.worlds.new("Parcel3D world")
     scene.world = world
     nt = world.node_tree
@@ -119,12 +232,12 @@ def _world(spec_env: dict, scene: bpy.types.Scene) -> None:
     mapping.inputs["Rotation"].default_value = (0.0, 0.0, math.radians(spec_env["rotation_deg"]))
     nt.links.new(coord.outputs["Generated"], mapping.inputs["Vector"])
     if spec_env["kind"] == "map":
-        path = Path(spec_env["path"])
-        try:
-            image = bpy.data.images.load(str(path), check_existing=True)
-            image.pixels[0]  # force the load now so a broken file fails here, naming itself
-        except (RuntimeError, IndexError) as exc:
-            raise Parcel3DError(path, f"cannot load environment map: {exc}") from None
+        image = load_envmap(Path(spec_env["path"]), cache=cache_maps)
+        # Cycles' "automatic" importance map takes the map's own resolution: 33 s per render for an
+        # 8192x4096 map (6 s even for a tiny one); a fixed map is ~0.1-0.5 s and, being importance
+        # sampling only, changes the noise, not what converges.
+        world.cycles.sampling_method = "MANUAL"
+        world.cycles.sample_map_resolution = ENVMAP_IMPORTANCE_RES
         env = nt.nodes.new("ShaderNodeTexEnvironment")
         env.image = image
         nt.links.new(mapping.outputs["Vector"], env.inputs["Vector"])
@@ -256,7 +369,8 @@ def build_scene(spec: dict, *, exclude_distractors: tuple[int, ...] = (), scene:
     (an empty scene, see :func:`new_scene`) the spec is built into it and the rest of the open
     file is left alone (the GUI). Both give the same pixels.
     """
-    if scene is None:
+    farm = scene is None
+    if farm:
         reset()
         scene = bpy.context.scene
     root = scene.collection
@@ -272,7 +386,7 @@ def build_scene(spec: dict, *, exclude_distractors: tuple[int, ...] = (), scene:
               for d in spec["distractors"] if d["instance_id"] not in exclude_distractors]
     if spec["effects"]["floor"]:
         _floor(floor)
-    _world(spec["environment"], scene)
+    _world(spec["environment"], scene, cache_maps=farm)
     camera = _camera(spec, scene)
     _render_settings(spec, scene)
     _view_layers(scene)
