@@ -34,7 +34,7 @@ def test_import_gso_folder_with_zips_and_texture(blender, sample_pack):
     bpy = blender
     assert bpy.ops.parcel3d.import_gso(directory=str(sample_pack)) == {"FINISHED"}
     names = {ob.name for ob in bpy.data.objects}
-    assert "Bounce_Rubber_Ball" in names and "Trailrunner_Shoebox_42" in names and len(names) == 22
+    assert "Bounce_Rubber_Ball" in names and "Trailrunner_Shoebox_42" in names and len(names) == 24
     ob = bpy.data.objects["Polar_Fizz_Cola_12_Pack"]
     image_nodes = [n for n in ob.active_material.node_tree.nodes if n.type == "TEX_IMAGE"]
     assert image_nodes and image_nodes[0].image.size[0] == 512

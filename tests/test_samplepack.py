@@ -13,7 +13,7 @@ def digest_tree(root: Path) -> dict:
 def test_sample_pack_is_byte_deterministic(sample_pack, tmp_path):
     again = build_sample_pack(tmp_path / "again", quiet=True)
     assert digest_tree(again) == digest_tree(sample_pack)
-    assert len(load_products()) == 22
+    assert len(load_products()) == 24
 
 
 def test_rebuild_is_skipped_when_up_to_date(sample_pack):
