@@ -68,6 +68,7 @@ bench: sample-pack
 	$(PY) -m farm bench farm
 	$(PY) -m farm bench damage
 	$(PY) -m farm bench look
+	$(PY) -m farm bench envmap
 
 # The Blender extension, with the wheels of the packages Blender does not ship (pip downloads them).
 addon: $(STAMP)

@@ -22,7 +22,7 @@ stages (each idempotent and resumable):
   textures    bake the cardboard texture set (brown corrugated, white mailer, grey recycled boards)
   lookbook    contact sheet of baked boards and decorated parcels under two env maps
   labels      decal artwork: shipping labels with scannable barcodes, fragile labels, logos
-  envmaps     six authored environment maps (warehouse aisle, office, hallway, loading dock, doorstep, living room)
+  envmaps     twelve authored environment maps (six rooms by day and by night; 2048x1024 EXR)
   plan        missing asset stages, then every scene spec -> OUT/specs/scenes.jsonl
   render      render a shard of the specs (one persistent Blender session)
   merge       per-scene annotations -> Parcel3D_<split>.json (Omni3D)
@@ -136,9 +136,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fragile", type=int, default=16)
     p.add_argument("--logos", type=int, default=50)
 
-    p = sub.add_parser("envmaps", help="authored HDR environment maps: six procedural rooms rendered as panoramas")
+    p = sub.add_parser("envmaps", help="authored HDR environment maps: procedural rooms rendered as panoramas",
+                       description="Render the recipes of core/envmap_rooms.py as equirectangular EXRs. A map is "
+                                   "re-rendered exactly when its recipe, size, samples or the builder's code changed "
+                                   "(key in NAME.json) or its EXR is not the one recorded there.")
     p.add_argument("--out", type=Path, default=Path("out/envmaps"), help="folder (default: %(default)s)")
-    p.add_argument("--samples", type=int, default=8, help="Cycles samples, denoised (default: %(default)s)")
+    p.add_argument("--size", type=int, nargs=2, default=[2048, 1024], metavar=("W", "H"),
+                   help="panorama size, 2:1 (default: %(default)s)")
+    p.add_argument("--samples", type=int, default=4, help="Cycles samples, OIDN-denoised (default: %(default)s)")
+    p.add_argument("--sheet", action="store_true", help="also write OUT/contact_sheet.png (all maps, tone-mapped)")
     _workers_arg(p)
 
     p = sub.add_parser("plan", help="asset stages that are missing, then every scene spec",
@@ -263,7 +269,14 @@ def _dispatch(args) -> int:
     if args.command == "envmaps":
         from .stages.envmaps import run_envmaps
 
-        return 0 if len(run_envmaps(args.out, args.workers, samples=args.samples)) == 6 else 1
+        from parcel3d.core.envmap_rooms import ROOMS
+
+        if args.size[0] != 2 * args.size[1]:
+            print(f"error: --size {args.size[0]} {args.size[1]}: an equirectangular map is twice as wide as high",
+                  file=sys.stderr)
+            return 2
+        made = run_envmaps(args.out, args.workers, size=tuple(args.size), samples=args.samples, sheet=args.sheet)
+        return 0 if len(made) == len(ROOMS) else 1
     if args.command == "labels":
         from parcel3d.core.labels import write_label_set
 

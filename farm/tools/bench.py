@@ -82,8 +82,8 @@ def _psnr(a: np.ndarray, b: np.ndarray) -> float:
     return float("inf") if mse == 0 else 10 * np.log10(255.0 ** 2 / mse)
 
 
-def _bench_spec(out: Path, width: int, height: int, samples: int, threshold: float, denoise: bool) -> dict:
-    """The first demo scene (with distractors, if any has them) at the given render settings."""
+def _bench_plan(out: Path) -> list[dict]:
+    """The grounded-preset demo plan (2 scenes per group) with the shared HDRI when present."""
     import json as _json
 
     from ..stages.plan import run_plan
@@ -93,59 +93,143 @@ def _bench_spec(out: Path, width: int, height: int, samples: int, threshold: flo
         overrides.append(f'assets.hdri=["{SHARED_HDRI}"]')
     manifest = load_manifest(DEFAULT_MANIFEST, overrides)
     specs_path = out / "plan" / "specs" / "scenes.jsonl"
-    if not specs_path.is_file():
+    if not specs_path.is_file() or not specs_path.read_text().strip():
+        build_sample_pack(DEFAULT_MANIFEST.parent / "out" / "sample_pack", quiet=True)
         run_plan(manifest, out / "plan", 2)
-    specs = [_json.loads(l) for l in specs_path.read_text().splitlines()]
-    spec = next((s for s in specs if s["distractors"]), specs[0])
+    return [_json.loads(line) for line in specs_path.read_text().splitlines()]
+
+
+def _bench_spec(out: Path, width: int, height: int, samples: int, threshold: float, denoise: bool,
+                spec: dict | None = None, seed: int | None = None) -> dict:
+    """A plan scene (default: the first with distractors) at the given render settings, sensor noise off."""
+    from parcel3d.core.spec import spec_hash
+
+    if spec is None:
+        specs = _bench_plan(out)
+        spec = next((s for s in specs if s["distractors"]), specs[0])
     scale_spec = dict(spec)
     scale_spec["render"] = {**spec["render"], "width": width, "height": height, "samples": samples,
                             "adaptive_threshold": threshold, "denoise": denoise}
-    from parcel3d.core.spec import spec_hash
-
+    if seed is not None:
+        scale_spec["render"]["seed"] = int(seed)
+    scale_spec["effects"] = {**spec["effects"], "noise_sigma": 0.0}  # seeded sensor noise would cap every PSNR
     scale_spec["hash"] = spec_hash(scale_spec)
     return scale_spec
 
 
 SHARED_HDRI = DEFAULT_MANIFEST.parent.parent / "shared" / "hdri" / "venice_sunset_1k.hdr"
+#: The reference render's Cycles seed differs from the measured renders' by this much (an independent estimate).
+REFERENCE_SEED_OFFSET = 7919
+#: Margin around the target's projected box of the region the reference renders (fraction of its size).
+REFERENCE_MARGIN = 0.15
+
+
+def _reference_crop(spec: dict, region, folder: Path) -> np.ndarray:
+    """Render only ``region`` = (x0, y0, x1, y1) pixels of ``spec``'s frame (Cycles border, same pixel grid)."""
+    import bpy
+    from PIL import Image
+
+    from parcel3d.bl.scene import build_scene
+
+    build_scene(spec)
+    scene = bpy.context.scene
+    w, h = spec["render"]["width"], spec["render"]["height"]
+    x0, y0, x1, y1 = region
+    scene.render.use_border, scene.render.use_crop_to_border = True, True
+    scene.render.border_min_x, scene.render.border_max_x = x0 / w, x1 / w
+    scene.render.border_min_y, scene.render.border_max_y = (h - y1) / h, (h - y0) / h  # Blender's y is up
+    scene.view_layers["Target"].use = False  # the reference needs the picture only
+    bpy.ops.render.render(write_still=False, scene=scene.name)
+    settings = scene.render.image_settings
+    settings.media_type, settings.file_format, settings.color_mode, settings.color_depth = "IMAGE", "PNG", "RGB", "8"
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "reference.png"
+    bpy.data.images["Render Result"].save_render(str(path), scene=scene)
+    img = np.asarray(Image.open(path).convert("RGB"))
+    if img.shape[:2] != (y1 - y0, x1 - x0):
+        raise RuntimeError(f"{path}: reference crop is {img.shape[1]}x{img.shape[0]}, expected {x1 - x0}x{y1 - y0}")
+    return img
+
+
+def _bench_scenes(out: Path, count: int) -> list[dict]:
+    """``count`` different plan scenes: the first with distractors, then damaged ones, then any."""
+    specs = _bench_plan(out)
+    chosen = [next((s for s in specs if s["distractors"]), specs[0])]
+    for s in [s for s in specs if s["target"]["damage"]] + specs:
+        if len(chosen) < count and all(s["index"] != c["index"] for c in chosen):
+            chosen.append(s)
+    return chosen
 
 
 def bench_render(out: Path, samples: int = 128, fast_samples: int = 32, fast_threshold: float = 0.05,
-                 ref_samples: int = 1024, psnr_scale: float = 1 / 3) -> None:
-    """Per-image wall time split at 1080x720, and PSNR of the fast setting against a reference."""
+                 ref_samples: int = 1024, scenes: int = 2, width: int = 1080, height: int = 720) -> None:
+    """Fast vs paper setting at 1080x720 on ``scenes`` scenes: wall time split, time ratio, and PSNR of
+    both against an independent reference (``ref_samples`` samples, another Cycles seed, no denoiser)
+    rendered over the target's region of the same frame."""
     from PIL import Image
 
     from parcel3d.bl.render import render_spec
 
     os.environ.setdefault("PARCEL3D_NO_PROGRESS", "1")
     out = Path(out) / "render"
-    rows = []
-    for label, n, thr, dn in (("paper: 128 samples", samples, 0.0, False),
-                              (f"fast: adaptive {fast_threshold:g}, <= {fast_samples} samples, OIDN", fast_samples,
-                               fast_threshold, True)):
-        spec = _bench_spec(out, 1080, 720, n, thr, dn)
+    t_start = time.perf_counter()
+    settings = (("paper", f"paper: {samples} samples", samples, 0.0, False),
+                ("fast", f"fast: adaptive {fast_threshold:g}, <= {fast_samples} samples, OIDN", fast_samples,
+                 fast_threshold, True))
+    results = []
+    for base in _bench_scenes(out, scenes):
+        row = {"scene": base["scene_id"], "model": base["target"]["model"], "damaged": bool(base["target"]["damage"]),
+               "env": Path(base["environment"].get("path", "procedural sky")).name, "settings": {}}
+        images = {}
+        for key, label, n, thr, dn in settings:
+            spec = _bench_spec(out, width, height, n, thr, dn, spec=base)
+            t0 = time.perf_counter()
+            rec, timings = render_spec(spec, out / key)
+            wall = time.perf_counter() - t0
+            images[key] = np.asarray(Image.open(out / key / rec["image"]["file_path"]).convert("RGB"))
+            row["settings"][key] = {"label": label, "wall": wall, "timings": timings}
+            print(f"  {base['scene_id']} {label}: {wall:.1f} s", flush=True)
+            if key == "paper":
+                x0, y0, x1, y1 = rec["annotations"][0]["bbox2D_tight"]
+        mx, my = REFERENCE_MARGIN * (x1 - x0), REFERENCE_MARGIN * (y1 - y0)
+        region = (max(0, int(x0 - mx)), max(0, int(y0 - my)), min(width, int(np.ceil(x1 + mx))),
+                  min(height, int(np.ceil(y1 + my))))
+        ref_spec = _bench_spec(out, width, height, ref_samples, 0.0, False, spec=base,
+                               seed=int(base["render"]["seed"]) + REFERENCE_SEED_OFFSET)
         t0 = time.perf_counter()
-        _, timings = render_spec(spec, out / label.split(":")[0])
-        wall = time.perf_counter() - t0
-        rows.append((label, wall, timings))
-        print(f"  {label}: {wall:.1f} s", flush=True)
-    w, h = round(1080 * psnr_scale), round(720 * psnr_scale)
-    images = {}
-    for label, n, thr, dn in (("reference", ref_samples, 0.0, False), ("fast", fast_samples, fast_threshold, True),
-                              ("paper", samples, 0.0, False)):
-        spec = _bench_spec(out, w, h, n, thr, dn)
-        rec, _ = render_spec(spec, out / f"psnr_{label}")
-        images[label] = np.asarray(Image.open(out / f"psnr_{label}" / rec["image"]["file_path"]))
+        ref = _reference_crop(ref_spec, region, out / "reference" / base["scene_id"])
+        row["ref_wall"] = time.perf_counter() - t0
+        row["region"] = region
+        crop = lambda img: img[region[1]:region[3], region[0]:region[2]]  # noqa: E731
+        for key in images:
+            row["settings"][key]["psnr"] = _psnr(crop(images[key]), ref)
+        # the reference's own noise: paper and reference are independent unbiased estimates, so
+        # MSE(paper, ref) = v/samples + v/ref_samples and the reference alone holds v/ref_samples of it
+        share = (1 / ref_samples) / (1 / samples + 1 / ref_samples)
+        row["ref_floor"] = row["settings"]["paper"]["psnr"] - 10 * np.log10(share)
+        results.append(row)
+    total = time.perf_counter() - t_start
     print()
     env = SHARED_HDRI.name if SHARED_HDRI.is_file() else "procedural sky (no ../shared/hdri)"
-    print("== bench: render (1080x720, Cycles CPU, %d cores; grounded preset, %s) ==" % (os.cpu_count() or 1, env))
-    print(f"{'setting':<42} {'wall s':>7} {'build':>7} {'render':>7} {'write':>7} {'annotate':>8} {'not Cycles':>11}")
-    for label, wall, t in rows:
-        other = wall - t["render"]
-        print(f"{label:<42} {wall:7.1f} {t['build']:7.2f} {t['render']:7.1f} {t['write']:7.2f} {t['annotate']:8.2f} "
-              f"{100 * other / wall:10.1f}%")
+    print(f"== bench: render ({width}x{height}, Cycles CPU, {os.cpu_count() or 1} cores; grounded preset, {env}; "
+          f"sensor noise off) ==")
+    print(f"{'scene':<14} {'setting':<42} {'wall s':>7} {'build':>6} {'render':>7} {'write':>6} {'annot.':>6} "
+          f"{'not Cycles':>10} {'PSNR dB':>8}")
+    for row in results:
+        for key, s_ in row["settings"].items():
+            t = s_["timings"]
+            print(f"{row['scene']:<14} {s_['label']:<42} {s_['wall']:7.1f} {t['build']:6.2f} {t['render']:7.1f} "
+                  f"{t['write']:6.2f} {t['annotate']:6.2f} {100 * (s_['wall'] - t['render']) / s_['wall']:9.1f}% "
+                  f"{s_['psnr']:8.2f}")
+    for row in results:
+        paper, fast = row["settings"]["paper"], row["settings"]["fast"]
+        x0, y0, x1, y1 = row["region"]
+        print(f"{row['scene']} ({row['model']}{', damaged' if row['damaged'] else ''}; {row['env']}): fast is "
+              f"{paper['wall'] / fast['wall']:.2f}x faster; PSNR over the target's region {x1 - x0}x{y1 - y0} vs "
+              f"{ref_samples} samples (seed +{REFERENCE_SEED_OFFSET}, {row['ref_wall']:.0f} s): fast "
+              f"{fast['psnr']:.2f} dB, paper {paper['psnr']:.2f} dB; the reference's own noise ~{row['ref_floor']:.1f} dB")
     print("goal: everything that is not Cycles' own render time <= 5% of the image's wall time")
-    print(f"PSNR at {w}x{h} against {ref_samples} samples: fast {_psnr(images['fast'], images['reference']):.2f} dB, "
-          f"paper 128 samples {_psnr(images['paper'], images['reference']):.2f} dB")
+    print(f"bench render took {total / 60:.1f} min")
 
 
 def _tiny_specs(out: Path, per_group: int, width: int, height: int, samples: int) -> Path:
