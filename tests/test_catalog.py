@@ -130,8 +130,8 @@ def test_variants_command_builds_resumes_and_matches_factors(sample_catalog, dem
     catalog_path, doc = sample_catalog
     out = tmp_path / "scaled"
     built, done, errors = run_variants(catalog_path, out, demo_manifest, workers=2)
-    assert (built, done, errors) == (12, 0, [])
-    assert run_variants(catalog_path, out, demo_manifest, workers=2)[:2] == (0, 12)  # resumed, nothing redone
+    assert (built, done, errors) == (14, 0, [])
+    assert run_variants(catalog_path, out, demo_manifest, workers=2)[:2] == (0, 14)  # resumed, nothing redone
     entry = next(m for m in doc["models"] if m["name"] == "Polar_Fizz_Cola_12_Pack")
     record = json.loads((out / entry["name"] / "variants.json").read_text())
     assert len(record["variants"]) == 10
