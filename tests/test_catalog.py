@@ -63,15 +63,16 @@ def test_deterministic_and_independent_of_worker_count(sample_pack, demo_manifes
     a = run_catalog([str(sample_pack)], tmp_path / "a" / "catalog.json", demo_manifest, workers=1)
     b = run_catalog([str(sample_pack)], tmp_path / "b" / "catalog.json", demo_manifest, workers=2)
     assert (tmp_path / "a/catalog.json").read_bytes() == (tmp_path / "b/catalog.json").read_bytes()
-    assert a.pop("_stats") == {"scored": 22, "reused": 0, "skipped": 0}
+    assert a.pop("_stats") == {"scored": 24, "reused": 0, "skipped": 0}
+    assert b.pop("_stats")["scored"] == 24 and b == a
     again = run_catalog([str(sample_pack)], tmp_path / "a" / "catalog.json", demo_manifest, workers=2)
-    assert again.pop("_stats") == {"scored": 0, "reused": 22, "skipped": 0}  # keyed by content: nothing rescored
+    assert again.pop("_stats") == {"scored": 0, "reused": 24, "skipped": 0}  # keyed by content: nothing rescored
     assert json.dumps(again, sort_keys=True) == json.dumps(a, sort_keys=True)
     # the same models under another root path (moved, renamed): same bytes, nothing rescored
     moved = tmp_path / "elsewhere" / "pack"
     shutil.copytree(sample_pack, moved)
     c = run_catalog([str(moved)], tmp_path / "a" / "catalog.json", demo_manifest, workers=2)
-    assert c.pop("_stats")["reused"] == 22 and json.dumps(c, sort_keys=True) == json.dumps(a, sort_keys=True)
+    assert c.pop("_stats")["reused"] == 24 and json.dumps(c, sort_keys=True) == json.dumps(a, sort_keys=True)
 
 
 def _model(root: Path, name: str, obj_text: str, meta: str | None = None):
@@ -143,9 +144,9 @@ def test_variants_command_builds_resumes_and_matches_factors(sample_catalog, dem
     catalog_path, doc = sample_catalog
     out = tmp_path / "scaled"
     first = run_variants(catalog_path, out, demo_manifest, workers=2)
-    assert (first["built"], first["reused"], first["failed"]) == (12, 0, [])
+    assert (first["built"], first["reused"], first["failed"]) == (14, 0, [])
     again = run_variants(catalog_path, out, demo_manifest, workers=2)
-    assert (again["built"], again["reused"]) == (0, 12)  # resumed, nothing redone
+    assert (again["built"], again["reused"]) == (0, 14)  # resumed, nothing redone
     entry = next(m for m in doc["models"] if m["name"] == "Polar_Fizz_Cola_12_Pack")
     record = json.loads((out / entry["name"] / "variants.json").read_text())
     assert len(record["variants"]) == 10

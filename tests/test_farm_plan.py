@@ -26,7 +26,7 @@ def test_plan_command_is_deterministic_and_skips_when_up_to_date(sample_pack, tm
     assert any(s["texture"]["kind"] == "cardboard" for s in looks) and any(s["decals"] for s in looks)
     again = subprocess.run(args, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert "plan: up to date" in again.stdout
-    assert "catalog: 0 scored, 22 unchanged" in again.stdout and "variants: 0 models built, 12 unchanged" in again.stdout
+    assert "catalog: 0 scored, 24 unchanged" in again.stdout and "variants: 0 models built, 14 unchanged" in again.stdout
     three = subprocess.run(args + ["--num-shards", "3"], cwd=REPO, capture_output=True, text=True, timeout=300)
     shards = sorted((tmp_path / "rel/specs").glob("shard-*-of-00003.jsonl"))
     assert three.returncode == 0 and [p.name for p in shards][0] == "shard-00000-of-00003.jsonl"

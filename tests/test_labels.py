@@ -40,6 +40,7 @@ def test_label_set_is_complete_deterministic_and_rgba(tmp_path):
     assert [i["kind"] for i in a["items"]].count("logo") >= 50
     digest = lambda root: [hashlib.sha256((root / i["file"]).read_bytes()).hexdigest() for i in a["items"]]
     assert digest(tmp_path / "a") == digest(tmp_path / "b")
+    assert b["items"] == a["items"]  # same records, not only the same pixels
     assert Image.open(tmp_path / "a" / a["items"][0]["file"]).mode == "RGBA"
     words = {i["word"] for i in a["items"] if i["kind"] == "fragile"}
     assert len(words) >= 4  # several languages

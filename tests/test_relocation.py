@@ -117,7 +117,7 @@ def test_a_release_moves_between_folders_checkouts_and_gso_roots(sample_pack, tm
     checkout = _checkout_copy(site_b / "code")
     again = ok(farm("plan", "--manifest", _manifest(site_b / "m.json", gso_b, maps_b), "--out", b, "--num-shards", "2",
                     "--workers", "2", cwd=checkout))
-    assert "plan: up to date" in again.stdout and "catalog: 0 scored, 22 unchanged" in again.stdout
+    assert "plan: up to date" in again.stdout and "catalog: 0 scored, 24 unchanged" in again.stdout
     assert [json.loads(l)["hash"] for l in (b / "specs/scenes.jsonl").read_text().splitlines()] == hashes
     ok(farm("render", "--out", b, "--shard", 1, "--num-shards", 2, cwd=checkout))
     ok(farm("release", "--out", b, cwd=checkout))  # merge + validate pass

@@ -12,7 +12,8 @@ from pathlib import Path
 
 from parcel3d.core.atomic import link_or_copy, write_text_atomic
 from parcel3d.core.catalog import resolved_files
-from parcel3d.core.env_images import SUFFIXES, env_luminance, env_size
+from parcel3d.core.env_images import measure_envmap
+from parcel3d.core.panorama import list_panoramas
 from parcel3d.core.errors import ConfigError, Parcel3DError
 from parcel3d.core.hashing import content_key
 from parcel3d.core.jsonfile import read_json_object
@@ -61,16 +62,12 @@ def import_models(catalog: dict, roots: Roots, out: Path, classes=("distractor",
 
 
 def envmap_files(paths: list[str]) -> list[Path]:
-    """Environment map files from manifest entries (files or folders), sorted; a missing entry is an error."""
-    found = []
+    """Environment map files from manifest entries (files or folders, searched recursively), sorted;
+    one file per asset (of Poly Haven's resolutions and formats the largest); a missing entry is an error."""
     for p in map(Path, paths):
-        if p.is_dir():
-            found += sorted(f for f in p.iterdir() if f.suffix.lower() in SUFFIXES and not f.name.startswith("."))
-        elif p.is_file():
-            found.append(p)
-        else:
+        if not p.exists():
             raise ConfigError(p, "environment map path (assets.hdri) does not exist")
-    return found
+    return [Path(f) for f in list_panoramas(paths)]
 
 
 def import_envmaps(paths: list[str], out: Path) -> tuple[list[dict], list[str]]:
@@ -97,16 +94,15 @@ def import_envmaps(paths: list[str], out: Path) -> tuple[list[dict], list[str]]:
             names[name] = src
             sha = cached_sha256(src)
             target = out / f"{name}{src.suffix.lower()}"
-            if sha in known:
+            if known.get(sha, (None, None))[1] is not None:
                 (width, height), luminance = known[sha]
-            else:
-                width, height = env_size(src)  # decodes: a broken map stops here, naming itself
-                luminance = env_luminance(src)
+            else:  # decodes every pixel: a broken map stops here, naming itself
+                (width, height), luminance = measure_envmap(src)
             if not (target.is_file() and cached_sha256(target) == sha):
                 link_or_copy(src, target)
                 copied += 1
             items.append({"name": name, "file": target.name, "size": [width, height], "sha256": sha,
-                          "luminance": None if luminance is None else round(luminance, 6)})
+                          "luminance": round(luminance, 6)})
         except Parcel3DError as exc:
             failed.append(str(exc))
     key = content_key({"stage": IMPORT_STAGE, "items": items})

@@ -83,68 +83,159 @@ def _psnr(a: np.ndarray, b: np.ndarray) -> float:
     return float("inf") if mse == 0 else 10 * np.log10(255.0 ** 2 / mse)
 
 
-def _bench_spec(out: Path, width: int, height: int, samples: int, threshold: float, denoise: bool,
-                extra: tuple[str, ...] = ()) -> dict:
-    """The first demo scene (with distractors, if any has them) at the given render settings."""
+def _bench_plan(out: Path) -> list[dict]:
+    """The grounded-preset demo plan (2 scenes per group) with the shared HDRI when present."""
     import json as _json
 
     from ..stages.plan import run_plan
 
-    overrides = ["scenes.per_group=2", "scenes.preset=grounded", *extra]
+    overrides = ["scenes.per_group=2", "scenes.preset=grounded"]
     if SHARED_HDRI.is_file():  # a real environment makes the benchmark scene realistic (one map: shared)
         overrides += [f'assets.hdri=["{SHARED_HDRI}"]', 'assets.shared_across_splits=["envmaps"]']
     manifest = load_manifest(DEFAULT_MANIFEST, overrides)
     specs_path = out / "plan" / layout.SCENES_JSONL
-    if not specs_path.is_file():
+    if not specs_path.is_file() or not specs_path.read_text().strip():
+        build_sample_pack(DEFAULT_MANIFEST.parent / "out" / "sample_pack", quiet=True)
         run_plan(manifest, out / "plan", 2)
-    specs = [_json.loads(l) for l in specs_path.read_text().splitlines()]
-    spec = next((s for s in specs if s["distractors"]), specs[0])
-    from parcel3d.core.spec import with_hash
+    return [_json.loads(line) for line in specs_path.read_text().splitlines()]
 
-    return with_hash({**spec, "render": {**spec["render"], "width": width, "height": height, "samples": samples,
-                                          "adaptive_threshold": threshold, "denoise": denoise}})
+
+def _bench_spec(out: Path, width: int, height: int, samples: int, threshold: float, denoise: bool,
+                spec: dict | None = None, seed: int | None = None) -> dict:
+    """A plan scene (default: the first with distractors) at the given render settings, sensor noise off."""
+    from parcel3d.core.spec import spec_hash
+
+    if spec is None:
+        specs = _bench_plan(out)
+        spec = next((s for s in specs if s["distractors"]), specs[0])
+    scale_spec = dict(spec)
+    scale_spec["render"] = {**spec["render"], "width": width, "height": height, "samples": samples,
+                            "adaptive_threshold": threshold, "denoise": denoise}
+    if seed is not None:
+        scale_spec["render"]["seed"] = int(seed)
+    scale_spec["effects"] = {**spec["effects"], "noise_sigma": 0.0}  # seeded sensor noise would cap every PSNR
+    scale_spec["hash"] = spec_hash(scale_spec)
+    return scale_spec
 
 
 SHARED_HDRI = DEFAULT_MANIFEST.parent.parent / "shared" / "hdri" / "venice_sunset_1k.hdr"
+#: The reference render's Cycles seed differs from the measured renders' by this much (an independent estimate).
+REFERENCE_SEED_OFFSET = 7919
+#: Margin around the target's projected box of the region the reference renders (fraction of its size).
+REFERENCE_MARGIN = 0.15
+
+
+def _reference_crop(spec: dict, release: Path, region, folder: Path) -> np.ndarray:
+    """Render only ``region`` = (x0, y0, x1, y1) pixels of ``spec``'s frame (Cycles border, same pixel grid)."""
+    import bpy
+    from PIL import Image
+
+    from parcel3d.bl.compat import set_output_format
+    from parcel3d.bl.scene import build_scene
+    from parcel3d.core.registry import Registry
+    from parcel3d.core.spec_files import resolve
+
+    build_scene(spec, resolve(spec, Registry.load(release)))
+    scene = bpy.context.scene
+    w, h = spec["render"]["width"], spec["render"]["height"]
+    x0, y0, x1, y1 = region
+    scene.render.use_border, scene.render.use_crop_to_border = True, True
+    scene.render.border_min_x, scene.render.border_max_x = x0 / w, x1 / w
+    scene.render.border_min_y, scene.render.border_max_y = (h - y1) / h, (h - y0) / h  # Blender's y is up
+    scene.view_layers["Target"].use = False  # the reference needs the picture only
+    bpy.ops.render.render(write_still=False, scene=scene.name)
+    settings = scene.render.image_settings
+    set_output_format(settings, "PNG", "IMAGE")
+    settings.color_mode, settings.color_depth = "RGB", "8"
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "reference.png"
+    bpy.data.images["Render Result"].save_render(str(path), scene=scene)
+    img = np.asarray(Image.open(path).convert("RGB"))
+    if img.shape[:2] != (y1 - y0, x1 - x0):
+        raise RuntimeError(f"{path}: reference crop is {img.shape[1]}x{img.shape[0]}, expected {x1 - x0}x{y1 - y0}")
+    return img
+
+
+def _bench_scenes(out: Path, count: int) -> list[dict]:
+    """``count`` different plan scenes: the first with distractors, then damaged ones, then any."""
+    specs = _bench_plan(out)
+    chosen = [next((s for s in specs if s["distractors"]), specs[0])]
+    for s in [s for s in specs if s["target"]["damage"]] + specs:
+        if len(chosen) < count and all(s["index"] != c["index"] for c in chosen):
+            chosen.append(s)
+    return chosen
 
 
 def bench_render(out: Path, samples: int = 128, fast_samples: int = 32, fast_threshold: float = 0.05,
-                 ref_samples: int = 1024, psnr_scale: float = 1 / 3) -> None:
-    """Per-image wall time split at 1080x720, and PSNR of the fast setting against a reference."""
+                 ref_samples: int = 1024, scenes: int = 2, width: int = 1080, height: int = 720) -> None:
+    """Fast vs paper setting at 1080x720 on ``scenes`` scenes: wall time split, time ratio, and PSNR of
+    both against an independent reference (``ref_samples`` samples, another Cycles seed, no denoiser)
+    rendered over the target's region of the same frame."""
     from PIL import Image
 
     from parcel3d.bl.render import render_spec
 
     os.environ.setdefault("PARCEL3D_NO_PROGRESS", "1")
     out = Path(out) / "render"
-    rows = []
-    for label, n, thr, dn in (("paper: 128 samples", samples, 0.0, False),
-                              (f"fast: adaptive {fast_threshold:g}, <= {fast_samples} samples, OIDN", fast_samples,
-                               fast_threshold, True)):
-        spec = _bench_spec(out, 1080, 720, n, thr, dn)
+    t_start = time.perf_counter()
+    settings = (("paper", f"paper: {samples} samples", samples, 0.0, False),
+                ("fast", f"fast: adaptive {fast_threshold:g}, <= {fast_samples} samples, OIDN", fast_samples,
+                 fast_threshold, True))
+    results = []
+    for base in _bench_scenes(out, scenes):
+        row = {"scene": base["scene_id"], "model": base["target"]["model"], "damaged": bool(base["target"]["damage"]),
+               "env": base["environment"].get("asset", "procedural sky"), "settings": {}}
+        images = {}
+        for key, label, n, thr, dn in settings:
+            spec = _bench_spec(out, width, height, n, thr, dn, spec=base)
+            t0 = time.perf_counter()
+            folder = out / key / base["scene_id"]
+            rec, timings = render_spec(spec, out / "plan", folder=folder)
+            wall = time.perf_counter() - t0
+            images[key] = np.asarray(Image.open(folder / "rgb.png").convert("RGB"))
+            row["settings"][key] = {"label": label, "wall": wall, "timings": timings}
+            print(f"  {base['scene_id']} {label}: {wall:.1f} s", flush=True)
+            if key == "paper":
+                x0, y0, x1, y1 = rec["annotations"][0]["bbox2D_tight"]
+        mx, my = REFERENCE_MARGIN * (x1 - x0), REFERENCE_MARGIN * (y1 - y0)
+        region = (max(0, int(x0 - mx)), max(0, int(y0 - my)), min(width, int(np.ceil(x1 + mx))),
+                  min(height, int(np.ceil(y1 + my))))
+        ref_spec = _bench_spec(out, width, height, ref_samples, 0.0, False, spec=base,
+                               seed=int(base["render"]["seed"]) + REFERENCE_SEED_OFFSET)
         t0 = time.perf_counter()
-        _, timings = render_spec(spec, out / "plan", folder=out / label.split(":")[0])
-        wall = time.perf_counter() - t0
-        rows.append((label, wall, timings))
-        print(f"  {label}: {wall:.1f} s", flush=True)
-    w, h = round(1080 * psnr_scale), round(720 * psnr_scale)
-    images = {}
-    for label, n, thr, dn in (("reference", ref_samples, 0.0, False), ("fast", fast_samples, fast_threshold, True),
-                              ("paper", samples, 0.0, False)):
-        spec = _bench_spec(out, w, h, n, thr, dn)
-        render_spec(spec, out / "plan", folder=out / f"psnr_{label}")
-        images[label] = np.asarray(Image.open(out / f"psnr_{label}" / "rgb.png"))
+        ref = _reference_crop(ref_spec, out / "plan", region, out / "reference" / base["scene_id"])
+        row["ref_wall"] = time.perf_counter() - t0
+        row["region"] = region
+        crop = lambda img: img[region[1]:region[3], region[0]:region[2]]  # noqa: E731
+        for key in images:
+            row["settings"][key]["psnr"] = _psnr(crop(images[key]), ref)
+        # the reference's own noise: paper and reference are independent unbiased estimates, so
+        # MSE(paper, ref) = v/samples + v/ref_samples and the reference alone holds v/ref_samples of it
+        share = (1 / ref_samples) / (1 / samples + 1 / ref_samples)
+        row["ref_floor"] = row["settings"]["paper"]["psnr"] - 10 * np.log10(share)
+        results.append(row)
+    total = time.perf_counter() - t_start
     print()
     env = SHARED_HDRI.name if SHARED_HDRI.is_file() else "procedural sky (no ../shared/hdri)"
-    print("== bench: render (1080x720, Cycles CPU, %d cores; grounded preset, %s) ==" % (os.cpu_count() or 1, env))
-    print(f"{'setting':<42} {'wall s':>7} {'build':>7} {'render':>7} {'write':>7} {'annotate':>8} {'not Cycles':>11}")
-    for label, wall, t in rows:
-        other = wall - t["render"]
-        print(f"{label:<42} {wall:7.1f} {t['build']:7.2f} {t['render']:7.1f} {t['write']:7.2f} {t['annotate']:8.2f} "
-              f"{100 * other / wall:10.1f}%")
+    print(f"== bench: render ({width}x{height}, Cycles CPU, {os.cpu_count() or 1} cores; grounded preset, {env}; "
+          f"sensor noise off) ==")
+    print(f"{'scene':<14} {'setting':<42} {'wall s':>7} {'build':>6} {'render':>7} {'write':>6} {'annot.':>6} "
+          f"{'not Cycles':>10} {'PSNR dB':>8}")
+    for row in results:
+        for key, s_ in row["settings"].items():
+            t = s_["timings"]
+            print(f"{row['scene']:<14} {s_['label']:<42} {s_['wall']:7.1f} {t['build']:6.2f} {t['render']:7.1f} "
+                  f"{t['write']:6.2f} {t['annotate']:6.2f} {100 * (s_['wall'] - t['render']) / s_['wall']:9.1f}% "
+                  f"{s_['psnr']:8.2f}")
+    for row in results:
+        paper, fast = row["settings"]["paper"], row["settings"]["fast"]
+        x0, y0, x1, y1 = row["region"]
+        print(f"{row['scene']} ({row['model']}{', damaged' if row['damaged'] else ''}; {row['env']}): fast is "
+              f"{paper['wall'] / fast['wall']:.2f}x faster; PSNR over the target's region {x1 - x0}x{y1 - y0} vs "
+              f"{ref_samples} samples (seed +{REFERENCE_SEED_OFFSET}, {row['ref_wall']:.0f} s): fast "
+              f"{fast['psnr']:.2f} dB, paper {paper['psnr']:.2f} dB; the reference's own noise ~{row['ref_floor']:.1f} dB")
     print("goal: everything that is not Cycles' own render time <= 5% of the image's wall time")
-    print(f"PSNR at {w}x{h} against {ref_samples} samples: fast {_psnr(images['fast'], images['reference']):.2f} dB, "
-          f"paper 128 samples {_psnr(images['paper'], images['reference']):.2f} dB")
+    print(f"bench render took {total / 60:.1f} min")
 
 
 def _tiny_specs(out: Path, per_group: int, width: int, height: int, samples: int) -> Path:
@@ -296,3 +387,95 @@ def bench_look(out: Path, boards: int = 3, decals: int = 8) -> None:
           f"samples, one process); 230 boards ~ {230 * secs.mean() / 60:.1f} min")
     print(f"paint 1024x1024  {base:.2f} s for {asset.model} ({len(mesh.faces)} faces): cardboard + fill")
     print(f"per decal        {(with_decals - base) / decals * 1000:.0f} ms ({decals} shipping labels on one face)")
+
+
+def _write_8k_map(path: Path, width: int = 8192, height: int = 4096) -> Path:
+    """A synthetic HDR panorama (Blender's RLE .hdr writer): sky gradient, a sun, stripes; made once."""
+    import bpy
+
+    if path.is_file():
+        return path
+    path.parent.mkdir(parents=True, exist_ok=True)
+    y = np.linspace(0.0, 1.0, height, dtype=np.float32)[:, None]   # 0 = top row
+    x = np.linspace(0.0, 1.0, width, dtype=np.float32)[None, :]
+    rgba = np.empty((height, width, 4), np.float32)
+    rgba[..., 0] = 0.3 + 0.5 * y + 0.1 * np.sin(x * 200.0)
+    rgba[..., 1] = 0.4 + 0.3 * y + 0.1 * np.sin(x * 131.0 + y * 50.0)
+    rgba[..., 2] = 0.9 - 0.6 * y
+    rgba[..., 3] = 1.0
+    sun = (np.hypot((x - 0.3) * 2, y - 0.25) < 0.01)
+    rgba[..., :3] += 500.0 * sun[..., None]
+    img = bpy.data.images.new("bench_8k", width, height, float_buffer=True, alpha=False)
+    img.pixels.foreach_set(rgba[::-1].ravel())  # Blender rows go bottom-up
+    del rgba
+    tmp = path.with_name(f".{path.name}.partial.hdr")
+    img.filepath_raw, img.file_format = str(tmp), "HDR"
+    img.save()
+    bpy.data.images.remove(img)
+    tmp.replace(path)
+    return path
+
+
+def bench_envmap(out: Path, width: int = 8192) -> None:
+    """Memory and time of an 8k environment map in one worker: first scene (decode) vs later ones (cached)."""
+    import gc
+    import json as _json
+
+    from parcel3d.bl import scene as bl_scene
+    from parcel3d.bl.render import render_spec
+    from parcel3d.core.panorama import read_panorama
+    from parcel3d.core.spec import with_hash
+
+    from ..render.worker import rss_mib
+    from ..stages.plan import run_plan
+
+    os.environ.setdefault("PARCEL3D_NO_PROGRESS", "1")
+    out = Path(out) / "envmap"
+    path = _write_8k_map(out / f"synthetic_{width // 1024}k.hdr", width, width // 2)
+    manifest = load_manifest(DEFAULT_MANIFEST, ["scenes.per_group=1", "scenes.damaged_fraction=0", "textures.count=0",
+                                                "decals.shipping_p=0", "decals.logos=[0,0]", "decals.fragile_p=0",
+                                                "render.width=160", "render.height=120", "render.samples=1",
+                                                f'assets.hdri=["{path}"]', 'assets.shared_across_splits=["envmaps"]'])
+    specs_path = out / "plan" / layout.SCENES_JSONL
+    if not specs_path.is_file() or not specs_path.read_text().strip():
+        build_sample_pack(DEFAULT_MANIFEST.parent / "out" / "sample_pack", quiet=True)  # the manifest's GSO root
+        run_plan(manifest, out / "plan", 2)
+    base = _json.loads(specs_path.read_text().splitlines()[0])
+    mapped = with_hash({**base, "render": {**base["render"], "denoise": False, "adaptive_threshold": 0.0}})
+    env_id = mapped["environment"]["asset"]
+    sky = with_hash({**mapped, "assets": {k: v for k, v in mapped["assets"].items() if k != env_id},
+                     "environment": {"kind": "procedural", "sun_elevation_deg": 45.0, "sun_azimuth_deg": 30.0,
+                                     "strength": 1.0, "rotation_deg": 0.0}})
+    release = out / "plan"
+    scenes = out / "scenes"
+    rows = []
+    render_spec(sky, release, folder=scenes / "warm-up")  # warm-up: a worker that has rendered a scene
+    gc.collect()
+    before = rss_mib()
+    for n, (label, spec) in enumerate((("1st scene with the map (decodes it)", mapped),
+                                       ("2nd scene, same map (cached)", mapped), ("3rd scene, same map (cached)", mapped),
+                                       ("procedural sky (map stays cached)", sky))):
+        t0 = time.perf_counter()
+        _, timings = render_spec(spec, release, folder=scenes / str(n))
+        rows.append((label, time.perf_counter() - t0, timings["build"], timings["render"], rss_mib()))
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    cached = bl_scene.cached_envmaps()
+    bl_scene._hard_reset()
+    gc.collect()
+    after_reset = rss_mib()
+    t0 = time.perf_counter()
+    pixels = read_panorama(path)
+    read_s = time.perf_counter() - t0
+    with_array = rss_mib()
+    del pixels
+    print()
+    print(f"== bench: environment map {width}x{width // 2} ({path.stat().st_size / 2**20:.0f} MiB RLE .hdr) in one "
+          f"worker, scenes at 160x120, 1 sample ({os.cpu_count()} cores) ==")
+    print(f"worker RSS after a warm-up scene: {before:.0f} MiB")
+    print(f"{'scene':<38} {'wall s':>7} {'build s':>8} {'render s':>9} {'RSS MiB':>8} {'vs before':>10}")
+    for label, wall, build, render, rss in rows:
+        print(f"{label:<38} {wall:7.2f} {build:8.2f} {render:9.2f} {rss:8.0f} {rss - before:+10.0f}")
+    print(f"peak RSS {peak:.0f} MiB; maps kept loaded: {len(cached)} (budget PARCEL3D_ENVMAP_CACHE_MIB = "
+          f"{bl_scene.envmap_cache_mib():.0f} MiB); after a factory reset {after_reset:.0f} MiB")
+    print(f"core.panorama.read_panorama (pure numpy, outside Blender): {read_s:.1f} s, "
+          f"+{with_array - after_reset:.0f} MiB for the (h, w, 3) float32 array")

@@ -347,7 +347,7 @@ def run_compat(root: Path, engines: list[str] | None = None, bench: bool = False
     print(f"compat: building the linux-x64 extension zip (wheels into {root / 'wheels'})", flush=True)
     zip_path = build_zip(root)
     model = pack / "Polar_Fizz_Cola_12_Pack"
-    pythons, results, details = {}, {}, []
+    pythons, results = {}, {}
     for engine, python in chosen:
         t0 = time.perf_counter()
         print(f"compat: {engine} (Python {python}) ...", flush=True)
