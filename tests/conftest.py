@@ -143,6 +143,31 @@ def copy_release(src: Path, dst: Path) -> Path:
     return Path(dst)
 
 
+def add_env_asset(release: Path, path: Path, name: str) -> tuple[str, str]:
+    """Put a copy of an environment map into a release's registry as plan would; (asset id, its sha256)."""
+    import json
+
+    from parcel3d.core.hashing import sha256_file
+    from parcel3d.core.registry import _asset
+
+    target = Path(release) / "assets" / "envmaps" / f"{name}{Path(path).suffix}"
+    target.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(path, target)
+    doc = json.loads((Path(release) / "assets/registry.json").read_text())
+    doc["assets"][f"env:{name}"] = _asset("env", "train", {"image": (target.relative_to(release).as_posix(),
+                                                                     sha256_file(target))}, size=[1, 1])
+    (Path(release) / "assets/registry.json").write_text(json.dumps(doc))
+    return f"env:{name}", doc["assets"][f"env:{name}"]["sha256"]
+
+
+def with_env_map(spec: dict, env_id: str, digest: str, strength: float = 1.0, rotation_deg: float = 0.0) -> dict:
+    """``spec`` lit by environment map asset ``env_id`` (its hash recomputed)."""
+    out = {**spec, "assets": {k: v for k, v in spec["assets"].items() if not k.startswith("env:")} | {env_id: digest},
+           "environment": {"kind": "map", "asset": env_id, "strength": strength, "rotation_deg": rotation_deg,
+                           "normalised_from": None}}
+    return rehash(out)
+
+
 def read_plan(release: Path) -> list[dict]:
     import json
 

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import OpenEXR
 import pytest
-from conftest import rehash
+from conftest import add_env_asset, copy_release, rehash, with_env_map
 from PIL import Image
 
 from parcel3d.core import hdr, panorama
@@ -58,13 +58,14 @@ def test_a_real_polyhaven_file_reads_as_blender_reads_it(shared_dir):
     assert np.array_equal(ours, _blender_pixels(path))
 
 
-def _env_spec(specs, path, strength=1.0):
+def _env_spec(release, specs, path, name, strength=1.0):
+    """specs[1], tiny and plain, lit by the map at ``path`` (put into ``release``'s registry as ``name``)."""
     spec = copy.deepcopy(specs[1])
     spec["render"].update(width=64, height=48, samples=2, denoise=False, adaptive_threshold=0.0)
     spec["distractors"], spec["decals"] = [], []
     spec["texture"] = {"kind": "original", "compose": False}  # no painting: the map is what is tested
-    spec["environment"] = {"kind": "map", "path": str(path), "strength": strength, "rotation_deg": 0.0}
-    return rehash(spec)
+    env_id, digest = add_env_asset(release, path, name)
+    return with_env_map(rehash(spec), env_id, digest, strength)
 
 
 def _srgb8(linear):
@@ -72,7 +73,7 @@ def _srgb8(linear):
     return np.round(255 * np.where(c <= 0.0031308, 12.92 * c, 1.055 * c ** (1 / 2.4) - 0.055))
 
 
-def test_polyhaven_and_laval_layouts_render(specs, tmp_path):
+def test_polyhaven_and_laval_layouts_render(planned, specs, tmp_path):
     """A Poly Haven folder (RLE .hdr by Blender + half .exr of one asset) and a Laval folder (float .exr)."""
     from parcel3d.bl.render import render_spec
 
@@ -88,10 +89,11 @@ def test_polyhaven_and_laval_layouts_render(specs, tmp_path):
         f.write(str(laval / "pano_0001.exr"))
     maps = panorama.list_panoramas([ph, tmp_path / "laval"])
     assert [p.rsplit("/", 1)[1] for p in maps] == ["pano_0001.exr", "warm_room_2k.exr"]
-    for path in maps + [str(ph / "warm_room_1k.hdr")]:
+    release = copy_release(planned, tmp_path / "release")
+    for n, path in enumerate(maps + [str(ph / "warm_room_1k.hdr")]):
         colour = panorama.read_panorama(path)[0, 0]
-        rec, _ = render_spec(_env_spec(specs, path), tmp_path / "out" / path.rsplit("/", 1)[1])
-        folder = tmp_path / "out" / path.rsplit("/", 1)[1] / rec["image"]["file_path"].rsplit("/", 1)[0]
+        folder = tmp_path / "out" / path.rsplit("/", 1)[1]
+        render_spec(_env_spec(release, specs, path, f"map{n}"), release, folder=folder)
         rgb = np.asarray(Image.open(folder / "rgb.png"), float)
         background = np.asarray(Image.open(folder / "mask.png")) == 0
         assert background.mean() > 0.5
@@ -99,27 +101,30 @@ def test_polyhaven_and_laval_layouts_render(specs, tmp_path):
         assert np.abs(got - _srgb8(colour)).max() <= 2, (path, got, _srgb8(colour))
 
 
-def test_a_worker_keeps_a_map_loaded_and_renders_the_same_pixels(specs, tmp_path):
+def test_a_worker_keeps_a_map_loaded_and_renders_the_same_pixels(planned, specs, tmp_path):
     from parcel3d.bl import scene as bl_scene
     from parcel3d.bl.render import render_spec
 
-    path = tmp_path / "map.hdr"
+    release = copy_release(planned, tmp_path / "release")
+    source = tmp_path / "map.hdr"
     rng = np.random.default_rng(4)
-    _blender_hdr(path, rng.uniform(0.0, 2.0, (64, 128, 3)).astype(np.float32))
-    spec = _env_spec(specs, path)
+    _blender_hdr(source, rng.uniform(0.0, 2.0, (64, 128, 3)).astype(np.float32))
+    spec = _env_spec(release, specs, source, "noise")
+    path = str((release / "assets" / "envmaps" / "noise.hdr").resolve())
     bl_scene._hard_reset()  # a fresh worker: nothing cached
-    first, _ = render_spec(spec, tmp_path / "a")
-    assert bl_scene.cached_envmaps() == [str(path.resolve())]
-    image = bpy.data.images[bl_scene._ENVMAPS[str(path.resolve())]["image"]]
-    second, _ = render_spec(spec, tmp_path / "b")  # soft reset: the map stays decoded
-    assert bpy.data.images[bl_scene._ENVMAPS[str(path.resolve())]["image"]] == image
+    render_spec(spec, release, folder=tmp_path / "a")
+    assert bl_scene.cached_envmaps() == [path]
+    image = bpy.data.images[bl_scene._ENVMAPS[path]["image"]]
+    render_spec(spec, release, folder=tmp_path / "b")  # soft reset: the map stays decoded
+    assert bpy.data.images[bl_scene._ENVMAPS[path]["image"]] == image
     assert image.has_data  # still decoded after two renders: not read from the file again
     assert [s.name for s in bpy.data.scenes if not s.use_fake_user] == ["Scene"]
-    rel = first["image"]["file_path"].rsplit("/", 1)[0]
     for name in ("rgb.png", "mask.png", "depth.exr", "annotations.json"):
-        assert (tmp_path / "a" / rel / name).read_bytes() == (tmp_path / "b" / rel / name).read_bytes(), name
-    _blender_hdr(path, np.full((64, 128, 3), 0.1, np.float32))  # the file changes: it is read again
-    render_spec(spec, tmp_path / "c")
-    dark = np.asarray(Image.open(tmp_path / "c" / rel / "rgb.png"), float).mean()
-    assert dark < np.asarray(Image.open(tmp_path / "a" / rel / "rgb.png"), float).mean() - 20
-    assert json.loads((tmp_path / "c" / rel / "annotations.json").read_text())["spec"] == spec
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
+    _blender_hdr(source, np.full((64, 128, 3), 0.1, np.float32))  # the map is replaced: it is read again
+    dark_spec = _env_spec(release, specs, source, "noise")
+    assert dark_spec["assets"] != spec["assets"]
+    render_spec(dark_spec, release, folder=tmp_path / "c")
+    dark = np.asarray(Image.open(tmp_path / "c" / "rgb.png"), float).mean()
+    assert dark < np.asarray(Image.open(tmp_path / "a" / "rgb.png"), float).mean() - 20
+    assert json.loads((tmp_path / "c" / "annotations.json").read_text())["spec"] == dark_spec

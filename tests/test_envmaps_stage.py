@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from farm.stages import envmaps as stage
-from parcel3d.core import envmap_rooms, grouping
+from parcel3d.core import envmap_rooms, splits
 
 
 @pytest.fixture
@@ -64,5 +64,6 @@ def test_enough_authored_maps_for_every_split_with_the_demo_seed(demo_manifest):
     names = sorted(envmap_rooms.ROOMS)
     assert 9 <= len(names) <= 12 and {envmap_rooms.ROOMS[n]["kind"] for n in names} == set(envmap_rooms.KINDS)
     fractions = demo_manifest["catalog"]["splits"]
-    splits = [grouping.split_for(int(demo_manifest["seed"]), f"env:{n}.exr", fractions) for n in names]
-    assert {s: splits.count(s) >= 1 for s in grouping.SPLITS} == {s: True for s in grouping.SPLITS}
+    assigned = splits.assign(names, int(demo_manifest["seed"]), "env", fractions)  # as the registry does
+    counts = {s: list(assigned.values()).count(s) for s in fractions}
+    assert all(n >= 1 for n in counts.values()), counts

@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 import trimesh
-from conftest import REPO, copy_release, rehash as _rehash
+from conftest import REPO, add_env_asset, copy_release, rehash as _rehash
 from PIL import Image, ImageDraw
 
 from parcel3d.core import exr, rle
@@ -153,21 +153,6 @@ def test_grounded_effects_render(specs, planned, tmp_path):
     depth = exr.read_depth(folder / "depth.exr")
     assert np.isfinite(depth).mean() > 0.3  # the floor has depth too
     assert check_record(tmp_path, rec["image"], rec["annotations"][0]) == []
-
-
-def add_env_asset(release, path, name):
-    """Put an environment map into a release's registry as plan would (link + hash)."""
-    from parcel3d.core.atomic import link_or_copy
-    from parcel3d.core.hashing import sha256_file
-    from parcel3d.core.registry import _asset
-
-    target = release / "assets" / "envmaps" / f"{name}{path.suffix}"
-    link_or_copy(path, target)
-    doc = json.loads((release / "assets/registry.json").read_text())
-    doc["assets"][f"env:{name}"] = _asset("env", "train", {"image": (target.relative_to(release).as_posix(),
-                                                                     sha256_file(target))}, size=[1, 1])
-    (release / "assets/registry.json").write_text(json.dumps(doc))
-    return f"env:{name}", doc["assets"][f"env:{name}"]["sha256"]
 
 
 def test_env_map_loads_and_an_undecodable_map_names_itself(specs, planned, shared_dir, tmp_path):

@@ -12,7 +12,7 @@ import json
 import numpy as np
 import pytest
 import trimesh
-from conftest import rehash, tiny_manifest
+from conftest import copy_release, planner, rehash, resolved, tiny_manifest
 from PIL import Image
 
 from farm.tools.samplepack import load_products, rotation_zyx
@@ -41,7 +41,7 @@ def _match(axes: np.ndarray, reference: np.ndarray) -> np.ndarray:
     return dots.argmax(axis=1)
 
 
-def test_the_pack_has_rotated_boxes_and_the_catalog_finds_their_axes(sample_catalog):
+def test_the_pack_has_rotated_boxes_and_the_catalog_finds_their_axes(sample_catalog, sample_pack):
     assert set(ROTATED) == {"Kornblume_Muesli_750g", "Brightwave_Speaker_Box"}
     models = {m["name"]: m for m in sample_catalog[1]["models"]}
     for name, product in ROTATED.items():
@@ -53,25 +53,26 @@ def test_the_pack_has_rotated_boxes_and_the_catalog_finds_their_axes(sample_cata
         assert sorted(j) == [0, 1, 2]
         assert np.allclose(np.asarray(m["obb"]["extents"]), extents[j], atol=1e-4)
         # and the mesh really is rotated in its file: its axis-aligned box is much larger than its OBB
-        v = read_obj(m["files"]["mesh"]["path"]).vertices
+        v = read_obj(sample_pack / m["files"]["mesh"]["path"].removeprefix("gso:")).vertices
         assert np.prod(np.ptp(v, axis=0)) > 1.2 * np.prod(extents)
 
 
 @pytest.fixture(scope="module")
-def rotated_scenes(sample_catalog, sample_variants, demo_manifest, tmp_path_factory):
-    """One scene per rotated model (its group), 320x240, no distractors: the mask is the whole silhouette."""
+def rotated_scenes(planned, demo_manifest, tmp_path_factory):
+    """One scene per rotated model, 320x240, no distractors: the mask is the whole silhouette."""
     pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")
     from farm.stages.plan import plan_specs
     from parcel3d.bl.render import render_spec
 
-    catalog = copy.deepcopy(sample_catalog[1])
-    catalog["models"] = [m for m in catalog["models"] if m["class"] != "picked" or m["name"] in ROTATED]
     manifest = tiny_manifest(demo_manifest, width=320, height=240, samples=2, denoise=False)
-    manifest["scenes"]["per_group"] = 1
-    out = tmp_path_factory.mktemp("rotated")
+    manifest["scenes"].update(per_group=8, damaged_fraction=0.0)  # planning is cheap; renders are two
+    out = copy_release(planned, tmp_path_factory.mktemp("rotated") / "release")
+    first = {}
+    for spec in plan_specs(planner(out, manifest)):
+        first.setdefault(spec["target"]["model"], spec)
     scenes = []
-    for spec in plan_specs(catalog, sample_variants, manifest):
-        spec = rehash({**spec, "distractors": []})
+    for name in sorted(ROTATED):
+        spec = rehash({**copy.deepcopy(first[name]), "distractors": []})
         rec, _ = render_spec(spec, out)
         scenes.append((spec, rec, out / rec["image"]["file_path"].rsplit("/", 1)[0]))
     assert sorted(s["target"]["model"] for s, _, _ in scenes) == sorted(ROTATED)
@@ -93,18 +94,20 @@ def test_variants_scale_along_the_authored_axes(rotated_scenes, sample_variants)
 
 
 def test_annotation_box_follows_the_authored_rotation_and_bounds_the_mask(rotated_scenes):
-    _, scenes = rotated_scenes
+    out, scenes = rotated_scenes
     for spec, rec, folder in scenes:
         ann, image = rec["annotations"][0], rec["image"]
         R_w2c, t = world_to_omni(np.asarray(spec["camera"]["matrix"]))
         R_world = R_w2c.T @ np.asarray(ann["R_cam"])  # box axes in the world
         m = np.asarray(spec["target"]["matrix"])
         axes, extents = authored_axes(ROTATED[spec["target"]["model"]])
-        j = _match(R_world, m[:3, :3] @ axes)  # the target is placed by a translation (+ variant scale) only
+        j = _match(R_world, m[:3, :3] @ axes)  # placed by its resting rotation (+ variant scale) and a translation
         dims = np.asarray(ann["dimensions"])  # [W, H, L] along the box frame's z, y, x
-        variant_extents = np.ptp(read_obj(spec["target"]["mesh"]).vertices @ axes, axis=0)
+        mesh_file = resolved(out, spec).target_mesh
+        variant_extents = np.ptp(read_obj(mesh_file).vertices @ axes, axis=0)
         assert np.allclose(dims[[2, 1, 0]], variant_extents[j], atol=2e-4)
-        assert np.degrees(np.arccos(min(1.0, abs(R_world[2, 1])))) > 3.0  # the tilt shows: H is not world-vertical
+        # the file's tilt (about x / y) is undone by the resting pose: a box face lies on the floor
+        assert np.abs(R_world[2]).max() > COS_HALF_DEGREE, R_world
         # our own projection of the 3D box vs the mask's extent
         K = np.asarray(image["K"])
         corners = np.asarray(ann["bbox3D_cam"])
@@ -115,7 +118,7 @@ def test_annotation_box_follows_the_authored_rotation_and_bounds_the_mask(rotate
         extent = np.array([xs.min(), ys.min(), xs.max() + 1, ys.max() + 1], float)
         assert np.abs(projected - extent).max() <= TIGHT_PX, (projected, extent)
         # contrast: the mesh file's axis-aligned box, placed the same way, is visibly too large
-        v = read_obj(spec["target"]["mesh"]).vertices
+        v = read_obj(mesh_file).vertices
         lo, hi = v.min(0), v.max(0)
         aabb = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
         cam = (aabb @ m[:3, :3].T + m[:3, 3]) @ R_w2c.T + t

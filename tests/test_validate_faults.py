@@ -157,11 +157,11 @@ def test_voxelize_is_an_independent_occupancy():
     assert grid.sum() == expect.sum() == 16 * 8 * 4 and np.array_equal(grid, expect)
 
 
-def test_floor_depth_at_the_image_corners_is_z(specs, tmp_path):
+def test_floor_depth_at_the_image_corners_is_z(planned, specs, tmp_path):
     """With a floor, the corners (where ray length exceeds z by ~30%) must hold the floor plane's z."""
     import copy as _copy
 
-    from conftest import rehash
+    from conftest import copy_release, rehash
 
     from parcel3d.bl.render import render_spec
     from parcel3d.core.validate import check_record
@@ -169,15 +169,16 @@ def test_floor_depth_at_the_image_corners_is_z(specs, tmp_path):
     spec = _copy.deepcopy(specs[4])
     spec["effects"] = {**spec["effects"], "floor": True}
     spec["camera"]["focal_mm"] = 25.0  # wide: the corners are far off-axis
-    rec, _ = render_spec(rehash(spec), tmp_path)
+    root = copy_release(planned, tmp_path / "release")
+    rec, _ = render_spec(rehash(spec), root)
     image, ann = rec["image"], rec["annotations"][0]
-    assert check_record(tmp_path, image, ann) == []
+    assert check_record(root, image, ann) == []
     rel = image["file_path"].rsplit("/", 1)[0] + "/depth.exr"
-    depth = exr.read_depth(tmp_path / rel)
+    depth = exr.read_depth(root / rel)
     f, px, py = ann["K"]
     ys, xs = np.mgrid[0:depth.shape[0], 0:depth.shape[1]]
     stretch = np.sqrt(1 + ((xs + 0.5 - px) / f) ** 2 + ((ys + 0.5 - py) / f) ** 2)
-    exr.write_depth(tmp_path / rel, (depth * stretch).astype(np.float32))
-    problems = check_record(tmp_path, image, ann)
+    exr.write_depth(root / rel, (depth * stretch).astype(np.float32))
+    problems = check_record(root, image, ann)
     assert any(p.startswith(f"{rel}: Z is ray length, not z-depth, at the image corners on the floor") for p in problems), \
         problems
