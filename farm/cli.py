@@ -363,8 +363,11 @@ def render_device(release: Path, overrides: list[str]) -> str:
 def shard_from_env() -> int:
     """SHARD from a cluster scheduler: Slurm arrays, then Kubernetes indexed jobs; else 0."""
     for var in ("SLURM_ARRAY_TASK_ID", "JOB_COMPLETION_INDEX"):
-        if os.environ.get(var, "").strip().isdigit():
-            return int(os.environ[var])
+        value = os.environ.get(var, "").strip()
+        if value.isdigit():
+            return int(value)
+        if value:  # set but not an index: rendering shard 0 instead would duplicate another task's work
+            raise ConfigError(var, f"is {value!r}, not a shard index (pass --shard to override)")
     return 0
 
 

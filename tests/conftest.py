@@ -154,7 +154,7 @@ def add_env_asset(release: Path, path: Path, name: str) -> tuple[str, str]:
     target.parent.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(path, target)
     doc = json.loads((Path(release) / "assets/registry.json").read_text())
-    doc["assets"][f"env:{name}"] = _asset("env", "train", {"image": (target.relative_to(release).as_posix(),
+    doc["assets"][f"env:{name}"] = _asset("env", "shared", {"image": (target.relative_to(release).as_posix(),
                                                                      sha256_file(target))}, size=[1, 1])
     (Path(release) / "assets/registry.json").write_text(json.dumps(doc))
     return f"env:{name}", doc["assets"][f"env:{name}"]["sha256"]

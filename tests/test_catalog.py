@@ -166,7 +166,7 @@ def test_variants_command_builds_resumes_and_matches_factors(sample_catalog, dem
     # a damaged output is rebuilt: "the file exists" never counts as done
     (out / entry["name"] / "model_03.obj").write_text("v 0 0 0\n")
     third = run_variants(catalog_path, out, demo_manifest, workers=2)
-    assert (third["built"], third["reused"]) == (1, 11)
+    assert (third["built"], third["reused"]) == (1, 13)
     assert read_obj(out / entry["name"] / "model_03.obj").vertices.shape == scaled.vertices.shape
 
 

@@ -1,6 +1,7 @@
 """Damage: presets, deterministic drops, a real Blender simulation in the volume window."""
 
 import json
+import re
 import subprocess
 import sys
 
@@ -111,7 +112,8 @@ def test_damage_command_isolates_failures(sample_catalog, sample_variants, tmp_p
                           cwd=REPO, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 1
     assert "0 built, 0 already done, 2 failed" in proc.stdout
-    assert "no usable drop after 1 tries (no frame in the volume window); volume window [0.1, 0.2]" in proc.stdout
+    assert re.search(r"no usable drop after 1 tries \(no frame in the volume window \(min 0\.\d+, final 0\.\d+\)\); "
+                     r"volume window \[0\.1, 0\.2\]", proc.stdout), proc.stdout
     assert not list((tmp_path / "d").glob("*/*/damage.json"))
 
 
@@ -123,7 +125,9 @@ def damaged_release(demo_manifest, tmp_path_factory):
 
     users = tmp_path_factory.mktemp("user_presets")
     (users / "damage").mkdir()
-    (users / "damage" / "quick.json").write_text(json.dumps({"template": {"cells_longest": 10}}))
+    # coarse for speed, but not coarser: at 10 cells a long thin variant (0.42 x 0.12 x 0.12 m) is too
+    # stiff to buckle into the volume window in any of its tries
+    (users / "damage" / "quick.json").write_text(json.dumps({"template": {"cells_longest": 12}}))
     m = tiny_manifest(demo_manifest, samples=2)
     m["scenes"].update(damaged_fraction=1.0, per_group=2)
     m["damage"].update(per_model=1, preset="user:quick", max_retries=6)
@@ -151,7 +155,7 @@ def test_damaged_scenes_face_the_impact_and_validate(damaged_release):
         if d["impact_visible"]:
             diff = (s["camera"]["azimuth_deg"] - d["impact_azimuth_deg"] + 180) % 360 - 180
             assert abs(diff) <= 30 + 1e-9
-        assert 0.75 <= d["volume_ratio"] <= 0.9 + 0.02  # smoothing moves it a little
+        assert 0.75 - 0.02 <= d["volume_ratio"] <= 0.9 + 0.02  # selected in the window; smoothing moves it a little
     rec, _ = render_spec(damaged[0], damaged_release)
     assert rec["annotations"][0]["category_name"] == "damaged box" and rec["annotations"][0]["category_id"] == 1
     assert check_record(damaged_release, rec["image"], rec["annotations"][0]) == []

@@ -127,13 +127,16 @@ def test_blender_probe_lists_backends_and_a_gpu_pin_fails_in_one_line(blender):
 
 
 @pytest.mark.blender
-def test_farm_render_auto_says_so_once_and_gpu_is_a_one_line_error(specs, tmp_path):
+def test_farm_render_auto_says_so_once_and_gpu_is_a_one_line_error(planned, specs, tmp_path):
     pytest.importorskip("bpy")
+    from conftest import copy_release
     from farm.stages.plan import write_specs
 
-    out = tmp_path / "rel"
+    out = copy_release(planned, tmp_path / "rel")
     write_specs([specs[0]], out / "specs" / "scenes.jsonl")
-    (out / "specs" / "manifest.json").write_text(json.dumps({"render": {"device": "gpu"}}))  # the plan's choice
+    manifest = json.loads((out / "specs" / "manifest.json").read_text())
+    manifest["render"]["device"] = "gpu"  # the plan's choice
+    (out / "specs" / "manifest.json").write_text(json.dumps(manifest))
     env_cmd = [sys.executable, "-m", "farm", "render", "--out", str(out)]
     failed = subprocess.run(env_cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert failed.returncode == 1

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -152,6 +153,47 @@ def test_fifo_device_link_and_undecodable_texture_in_the_catalog(sample_pack, tm
     assert any("materials/textures/texture.png: texture does not decode" in w for w in router["warnings"])
 
 
+def test_links_out_of_a_model_or_its_root_skip_that_model_only(sample_pack, tmp_path):
+    """Found by our adversarial run: one link out of a root used to stop the whole catalog after
+    reading the outside file."""
+    import shutil
+
+    root, outside = tmp_path / "gso", tmp_path / "outside"
+    for name in ("Dr_Gruen_Mint_Tea", "Polar_Fizz_Cola_12_Pack", "Brightwave_Router_AX3000"):
+        shutil.copytree(sample_pack / name, root / name)
+    shutil.copytree(sample_pack / "Kornblume_Muesli_750g", outside / "Kornblume_Muesli_750g")
+    mesh = root / "Dr_Gruen_Mint_Tea" / "meshes" / "model.obj"
+    mesh.unlink()
+    mesh.symlink_to(outside / "Kornblume_Muesli_750g" / "meshes" / "model.obj")
+    meta = root / "Polar_Fizz_Cola_12_Pack" / "metadata.pbtxt"
+    meta.unlink()
+    meta.symlink_to(outside / "Kornblume_Muesli_750g" / "metadata.pbtxt")
+    (root / "Linked_In").symlink_to(outside / "Kornblume_Muesli_750g")  # a whole model folder from elsewhere
+    proc = farm("catalog", "--gso", root, "--out", tmp_path / "cat" / "catalog.json", "--workers", "1", timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads((tmp_path / "cat" / "catalog.json").read_text())
+    assert [m["name"] for m in doc["models"]] == ["Brightwave_Router_AX3000"]
+    errors = {s["source"]: s["error"] for s in doc["skipped"]}
+    assert errors["gso:Dr_Gruen_Mint_Tea"].endswith("meshes/model.obj: links outside its model folder")
+    assert errors["gso:Polar_Fizz_Cola_12_Pack"].endswith("metadata.pbtxt: links outside its model folder")
+    assert errors["gso:Linked_In"] == "gso:Linked_In: links outside every GSO root"
+    assert str(outside) not in (tmp_path / "cat" / "catalog.json").read_text()  # no machine path stored
+    assert all("\n" not in e for e in errors.values())
+
+
+def test_scene_preset_with_min_above_max_is_one_line(tmp_path):
+    from parcel3d.core.presets import load_preset
+
+    (tmp_path / "scenes").mkdir()
+    (tmp_path / "scenes" / "p4.json").write_text(json.dumps({"distractors": {"min": 5, "max": 1}}))
+    os.environ["PARCEL3D_USER_PRESETS"] = str(tmp_path)
+    try:
+        with pytest.raises(ConfigError, match=r"p4\.json: 'distractors\.min' \(5\) is above 'distractors\.max' \(1\)"):
+            load_preset("scenes", "user:p4")
+    finally:
+        del os.environ["PARCEL3D_USER_PRESETS"]
+
+
 def test_hostile_mtl_cannot_pull_files_from_outside_the_model(sample_pack, tmp_path):
     import shutil
 
@@ -173,10 +215,17 @@ def test_broken_env_maps_fail_the_plan_naming_the_file(tmp_path):
     maps.mkdir()
     (maps / "text.exr").write_text("this is not an EXR")
     (maps / "notes.hdr").write_text("# just a note\n")
+    # a real header, then 3 of 8 scanlines: only a full decode finds it
+    flat = bytes([128, 128, 128, 129]) * 16
+    (maps / "cut.hdr").write_bytes(b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 8 +X 16\n" + flat * 3)
+    (maps / "square.hdr").write_bytes(b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 8 +X 8\n" + flat[:32] * 8)
     items, failed = import_envmaps([str(maps)], tmp_path / "out")
-    assert items == [] and len(failed) == 2
+    assert items == [] and len(failed) == 4 and all("\n" not in f for f in failed)
     assert any(f.startswith(f"{maps / 'text.exr'}: cannot read EXR") for f in failed), failed
-    assert any(f.startswith(f"{maps / 'notes.hdr'}: is not a Radiance HDR file") for f in failed), failed
+    assert any(f.startswith(f"{maps / 'notes.hdr'}: not a Radiance HDR file") for f in failed), failed
+    assert any(f.startswith(f"{maps / 'cut.hdr'}: ") and "truncated" in f for f in failed), failed
+    assert any(f.startswith(f"{maps / 'square.hdr'}: 8x8 is not an equirectangular") for f in failed), failed
+    assert not list((tmp_path / "out").glob("*.hdr"))  # nothing broken was linked in
 
 
 # --------------------------------------------------------------------------------------------
@@ -313,3 +362,71 @@ def test_release_on_a_full_disk_writes_no_half_release(release, tmp_path):
     for name in ("DATASHEET.md", "SHA256SUMS", "preview.jpg", "Parcel3D_train.json"):
         assert not (out / name).exists(), name  # all or nothing
     assert not (out / "stats").exists() and not list(out.glob(".release-*"))
+
+
+# --------------------------------------------------------------------------------------------
+# found by our own adversarial run (beyond the issue's list)
+
+
+@pytest.mark.parametrize("path, value, message", [
+    (("effects", "noise_sigma"), 1e300, "effects.noise_sigma must be within [0, 1], got 1e+300"),
+    (("render", "seed"), 2**70, "render.seed must be within [0, 2147483647]"),
+    (("target", "box", "dimensions"), [1e300, 0.1, 0.1], "target.box.dimensions[0] must be within [0.0001, 1000.0]"),
+])
+def test_spec_values_beyond_sane_limits_are_refused(specs, path, value, message):
+    from parcel3d.core.spec import validate_spec
+
+    spec = json.loads(json.dumps(specs[0]))
+    node = spec
+    for key in path[:-1]:
+        node = node[key]
+    node[path[-1]] = value
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        validate_spec(rehash(spec), "scenes.jsonl:1")
+
+
+def test_an_edited_spec_cannot_take_an_asset_of_another_split(rel, specs):
+    from parcel3d.core.registry import Registry
+    from parcel3d.core.spec_files import resolve
+
+    registry = Registry.load(rel)
+    spec = next(s for s in specs if s["split"] != "train" and s["decals"])
+    train_label = next(i for i in registry.ids("label") if registry.get(i)["split"] == "train")
+    edited = json.loads(json.dumps(spec))
+    edited["decals"][0]["artwork"] = train_label
+    edited["assets"][train_label] = registry.get(train_label)["sha256"]
+    with pytest.raises(ConfigError, match=f"asset '{re.escape(train_label)}' belongs to the train split, not to this "
+                                          f"{spec['split']} scene"):
+        resolve(rehash(edited), registry)
+
+
+def test_a_deleted_output_makes_the_scene_unfinished(release, tmp_path):
+    import shutil
+
+    from farm.render.worker import is_complete
+
+    src, chosen = release
+    copy = tmp_path / "copy"
+    shutil.copytree(src, copy)
+    assert all(is_complete(copy, s) for s in chosen)
+    (copy / "scenes" / chosen[0]["split"] / chosen[0]["scene_id"] / "rgb.png").unlink()
+    assert not is_complete(copy, chosen[0]) and is_complete(copy, chosen[1])
+
+
+def test_stale_staging_of_a_killed_run_is_cleared_and_a_live_one_kept(tmp_path):
+    from parcel3d.core.atomic import clear_stale_temps, temp_suffix
+    from parcel3d.core.procs import host
+
+    dead = tmp_path / f".release-{host()}-{2**22 + 4321}"
+    live = tmp_path / f".release-{temp_suffix()}"
+    other = tmp_path / ".release-elsewhere-12"
+    for d in (dead, live, other):
+        d.mkdir()
+    assert clear_stale_temps(tmp_path, ".release-") == 1
+    assert not dead.exists() and live.is_dir() and other.is_dir()
+
+
+def test_a_scheduler_index_that_is_not_a_number_is_an_error(rel):
+    proc = farm("render", "--out", rel, env={**os.environ, "SLURM_ARRAY_TASK_ID": "abc"})
+    assert proc.returncode == 1
+    assert one_error_line(proc) == "error: SLURM_ARRAY_TASK_ID: is 'abc', not a shard index (pass --shard to override)"

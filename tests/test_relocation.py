@@ -153,7 +153,7 @@ def test_damage_and_variants_failures_stop_the_plan(sample_pack, tmp_path):
                           env={**__import__("os").environ, "PARCEL3D_USER_PRESETS": str(tmp_path / "presets")})
     assert proc.returncode == 1
     line = [l for l in proc.stderr.splitlines() if l.startswith("error:")]
-    assert len(line) == 1 and line[0].startswith("error: plan: damage: 12 of 12 failed (plan.max_failed_fraction 0)")
+    assert len(line) == 1 and line[0].startswith("error: plan: damage: 14 of 14 failed (plan.max_failed_fraction 0)")
     assert "no usable drop after 1 tries" in line[0] and "render-failures" not in line[0]
     assert "damage-failures.log" in line[0]  # the full record of each failure is kept
     assert not (tmp_path / "rel" / "specs" / "scenes.jsonl").exists()  # nothing planned on a broken stage

@@ -18,7 +18,7 @@ import numpy as np
 
 from parcel3d import __version__
 from parcel3d.core import layout
-from parcel3d.core.atomic import temp_suffix, write_bytes_atomic, write_json_atomic, write_text_atomic
+from parcel3d.core.atomic import clear_stale_temps, temp_suffix, write_bytes_atomic, write_json_atomic, write_text_atomic
 from parcel3d.core.errors import ConfigError, Parcel3DError
 from parcel3d.core.hashing import sha256_file
 from parcel3d.core.jsonfile import read_json_object
@@ -206,6 +206,7 @@ def run_release(release: Path) -> int:
         print(f"error: {release}: {plan.report()}; render the missing scenes first "
               f"(python -m farm render --out {release})", file=sys.stderr)
         return 1
+    clear_stale_temps(release, ".release-")  # staging folders of killed release runs
     stage = release / f".release-{temp_suffix()}"
     shutil.rmtree(stage, ignore_errors=True)
     try:

@@ -64,7 +64,9 @@ def parse_line(where: str, line: str) -> dict:
 
 
 def is_complete(release: Path, spec: dict) -> bool:
-    """Finished: the marker exists, records this spec's hash, and the annotations it lists are intact.
+    """Finished: the marker exists, records this spec's hash, every file it lists is there and the
+    annotations are intact (re-hashing every image of a 13k release on each resume would cost more
+    than it protects: ``validate`` checks them all against the marker).
 
     (The spec's own hash was recomputed when it was parsed.)"""
     folder = Path(release) / scene_dir_rel(spec)
@@ -72,6 +74,8 @@ def is_complete(release: Path, spec: dict) -> bool:
         marker = read_json_object(folder / COMPLETE, "scene marker")
         if marker.get("spec_hash") != spec["hash"]:
             return False
+        if not all((folder / rel).is_file() for rel in marker["sha256"]):
+            return False  # an output was deleted since: render the scene again
         return sha256_file(folder / ANNOTATIONS) == marker["sha256"][ANNOTATIONS]
     except (Parcel3DError, KeyError, TypeError, OSError):
         return False

@@ -78,6 +78,14 @@ def run_catalog(roots: list[str], out: Path, manifest: dict, workers: int, verbo
             sources += discover(root)
         except Parcel3DError as exc:
             skipped.append({"source": str(root), "error": str(exc)})
+    confined = []
+    for source in sources:  # a model folder linked in from outside every root is never read
+        try:
+            stored.ref(source)
+            confined.append(source)
+        except Parcel3DError:
+            skipped.append({"source": str(source), "error": f"{source}: links outside every GSO root"})
+    sources = confined
     extract_root = str(home / EXTRACTED)
     previous = _previous(out)
     reused, to_score, keys = [], [], {}
@@ -85,6 +93,7 @@ def run_catalog(roots: list[str], out: Path, manifest: dict, workers: int, verbo
                                            workers=workers, desc="catalog: identify"):
         if err is not None:
             skipped.append({"source": str(source), "error": error_line(source, err)})
+            log_failure(home, "catalog", str(source), err)
             continue
         key = cat.model_key(ident, params, seed)
         keys[str(source)] = key

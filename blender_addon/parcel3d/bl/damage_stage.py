@@ -77,7 +77,8 @@ def damage_steps(item: dict, *, out, preset: dict, window: tuple, max_retries: i
         break
     variant_path = Path(item["folder"]) / item["variant"]["file"]
     if result is None:
-        reasons = "; ".join(a["rejected"] for a in attempts)
+        reasons = "; ".join(a["rejected"] + (f" (min {a['min_ratio']:g}, final {a['final_ratio']:g})"
+                                             if "min_ratio" in a else "") for a in attempts)
         raise DamageError(variant_path, f"no usable drop after {len(attempts)} tries ({reasons}); volume window "
                                         f"[{window[0]}, {window[1]}]")
     # back to the variant's file frame, where its OBB is the original cuboid

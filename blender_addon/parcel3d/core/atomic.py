@@ -24,6 +24,23 @@ def temp_suffix() -> str:
     return f"{host()}-{os.getpid()}"
 
 
+def clear_stale_temps(folder: os.PathLike | str, prefix: str) -> int:
+    """Remove ``folder/<prefix><host>-<pid>*`` left by killed processes of this host (never a live
+    one's, nor another host's: its pid means nothing here). Returns how many were removed."""
+    import shutil
+
+    from .procs import pid_alive
+
+    me, removed = host(), 0
+    for stale in Path(folder).glob(f"{prefix}*") if Path(folder).is_dir() else []:
+        owner, _, pid = stale.name[len(prefix):].rpartition("-")
+        pid = pid.split(".", 1)[0]
+        if owner == me and pid.isdigit() and not pid_alive(int(pid)):
+            shutil.rmtree(stale, ignore_errors=True) if stale.is_dir() else stale.unlink(missing_ok=True)
+            removed += 1
+    return removed
+
+
 def write_bytes_atomic(path: os.PathLike | str, data: bytes) -> None:
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp-{temp_suffix()}")

@@ -169,6 +169,9 @@ def load_model_folder(folder: os.PathLike | str, source: os.PathLike | str | Non
             warnings.append(f"{texture.relative_to(folder).as_posix()}: {exc.problem}; model will be untextured")
             texture = None
     meta_path = folder / "metadata.pbtxt"
+    for f in (mesh, mtl, meta_path if meta_path.is_file() else None):
+        if f is not None and not is_inside(f, folder):  # a link out of the model: never read it
+            raise ModelError(f, "links outside its model folder")
     if meta_path.is_file():
         meta = read_metadata(meta_path)
     else:

@@ -6,6 +6,8 @@ MAX_FILE_BYTES = 2 << 30
 MAX_MESH_BYTES = 1 << 30
 #: A JSON document (manifest, preset, catalog, registry, annotations).
 MAX_JSON_BYTES = 256 << 20
+#: A model's metadata.pbtxt (GSO's are ~1 kB; the text parser holds ~40x a file's size in memory).
+MAX_METADATA_BYTES = 4 << 20
 #: A spec file (JSON lines; ~5 kB a scene).
 MAX_SPECS_BYTES = 4 << 30
 #: An image's pixel count (an 8k x 8k texture); Pillow's decompression-bomb guard uses this too.

@@ -113,6 +113,10 @@ def _scalar(kind: str, value: str):
     return value  # identifiers: true / false / enum names
 
 
+#: Nesting depth of blocks (GSO metadata nests 2-3 levels; far below Python's recursion limit).
+MAX_DEPTH = 64
+
+
 def parse(text: str, path: os.PathLike | str | None = None) -> Message:
     """Parse protobuf text format.
 
@@ -124,6 +128,7 @@ def parse(text: str, path: os.PathLike | str | None = None) -> Message:
     spath = None if path is None else os.fspath(path)
     tokens = _tokenize(text, spath)
     pos = 0
+    depth = 0
 
     def peek():
         return tokens[pos] if pos < len(tokens) else (None, None, tokens[-1][2] if tokens else 1)
@@ -147,7 +152,14 @@ def parse(text: str, path: os.PathLike | str | None = None) -> Message:
             return _scalar(kind, value)
         if kind == "punct" and value in "{<":
             take()
-            return parse_fields(closer="}" if value == "{" else ">")
+            nonlocal depth
+            depth += 1
+            if depth > MAX_DEPTH:
+                raise MetadataError(spath, f"line {tline}: blocks nested deeper than {MAX_DEPTH}")
+            try:
+                return parse_fields(closer="}" if value == "{" else ">")
+            finally:
+                depth -= 1
         if kind is None:
             raise MetadataError(spath, f"line {line}: file ends where a value was expected")
         raise MetadataError(spath, f"line {tline}: expected a value, found {value!r}")
@@ -195,11 +207,11 @@ def parse(text: str, path: os.PathLike | str | None = None) -> Message:
 
 def parse_file(path: os.PathLike | str) -> Message:
     from .errors import Parcel3DError
-    from .limits import MAX_JSON_BYTES
+    from .limits import MAX_METADATA_BYTES
     from .safeio import read_bytes
 
     try:
-        raw = read_bytes(path, max_bytes=MAX_JSON_BYTES, what="metadata")
+        raw = read_bytes(path, max_bytes=MAX_METADATA_BYTES, what="metadata")
     except Parcel3DError as exc:
         raise MetadataError(exc.path, exc.problem) from None
     return parse(raw.decode("utf-8", errors="replace"), path)

@@ -100,4 +100,19 @@ def check(kind: str, preset: dict, source=None) -> dict:
         _, err = field.check(value)
         if err:
             raise ConfigError(source, f"{key!r} {err}")
+    return check_pairs(kind, preset, source)
+
+
+def check_pairs(kind: str, preset: dict, source=None) -> dict:
+    """Separate keys forming a range (:data:`PAIRS`) in order; a one-line ConfigError otherwise."""
+    from .errors import ConfigError
+    from .manifest import get
+
+    for lo_key, hi_key in PAIRS.get(kind, ()):
+        if get(preset, lo_key) > get(preset, hi_key):
+            raise ConfigError(source, f"{lo_key!r} ({get(preset, lo_key)}) is above {hi_key!r} ({get(preset, hi_key)})")
     return preset
+
+
+#: Separate keys that form a range: the first may not exceed the second.
+PAIRS = {"scenes": (("distractors.min", "distractors.max"),)}

@@ -69,7 +69,7 @@ def preset_path(kind: str, name_or_path: str, allow_file: bool = False) -> Path:
 def load_preset(kind: str, name_or_path: str, allow_file: bool = False) -> dict:
     """The base preset of ``kind`` (the paper's) updated by the named (or given) preset file,
     every value checked against :mod:`preset_limits`."""
-    from .preset_limits import BY_KIND
+    from .preset_limits import BY_KIND, check_pairs
 
     if kind not in KINDS:
         raise ConfigError(None, f"unknown preset kind {kind!r}")
@@ -80,5 +80,6 @@ def load_preset(kind: str, name_or_path: str, allow_file: bool = False) -> dict:
     path = preset_path(kind, name_or_path, allow_file)
     if path.resolve() != base_path.resolve():
         merge_checked(base, _read(path), str(path), BY_KIND[kind])
+        check_pairs(kind, base, str(path))
     base["_name"] = path.stem
     return base

@@ -84,7 +84,8 @@ def finalize_rgb(rgb_path: Path, noise_sigma: float, seed: int) -> float:
 
 
 def binvox_bytes(vertices: np.ndarray, faces: np.ndarray, dims, res: int = VOXEL_RES) -> bytes:
-    """Occupancy of the GT mesh on a res^3 grid spanning its box's largest edge (binvox).
+    """Occupancy of the GT mesh on a res^3 grid centred on its box, spanning the box's largest edge
+    (binvox), or the mesh where it reaches further (a damaged parcel bulging a little out of its box).
 
     Parameters
     ----------
@@ -97,7 +98,7 @@ def binvox_bytes(vertices: np.ndarray, faces: np.ndarray, dims, res: int = VOXEL
     convention (see :mod:`.binvox`): ``translate`` is the grid's minimum corner, ``scale`` its edge.
     """
     mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
-    side = float(max(dims)) * 1.0001
+    side = max(float(max(dims)), 2.0 * float(np.abs(vertices).max())) * 1.0001
     pitch = side / res
     count = int(min(200_000, max(5_000, 4 * mesh.area / (pitch / 2) ** 2)))
     samples, _ = trimesh.sample.sample_surface(mesh, count, seed=0)

@@ -53,6 +53,8 @@ DOF = {"fstop": _NUM, "focus_m": _NUM}
 FACES = ("+x", "-x", "+y", "-y", "+z", "-z")
 #: Sane upper bounds of a spec's render settings (the manifest's, see core/manifest.SCHEMA).
 MAX_SIZE, MAX_SAMPLES = 16384, 65536
+#: Metres: nothing in a parcel scene is this large or this far away (keeps float maths finite).
+MAX_EXTENT_M = 1000.0
 
 
 def _check(obj, schema: dict, where: str, source) -> None:
@@ -130,8 +132,10 @@ def validate_spec(spec: dict, source=None) -> dict:
     _matrix(t["box"]["R_world"], 3, 3, "target.box.R_world", source)
     _numbers(t["box"]["center_world"], 3, "target.box.center_world", source)
     _numbers(t["box"]["dimensions"], 3, "target.box.dimensions", source)
-    if min(t["box"]["dimensions"]) <= 0:
-        raise ConfigError(source, "target.box.dimensions must be > 0")
+    for i, v in enumerate(t["box"]["dimensions"]):
+        _range(v, 1e-4, MAX_EXTENT_M, f"target.box.dimensions[{i}]", source)
+    if max(abs(float(x)) for row in t["matrix"] for x in row) > MAX_EXTENT_M:
+        raise ConfigError(source, f"target.matrix holds values beyond {MAX_EXTENT_M:g}")
     _check(t["resting"], RESTING, "target.resting", source)
     if t["resting"]["face"] not in FACES or t["resting"]["size"] not in ("largest", "middle", "smallest"):
         raise ConfigError(source, "target.resting must name a face (+x ... -z) and a size (largest, middle, smallest)")
@@ -166,10 +170,15 @@ def validate_spec(spec: dict, source=None) -> dict:
     _range(r["samples"], 1, MAX_SAMPLES, "render.samples", source)
     _range(r["adaptive_threshold"], 0, 1, "render.adaptive_threshold", source)
     _range(r["threads"], 0, 1024, "render.threads", source)
+    _range(r["seed"], 0, 2**31 - 1, "render.seed", source)  # Cycles' seed is a 32-bit int
     fx = spec["effects"]
     _check(fx, EFFECTS, "effects", source)
+    _range(fx["noise_sigma"], 0, 1, "effects.noise_sigma", source)
+    _range(fx["exposure"], -10, 10, "effects.exposure", source)
     if fx["dof"] is not None:
         _check(fx["dof"], DOF, "effects.dof", source)
+        _range(fx["dof"]["fstop"], 0.1, 128, "effects.dof.fstop", source)
+        _range(fx["dof"]["focus_m"], 0.01, MAX_EXTENT_M, "effects.dof.focus_m", source)
     if fx["motion"] is not None:
         _numbers(fx["motion"], 3, "effects.motion", source)
     _check(spec["occlusion"], OCCLUSION, "occlusion", source)

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from . import splits
 from .errors import ConfigError
 from .registry import Registry
 
@@ -30,8 +31,12 @@ class SceneFiles:
 def resolve(spec: dict, registry: Registry, source=None) -> SceneFiles:
     """The files of ``spec`` (a validated spec) in ``registry``'s release."""
     for asset_id, digest in spec["assets"].items():
-        if registry.get(asset_id, source)["sha256"] != digest:
+        asset = registry.get(asset_id, source)
+        if asset["sha256"] != digest:
             raise ConfigError(source, f"asset {asset_id!r} changed since this spec was planned (re-run plan)")
+        if not splits.uses(asset["split"], spec["split"]):  # a hand-edited spec must not leak across splits
+            raise ConfigError(source, f"asset {asset_id!r} belongs to the {asset['split']} split, not to this "
+                                      f"{spec['split']} scene")
 
     def file(asset_id: str, role: str) -> Path:
         return registry.verified_path(asset_id, role, source)

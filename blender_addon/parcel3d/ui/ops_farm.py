@@ -71,9 +71,8 @@ class PARCEL3D_OT_farm_job(bpy.types.Operator):
         return "job" not in _JOBS and runner(context) is not None
 
     def _start(self, context):
-        from ..bl.paths import user_dir
         from .jobs import Job
-        from .preferences import output_folder
+        from .preferences import data_folder, output_folder
         from .presets_store import user_root
 
         run = runner(context)
@@ -81,7 +80,7 @@ class PARCEL3D_OT_farm_job(bpy.types.Operator):
         # The job's Blender sessions reset to factory settings; with an extensions folder of their own,
         # that reset cannot uninstall this session's extension wheels (see farm/__init__.py).
         env = {"PARCEL3D_USER_PRESETS": str(user_root()), **dict(run.env),
-               "BLENDER_USER_EXTENSIONS": str(user_dir("farm", "blender-extensions"))}
+               "BLENDER_USER_EXTENSIONS": str(data_folder("farm", "blender-extensions", context=context))}
         job = Job(self.kind, run.argv(*job_argv(self.kind, context)), log, env=env)
         job.start(run.root if run.kind == "checkout" else Path(output_folder(context)))  # nothing beside the add-on
         _JOBS["job"] = job

@@ -45,9 +45,13 @@ class PARCEL3D_AP_preferences(bpy.types.AddonPreferences):
         for name in ("gso_roots", "hdri_folder", "output_folder", "data_folder", "workers", "render_device",
                      "checkout"):
             layout.prop(self, name)
+        from ..core.errors import Parcel3DError
         from .presets_store import user_root
 
-        layout.label(text=f"User presets: {user_root()}", icon="PRESET")
+        try:
+            layout.label(text=f"User presets: {user_root()}", icon="PRESET")
+        except Parcel3DError as exc:
+            layout.label(text=str(exc), icon="ERROR")
 
 
 _DEFAULTS = SimpleNamespace(gso_roots="", hdri_folder="", output_folder="", data_folder="", workers=1,
@@ -70,7 +74,13 @@ def data_folder(*parts: str, context=None) -> Path:
     base = Path(bpy.path.abspath(chosen)) if chosen else \
         Path(os.environ.get("PARCEL3D_DATA", DEFAULT_DATA)).expanduser()
     folder = base.joinpath(*parts)
-    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        from ..core.errors import ConfigError
+
+        raise ConfigError(folder, f"cannot use as the Parcel3D data folder ({exc.strerror or exc}); set "
+                                  "Preferences > Add-ons > Parcel3D > Data Folder") from None
     return folder
 
 

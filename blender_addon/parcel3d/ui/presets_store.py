@@ -12,6 +12,7 @@ import os
 import re
 from pathlib import Path
 
+from ..core.errors import Parcel3DError
 from ..core.names import check_preset_name
 from ..core.presets import USER_PREFIX, USER_PRESETS_ENV, load_preset, shipped
 
@@ -49,8 +50,11 @@ def available(kind: str) -> list[tuple[str, str]]:
     # the base preset (the paper's) first: it is what a new scene's panel fields show
     names = sorted(shipped(kind), key=lambda n: (n != BASES[kind], n))
     items = [(name, name.replace("_", " ").title()) for name in names]
-    items += [(USER_PREFIX + p.stem, p.stem + " (user)") for p in sorted(user_folder(kind).glob("*.json"))
-              if _valid_name(p.stem)]
+    try:
+        users = sorted(user_folder(kind).glob("*.json"))
+    except Parcel3DError:  # an unusable data folder: the shipped presets still work (saving reports it)
+        users = []
+    items += [(USER_PREFIX + p.stem, p.stem + " (user)") for p in users if _valid_name(p.stem)]
     return items
 
 
