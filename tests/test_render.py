@@ -7,8 +7,8 @@ import sys
 
 import numpy as np
 import pytest
-import trimesh
 from conftest import REPO, add_env_asset, copy_release, rehash as _rehash
+from raycast_oracle import ray_cast_z
 from PIL import Image, ImageDraw
 
 from parcel3d.core import exr, rle
@@ -69,17 +69,10 @@ def test_depth_matches_ray_cast_of_the_gt_mesh(release):
     for spec in chosen:
         folder, rec = _scene(out, spec)
         ann = rec["annotations"][0]
-        obj = read_obj(folder / "model/model.obj")
-        R, t = np.asarray(ann["model_R"]), np.asarray(ann["model_t"])
-        mesh = trimesh.Trimesh((obj.vertices @ R.T + t) * np.array([-1.0, -1.0, 1.0]), obj.faces, process=False)
         mask = rle.decode(ann["segmentation"])
         ys, xs = np.nonzero(mask)
         pick = np.random.default_rng(0).choice(len(xs), size=min(300, len(xs)), replace=False)
-        f, px, py = ann["K"]
-        dirs = np.stack([(xs[pick] + 0.5 - px) / f, (ys[pick] + 0.5 - py) / f, np.ones(len(pick))], 1)
-        locations, ray_idx, _ = mesh.ray.intersects_location(np.zeros_like(dirs), dirs, multiple_hits=False)
-        z = np.full(len(pick), np.nan)
-        z[ray_idx] = locations[:, 2]
+        z = ray_cast_z(folder, ann, xs[pick], ys[pick])
         depth = exr.read_depth(folder / "depth.exr")[ys[pick], xs[pick]]
         ok = np.isfinite(z)
         assert ok.mean() > 0.9

@@ -11,9 +11,9 @@ import json
 
 import numpy as np
 import pytest
-import trimesh
 from conftest import copy_release, planner, rehash, resolved, tiny_manifest
 from PIL import Image
+from raycast_oracle import ray_cast_z
 
 from farm.tools.samplepack import load_products, rotation_zyx
 from parcel3d.core import exr
@@ -137,16 +137,10 @@ def test_depth_is_a_ray_cast_of_the_rotated_gt_mesh(rotated_scenes):
         obj = read_obj(folder / "model" / "model.obj")
         # the GT mesh in its object frame is axis-aligned: its extents are the box's dimensions
         assert np.allclose(np.ptp(obj.vertices, axis=0), np.asarray(ann["dimensions"])[[2, 1, 0]], atol=1e-3)
-        R, t = np.asarray(ann["model_R"]), np.asarray(ann["model_t"])
-        mesh = trimesh.Trimesh((obj.vertices @ R.T + t) * np.array([-1.0, -1.0, 1.0]), obj.faces, process=False)
         ids = np.asarray(Image.open(folder / "mask.png"))
         ys, xs = np.nonzero(ids == 1)
         pick = np.random.default_rng(1).choice(len(xs), size=min(400, len(xs)), replace=False)
-        f, px, py = ann["K"]
-        dirs = np.stack([(xs[pick] + 0.5 - px) / f, (ys[pick] + 0.5 - py) / f, np.ones(len(pick))], 1)
-        loc, ray, _ = mesh.ray.intersects_location(np.zeros_like(dirs), dirs, multiple_hits=False)
-        z = np.full(len(pick), np.nan)
-        z[ray] = loc[:, 2]
+        z = ray_cast_z(folder, ann, xs[pick], ys[pick])
         depth = exr.read_depth(folder / "depth.exr")[ys[pick], xs[pick]]
         ok = np.isfinite(z)
         assert ok.mean() > 0.95
