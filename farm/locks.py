@@ -79,3 +79,10 @@ def held_by_other(release: Path, name: str) -> dict | None:
     if holder.get("host") == host() and holder.get("pid") == os.getpid():
         return None
     return holder
+
+
+def live_holders(release: Path, prefix: str) -> list[tuple[str, dict]]:
+    """(lock name, holder) of every lock ``<prefix>*`` another live process holds."""
+    folder = Path(release) / LOCKS
+    names = sorted(p.stem for p in folder.glob(f"{prefix}*.lock")) if folder.is_dir() else []
+    return [(n, h) for n in names if (h := held_by_other(release, n)) is not None]

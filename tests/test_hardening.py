@@ -326,6 +326,11 @@ def test_a_second_render_of_a_shard_says_who_holds_it_and_stale_locks_are_taken_
         line = one_error_line(proc)
         assert f"{lock_path(rel, 'render-shard-00000-of-00001')}: render of shard 0/1" in line
         assert f"is already running (pid {os.getpid()} on" in line
+        m = write_manifest(tmp_path / "m.json", {"assets": {"gso": [str(rel / "nowhere")]}})
+        replan = farm("plan", "--manifest", m, "--out", rel)  # would rewrite what the render reads
+        assert replan.returncode == 1
+        assert one_error_line(replan).startswith(f"error: {rel}: 1 render(s) running here (render-shard-00000-of-00001"
+                                                 f": pid {os.getpid()} on ")
     stale = lock_path(rel, "plan")
     stale.write_text(json.dumps({"host": __import__("parcel3d.core.procs").core.procs.host(), "pid": 2**22 + 12345,
                                  "since": 0}))

@@ -23,7 +23,7 @@ from parcel3d.core.roots import Roots
 from parcel3d.core.scene_plan import ScenePlanner
 from parcel3d.core.spec import spec_line
 
-from ..locks import exclusive
+from ..locks import exclusive, live_holders
 from ..progress import bar
 
 #: Bump when the planning logic changes the specs for the same registry and manifest.
@@ -136,6 +136,11 @@ def run_plan(manifest: dict, out: Path, workers: int, num_shards: int = 1) -> di
     except OSError as exc:
         raise ConfigError(out, f"cannot create the release folder: {exc.strerror or exc}") from None
     with exclusive(out, "plan", f"plan of {out}"):
+        renders = live_holders(out, "render-shard-")
+        if renders:  # replanning would rewrite the assets and specs a render is reading
+            name, holder = renders[0]
+            raise ConfigError(out, f"{len(renders)} render(s) running here ({name}: pid {holder.get('pid')} on "
+                                   f"{holder.get('host')}); plan after they finish")
         doc, stats = _assets(manifest, out, workers)
         registry = reg.Registry(out, doc, out / layout.REGISTRY)
         preset = load_preset("scenes", manifest["scenes"]["preset"])
