@@ -74,6 +74,10 @@ def test_nan_vertices_and_zero_area_are_rejected(tmp_path):
     assert "flat.obj" in str(err.value)
     with pytest.raises(MeshError, match="no faces"):
         checked_trimesh(flat, np.zeros((0, 3), int), "empty.obj")
+    for huge in (1e200, 1e308):  # finite, but hulls and areas overflow: a clear line, not trimesh's error
+        far = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, huge]])
+        with pytest.raises(MeshError, match=r"far\.obj: coordinates reach 1e\+(200|308), beyond \+-100 m"):
+            checked_trimesh(far, np.array([[0, 1, 2], [0, 1, 3], [1, 2, 3], [0, 2, 3]]), "far.obj")
 
 
 def test_empty_file(tmp_path):

@@ -83,3 +83,20 @@ def test_real_gso_metadata(shared_dir):
     assert cereal["description"].startswith("Van's Cereal")
     mug = read_metadata(shared_dir / "gso_sample/Room_Essentials_Mug_White_Yellow/metadata.pbtxt")
     assert mug["brand"] == "Room Essentials" and mug["category"] == ""  # empty categories { } block
+
+
+def test_deep_nesting_is_a_one_line_error_not_a_recursion_error(tmp_path):
+    path = tmp_path / "metadata.pbtxt"
+    path.write_text("a { " * 200_000 + "}" * 200_000)
+    with pytest.raises(MetadataError, match=r"metadata\.pbtxt: line 1: blocks nested deeper than 64"):
+        read_metadata(path)
+
+
+def test_metadata_over_its_size_limit_is_refused_before_parsing(tmp_path):
+    from parcel3d.core.limits import MAX_METADATA_BYTES
+
+    path = tmp_path / "metadata.pbtxt"
+    with open(path, "wb") as fh:
+        fh.truncate(MAX_METADATA_BYTES + 1)  # sparse: no disk used
+    with pytest.raises(MetadataError, match=r"over the 4 MiB limit"):
+        read_metadata(path)

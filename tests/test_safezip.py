@@ -59,3 +59,15 @@ def test_not_a_zip(tmp_path):
         extract_zip(bad, tmp_path / "out")
     assert str(bad) in str(err.value)
     assert os.listdir(tmp_path) == ["junk.zip"]
+
+
+def test_deep_entries_and_a_file_in_the_way_are_one_line_errors_naming_the_zip(tmp_path):
+    deep = make_zip(tmp_path / "deep.zip", [("a/" * 2000 + "model.obj", "v 0 0 0\n")])
+    with pytest.raises(ArchiveError, match=r"nested 2001 folders deep \(at most 32\)") as err:
+        extract_zip(deep, tmp_path / "out" / "deep")
+    assert str(err.value).startswith(str(deep)) and "\n" not in str(err.value)
+    clash = make_zip(tmp_path / "clash.zip", [("meshes", "a file"), ("meshes/model.obj", "v 0 0 0\n")])
+    with pytest.raises(ArchiveError, match=r"entry 'meshes/model.obj' cannot be extracted: .* \(meshes\)") as err:
+        extract_zip(clash, tmp_path / "out" / "clash")
+    assert str(err.value).startswith(str(clash))
+    assert not list((tmp_path / "out").iterdir())  # nothing half-extracted

@@ -35,6 +35,9 @@ def checked_trimesh(vertices: np.ndarray, faces: np.ndarray, path: os.PathLike |
         raise MeshError(path, f"{int(bad.sum())} of {len(vertices)} vertices are NaN or infinite (first: vertex {int(np.argmax(bad)) + 1})")
     if faces.min() < 0 or faces.max() >= len(vertices):
         raise MeshError(path, "face indices out of range")
+    far = np.abs(vertices).max()
+    if far > tol.MAX_COORDINATE_M:  # GSO meshes are in metres, centred near the origin
+        raise MeshError(path, f"coordinates reach {far:.3g}, beyond +-{tol.MAX_COORDINATE_M:g} m (not a product scan)")
     mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False, validate=False)
     areas = mesh.area_faces
     total = float(areas.sum())

@@ -35,9 +35,16 @@ def _safe_member_path(name: str, archive: str) -> PurePosixPath | None:
     parts = [p for p in clean.split("/") if p not in ("", ".")]
     if any(p == ".." for p in parts):
         raise ArchiveError(archive, f"entry {name!r} escapes the target folder ('..')")
+    if len(parts) > MAX_ENTRY_DEPTH:
+        raise ArchiveError(archive, f"entry {name[:80]!r}... is nested {len(parts)} folders deep "
+                                    f"(at most {MAX_ENTRY_DEPTH})")
     if clean.endswith("/") or not parts:
         return None
     return PurePosixPath(*parts)
+
+
+#: Folders an entry may be nested in (a GSO zip has 2-3).
+MAX_ENTRY_DEPTH = 32
 
 
 def check_archive(zf: zipfile.ZipFile, archive: str, limits: ZipLimits) -> list[tuple[zipfile.ZipInfo, PurePosixPath]]:
@@ -94,7 +101,11 @@ def extract_zip(archive: os.PathLike | str, target: os.PathLike | str, limits: Z
             tmp.mkdir(parents=True)
             for info, rel in members:
                 dest = tmp.joinpath(*rel.parts)
-                dest.parent.mkdir(parents=True, exist_ok=True)
+                try:
+                    dest.parent.mkdir(parents=True, exist_ok=True)
+                except OSError as exc:  # e.g. an entry 'meshes' that is a file, then 'meshes/model.obj'
+                    raise ArchiveError(archive, f"entry {info.filename!r} cannot be extracted: "
+                                                f"{exc.strerror or exc} ({rel.parent.as_posix()})") from None
                 written = 0
                 try:
                     with zf.open(info) as src, open(dest, "wb") as dst:
