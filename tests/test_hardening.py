@@ -435,3 +435,17 @@ def test_a_scheduler_index_that_is_not_a_number_is_an_error(rel):
     proc = farm("render", "--out", rel, env={**os.environ, "SLURM_ARRAY_TASK_ID": "abc"})
     assert proc.returncode == 1
     assert one_error_line(proc) == "error: SLURM_ARRAY_TASK_ID: is 'abc', not a shard index (pass --shard to override)"
+
+
+def test_a_release_inside_its_gso_root_does_not_catalogue_itself(sample_pack, tmp_path):
+    import shutil
+
+    root = tmp_path / "gso"
+    shutil.copytree(sample_pack / "Dr_Gruen_Mint_Tea", root / "Dr_Gruen_Mint_Tea")
+    out = root / "release"
+    for d in ("assets/scaled/x", "logs", "extracted/y"):
+        (out / d).mkdir(parents=True)
+    proc = farm("catalog", "--gso", root, "--out", out / "catalog.json", "--workers", "1", timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads((out / "catalog.json").read_text())
+    assert [m["name"] for m in doc["models"]] == ["Dr_Gruen_Mint_Tea"] and doc["skipped"] == []

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 from parcel3d.core import catalog as cat
+from parcel3d.core import layout
 from parcel3d.core.atomic import write_json_atomic
 from parcel3d.core.cuboid import CuboidParams
 from parcel3d.core.errors import ConfigError, Parcel3DError
@@ -18,6 +19,7 @@ from parcel3d.core.gso import discover
 from parcel3d.core.jsonfile import read_json_object
 from parcel3d.core.layout import EXTRACTED
 from parcel3d.core.roots import Roots
+from parcel3d.core.safeio import is_inside
 
 from ..progress import parallel_map
 from ..report import error_line, log_failure
@@ -78,6 +80,9 @@ def run_catalog(roots: list[str], out: Path, manifest: dict, workers: int, verbo
             sources += discover(root)
         except Parcel3DError as exc:
             skipped.append({"source": str(root), "error": str(exc)})
+    own = [home / d for d in (EXTRACTED, layout.ASSETS, layout.LOGS, layout.SCENES, layout.SPECS, layout.STATS)]
+    # OUT inside a GSO root: its own folders are not models
+    sources = [s for s in sources if Path(s).resolve() != home.resolve() and not any(is_inside(s, d) for d in own)]
     confined = []
     for source in sources:  # a model folder linked in from outside every root is never read
         try:
