@@ -179,3 +179,26 @@ def test_mean_luminance_weighs_rows_by_solid_angle():
     pole = np.zeros((100, 200, 3), np.float32)
     pole[0] = 1.0  # the top row covers a sliver of the sphere, not 1% of it
     assert panorama.mean_luminance(pole) < 0.0005
+
+
+def test_background_p95_sees_the_floor_not_the_sun():
+    from parcel3d.core.env_images import background_p95
+
+    h, w = 64, 128
+    sky = np.full((h, w, 3), 0.1, np.float32)
+    sky[2:6, 10:20] = 5000.0  # a sun high up: dominates the mean, never behind a parcel
+    assert background_p95(sky) == pytest.approx(0.1, rel=1e-5)
+    assert panorama.mean_luminance(sky) > 10 * background_p95(sky)
+    sunlit = np.full((h, w, 3), 0.1, np.float32)
+    sunlit[h // 2:, : w // 4] = 2.0  # a quarter of the floor in sunlight: the brightest 5% of the band
+    assert background_p95(sunlit) == pytest.approx(2.0, rel=1e-5)
+
+
+def test_env_scale_normalises_the_mean_unless_the_background_would_clip():
+    from parcel3d.core.scene_sampling import BACKGROUND_WHITE, env_scale
+
+    environment = {"luminance": 0.5, "strength": [0.6, 1.6]}
+    assert env_scale(0.25, 0.2, environment) == pytest.approx(2.0)  # 0.2 * 2.0 * 1.6 = 0.64: no clipping
+    bright = env_scale(0.15, 0.4, environment)  # the doorstep map: dim mean, sunlit pavement
+    assert bright == pytest.approx(BACKGROUND_WHITE / (0.4 * 1.6)) and bright < 0.5 / 0.15
+    assert env_scale(0.2, None, environment) == pytest.approx(2.5)  # nothing known of the background

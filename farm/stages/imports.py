@@ -78,10 +78,10 @@ def import_envmaps(paths: list[str], out: Path) -> tuple[list[dict], list[str]]:
     out = Path(out)
     items, failed, names, copied = [], [], {}, 0
     index = out / "envmaps.json"
-    known = {}  # sha256 -> (size, luminance), from the previous import (decoding an 8k map takes seconds)
+    known = {}  # sha256 -> (size, luminance, background), from the previous import (an 8k map decodes in seconds)
     if index.is_file():
         try:
-            known = {i["sha256"]: (i["size"], i["luminance"])
+            known = {i["sha256"]: (i["size"], i["luminance"], i["background_p95"])
                      for i in read_json_object(index, "env map index")["items"]}
         except (Parcel3DError, KeyError, TypeError):
             known = {}
@@ -94,15 +94,15 @@ def import_envmaps(paths: list[str], out: Path) -> tuple[list[dict], list[str]]:
             names[name] = src
             sha = cached_sha256(src)
             target = out / f"{name}{src.suffix.lower()}"
-            if known.get(sha, (None, None))[1] is not None:
-                (width, height), luminance = known[sha]
+            if sha in known:
+                (width, height), luminance, background = known[sha]
             else:  # decodes every pixel: a broken map stops here, naming itself
-                (width, height), luminance = measure_envmap(src)
+                (width, height), luminance, background = measure_envmap(src)
             if not (target.is_file() and cached_sha256(target) == sha):
                 link_or_copy(src, target)
                 copied += 1
             items.append({"name": name, "file": target.name, "size": [width, height], "sha256": sha,
-                          "luminance": round(luminance, 6)})
+                          "luminance": round(luminance, 6), "background_p95": round(background, 6)})
         except Parcel3DError as exc:
             failed.append(str(exc))
     key = content_key({"stage": IMPORT_STAGE, "items": items})

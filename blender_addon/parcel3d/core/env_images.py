@@ -20,8 +20,9 @@ SUFFIXES = panorama.SUFFIXES
 LUMINANCE_SIZE = (256, 512)
 
 
-def measure_envmap(path: os.PathLike | str) -> tuple[tuple[int, int], float]:
-    """((width, height), solid-angle weighted mean luminance) of a map whose every pixel decodes.
+def measure_envmap(path: os.PathLike | str) -> tuple[tuple[int, int], float, float]:
+    """((width, height), solid-angle weighted mean luminance, :func:`background_p95`) of a map whose
+    every pixel decodes.
 
     Raises a one-line :class:`Parcel3DError` naming the file when it is not a regular file, is
     truncated or corrupt, is not 2:1, or holds NaN / infinite values.
@@ -32,7 +33,24 @@ def measure_envmap(path: os.PathLike | str) -> tuple[tuple[int, int], float]:
         raise Parcel3DError(path, f"environment maps must be {' or '.join(SUFFIXES)}")
     rgb = panorama.read_panorama(path)
     h, w = rgb.shape[:2]
-    return (w, h), mean_luminance(rgb)
+    return (w, h), mean_luminance(rgb), background_p95(rgb)
+
+
+#: The band of a panorama a parcel camera sees behind its target: from the nadir up to this many
+#: degrees above the horizon (cameras look down on parcels from 15-60 degrees of elevation).
+BACKGROUND_UP_TO_DEG = 22.5
+
+
+def background_p95(rgb: np.ndarray) -> float:
+    """95th percentile of the luminance of the background band (:data:`BACKGROUND_UP_TO_DEG`) of an
+    equirectangular (h, w, 3) image: how bright the brightest part of what the camera sees is, which
+    a map's mean (dominated by a sun or lamps) does not tell."""
+    step_y = max(1, rgb.shape[0] // LUMINANCE_SIZE[0])
+    step_x = max(1, rgb.shape[1] // LUMINANCE_SIZE[1])
+    small = np.maximum(rgb[::step_y, ::step_x], 0.0)
+    h = small.shape[0]
+    top = int(round(h * (0.5 - BACKGROUND_UP_TO_DEG / 180.0)))
+    return float(np.percentile(small[top:] @ panorama.LUMINANCE, 95))
 
 
 def mean_luminance(rgb: np.ndarray) -> float:

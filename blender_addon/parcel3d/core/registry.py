@@ -103,7 +103,8 @@ def build(*, catalog: dict, variants: dict, damaged: list[dict], models: dict, b
     for e in envmaps:
         assets[f"env:{e['name']}"] = _asset("env", shared_split("envmaps", env_split[e["name"]]),
                                             {"image": (f"{layout.ENVMAPS}/{e['file']}", e["sha256"])},
-                                            size=e["size"], luminance=e.get("luminance"))
+                                            size=e["size"], luminance=e.get("luminance"),
+                                            background_p95=e.get("background_p95"))
     return {"version": REGISTRY_VERSION, "assets": dict(sorted(assets.items()))}
 
 

@@ -41,7 +41,8 @@ class ScenePlanner:
         self.per_group = int(manifest["scenes"]["per_group"])
         self.damaged_fraction = float(manifest["scenes"]["damaged_fraction"])
         self.maps = {s: registry.ids("env", s) for s in SPLITS}
-        self.luminance = {i: registry.get(i).get("luminance") for i in registry.ids("env")}
+        self.luminance = {i: (registry.get(i).get("luminance"), registry.get(i).get("background_p95"))
+                          for i in registry.ids("env")}
         self.pools = {s: pools_from_registry(registry, s, manifest["textures"], manifest["decals"]) for s in used}
         self._check_splits(used)
 

@@ -26,6 +26,9 @@ from .scene_layout import Layout, outline, place_around, place_occluder
 from .spec import SPEC_VERSION, referenced_assets, with_hash
 
 UP = np.array([0.0, 0.0, 1.0])
+#: Linear luminance the background's 95th percentile may reach at the preset's strongest environment
+#: strength (1.0 = white under the Standard view transform: at most ~5% of the background clips).
+BACKGROUND_WHITE = 0.9
 
 
 @dataclass(frozen=True)
@@ -196,6 +199,17 @@ def _rest(rng, target: Asset, preset: dict, damaged: bool) -> tuple[np.ndarray, 
     return R, (axis, sign), d_world
 
 
+def env_scale(mean: float, background: float | None, environment: dict) -> float:
+    """The factor that normalises a map: its mean luminance to the preset's ``luminance`` (every map
+    lights the parcel alike), but no further than keeps the background's 95th percentile below
+    :data:`BACKGROUND_WHITE` at the preset's strongest ``strength`` (a sunlit pavement under a dim
+    mean would blow out otherwise)."""
+    scale = float(environment["luminance"]) / mean
+    if background:
+        scale = min(scale, BACKGROUND_WHITE / (background * float(environment["strength"][1])))
+    return scale
+
+
 def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], distractors: list[Asset],
                  envmaps: list[str], preset: dict, render: dict, hashes: dict[str, str], damaged: list[Asset] = (),
                  damaged_fraction: float = 0.0, pools: LookPools | None = None,
@@ -205,7 +219,7 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
     ``targets`` are the candidate intact targets for this scene (e.g. one group's variants),
     ``damaged`` the group's damaged models (used with probability ``damaged_fraction``),
     ``distractors`` the distractor models of the scene's split, ``envmaps`` the split's map ids
-    (``env_luminance``: id -> mean luminance, to normalise each map's exposure), ``pools`` the
+    (``env_luminance``: id -> (mean luminance, background p95), to normalise each map's exposure), ``pools`` the
     split's cardboard boards and decal artwork (none: the target keeps its own texture),
     ``hashes`` asset id -> content hash (the registry's).
     """
@@ -247,10 +261,10 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
         env = {"kind": "procedural", "sun_elevation_deg": float(rng.uniform(25, 70)),
                "sun_azimuth_deg": float(rng.uniform(0, 360))}
     strength = _u(rng, preset["environment"]["strength"])
-    if envmaps and env_luminance and env_luminance.get(env_id):
-        # every map lights the parcel alike: its mean luminance scaled to the preset's, then the variation
-        env["normalised_from"] = rounded(env_luminance[env_id], MEASURE)
-        strength *= float(preset["environment"]["luminance"]) / env_luminance[env_id]
+    mean, background = (env_luminance or {}).get(env_id, (None, None)) if envmaps else (None, None)
+    if mean:
+        env["normalised_from"] = rounded(mean, MEASURE)
+        strength *= env_scale(mean, background, preset["environment"])
     env["strength"] = rounded(strength, MEASURE)
     env["rotation_deg"] = _u(rng, preset["environment"]["rotation_deg"])
 
