@@ -214,6 +214,9 @@ def test_release_files(spec_file, tmp_path):
 
     assert "| train |" in sheet and "CC0-1.0" in sheet and "bpy" in sheet and f"Blender: {version('bpy')}" in sheet
     assert "Render devices: CPU (" in sheet
+    fractions = json.loads((tmp_path / "specs" / "manifest.json").read_text())["catalog"]["splits"]
+    assert (f"is split train / validation / test ({fractions['train']} / {fractions['validation']} / "
+            f"{fractions['test']})") in sheet
     assert Image.open(tmp_path / "preview.jpg").size[0] == 3 * 360
     first = (tmp_path / "stats/elevation.png").read_bytes()
     assert farm("stats", "--out", tmp_path).returncode == 0

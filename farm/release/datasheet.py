@@ -77,11 +77,12 @@ def write_datasheet(release: Path, records: list[dict], into: Path | None = None
         lines.append(f"| {m} | {e.get('class', '?')} | {e.get('license', '?') or '-'} | {e.get('copyright', '?') or '-'} |")
     envs = sorted({s["environment"].get("asset", "procedural sky") for s in specs})
     shared = manifest.get("assets", {}).get("shared_across_splits", [])
+    fractions = manifest.get("catalog", {}).get("splits", {})  # stored sorted by key: name the order here
     lines += ["", "Environment maps: " + ", ".join(e.removeprefix("env:") for e in envs), "",
               "## Splits", "",
               "Every asset kind (model groups, distractors, environment maps, cardboard boards, labels and logos) "
               "is split train / validation / test "
-              f"({' / '.join(str(v) for v in manifest.get('catalog', {}).get('splits', {}).values())}); "
+              f"({' / '.join(str(fractions.get(k, 0)) for k in ('train', 'validation', 'test'))}); "
               "a scene of a split uses only assets of that split"
               + (f", except these kinds, shared across splits on purpose: {', '.join(shared)}." if shared else "."),
               "", "## Distributions", "",
