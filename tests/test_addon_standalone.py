@@ -111,8 +111,8 @@ for kind in ("plan", "render", "textures"):
 report["plan_log"] = (Path(out) / "logs" / "gui-plan.log").read_text().splitlines()[:1]
 # cancel: a bigger bake, stopped once the progress bar moved; finished boards stay, a rerun resumes
 argv = run.argv("textures", "--out", cancel_out, "--count", "30", "--size", "192", "--workers", "1")
-from bl_ext.user_default.parcel3d.bl.paths import user_dir
-env = {**dict(run.env), "BLENDER_USER_EXTENSIONS": str(user_dir("farm", "blender-extensions"))}
+from bl_ext.user_default.parcel3d.ui.preferences import data_folder
+env = {**dict(run.env), "BLENDER_USER_EXTENSIONS": str(data_folder("farm", "blender-extensions"))}
 job = jobs.Job("textures", argv, Path(cancel_out) / "job.log", env=env)
 job.start(Path(cancel_out).parent)
 deadline = time.time() + 600
@@ -152,7 +152,8 @@ def test_zip_alone_plans_renders_and_bakes_from_the_farm_panel(sample_pack, tmp_
     site = _blender_like_site(tmp_path / "blender-python" / "site-packages")
     manifest = tmp_path / "tiny.json"
     manifest.write_text(json.dumps({
-        "seed": 23, "assets": {"gso": [str(sample_pack)]}, "variants": {"per_model": 1},
+        "seed": 23, "assets": {"gso": [str(sample_pack)], "shared_across_splits": ["boards"]},  # two boards
+        "variants": {"per_model": 1},
         "scenes": {"per_group": 1, "damaged_fraction": 0.0},
         "textures": {"count": 2, "size": 16, "composite_size": 64},
         "decals": {"logos": [0, 0], "shipping_p": 0.0, "fragile": [0, 0], "fragile_p": 0.0},
@@ -186,4 +187,4 @@ def test_zip_alone_plans_renders_and_bakes_from_the_farm_panel(sample_pack, tmp_
     # cancel stops the job (SIGINT: KeyboardInterrupt, exit 130) after progress showed; the rerun resumes
     assert report["progress_seen"] > 0 and report["cancel_code"] == 130, report
     assert 0 < len(report["kept"]) < 30
-    assert report["rerun"][0] == 0 and f"{len(report['kept'])} already done" in report["rerun"][1], report
+    assert report["rerun"][0] == 0 and f"{len(report['kept'])} unchanged" in report["rerun"][1], report

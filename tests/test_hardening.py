@@ -139,7 +139,7 @@ def test_fifo_device_link_and_undecodable_texture_in_the_catalog(sample_pack, tm
     os.mkfifo(fifo)  # a reader that opens it would block forever
     zero = root / "Polar_Fizz_Cola_12_Pack" / "meshes" / "model.obj"
     zero.unlink()
-    zero.symlink_to("/dev/zero")  # a reader would grow memory without bound
+    zero.symlink_to("/dev/zero")  # a reader would grow memory without bound (and it is outside the model)
     texture = root / "Brightwave_Router_AX3000" / "materials" / "textures" / "texture.png"
     texture.write_text("not a png at all")
     proc = farm("catalog", "--gso", root, "--out", tmp_path / "catalog.json", "--workers", "1", timeout=120)
@@ -147,7 +147,7 @@ def test_fifo_device_link_and_undecodable_texture_in_the_catalog(sample_pack, tm
     doc = json.loads((tmp_path / "catalog.json").read_text())
     errors = {s["source"]: s["error"] for s in doc["skipped"]}
     assert "is a FIFO, not a regular file" in errors["gso:Dr_Gruen_Mint_Tea"]
-    assert "is a device, not a regular file" in errors["gso:Polar_Fizz_Cola_12_Pack"]
+    assert errors["gso:Polar_Fizz_Cola_12_Pack"].endswith("meshes/model.obj: links outside its model folder")  # never opened
     router = next(m for m in doc["models"] if m["name"] == "Brightwave_Router_AX3000")
     assert "texture" not in router["files"]  # untextured, never a magenta render
     assert any("materials/textures/texture.png: texture does not decode" in w for w in router["warnings"])

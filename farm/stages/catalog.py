@@ -86,7 +86,8 @@ def run_catalog(roots: list[str], out: Path, manifest: dict, workers: int, verbo
     confined = []
     for source in sources:  # a model folder linked in from outside every root is never read
         try:
-            stored.ref(source)
+            if Path(source).exists():  # a dangling link is reported by the model's loader ("broken link")
+                stored.ref(source)
             confined.append(source)
         except Parcel3DError:
             skipped.append({"source": str(source), "error": f"{source}: links outside every GSO root"})
