@@ -19,7 +19,7 @@ FOOTPRINT_GAP_M = 0.01
 #: Draws per distractor before it is left out.
 PLACE_TRIES = 50
 #: Positions tried for the occluder, and how close to the drawn visibility is close enough.
-OCCLUDER_TRIES = 30
+OCCLUDER_TRIES = 60
 OCCLUDER_TOL = 0.02
 
 
@@ -122,7 +122,9 @@ def place_occluder(rng, d, centre_xy, target_outline: np.ndarray, eye, visibilit
     best = None
     for _ in range(OCCLUDER_TRIES):
         along = front + 0.5 * r + FOOTPRINT_GAP_M + rng.uniform(0.0, 1.0) * min(spread, reach - front - 2 * r)
-        across = rng.uniform(-1.0, 1.0) * (width + r)
+        # lateral offsets concentrate on the camera-target line: small occluders only reach the low
+        # end of the visibility range there (uniform offsets gave a median of 0.94 on the sample pack)
+        across = rng.uniform(-1.0, 1.0) * rng.uniform(0.0, 1.0) * (width + r)
         p = centre_xy + along * ahead + across * side
         m = place(d, p, float(rng.uniform(0, 2 * np.pi)))
         poly = footprint(d, m)
