@@ -148,7 +148,7 @@ def run_plan(manifest: dict, out: Path, workers: int, num_shards: int = 1) -> di
         planner = ScenePlanner(registry, recipe, preset)  # checks every split's pools before anything is written
         write_json_atomic(out / layout.REGISTRY, doc)
         stamp = {"stage": PLAN_STAGE, "manifest": content_key(recipe), "preset": content_key(preset),
-                 "registry": sha256_file(out / layout.REGISTRY), "num_shards": num_shards}
+                 "registry": sha256_file(out / layout.REGISTRY), "num_shards": num_shards, "code": sampling_code()}
         path = out / layout.SCENES_JSONL
         stamp_path = out / layout.PLAN_STAMP
         old = _read_stamp(stamp_path)
@@ -166,6 +166,20 @@ def run_plan(manifest: dict, out: Path, workers: int, num_shards: int = 1) -> di
         print(f"plan: {len(specs)} scenes ({', '.join(f'{k} {v}' for k, v in per_split.items())}) -> {path}")
         stats["specs"] = {"built": len(specs), "reused": 0}
         return stats
+
+
+def sampling_code() -> str:
+    """sha256 of the pure-Python core that draws the specs (every ``core/*.py``): after a change to
+    how scenes are sampled the plan is drawn again. Specs that come out the same keep their hashes,
+    so their renders are reused; only what really changed is rendered again."""
+    import hashlib
+
+    import parcel3d.core as core
+
+    h = hashlib.sha256()
+    for f in sorted(Path(core.__file__).parent.glob("*.py")):
+        h.update(f.name.encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()
 
 
 def _read_stamp(path: Path) -> dict:
