@@ -222,6 +222,11 @@ def build_parser() -> argparse.ArgumentParser:
                        ("preview", "contact sheet of scenes with projected 3D boxes")):
         p = sub.add_parser(name, help=text)
         p.add_argument("--out", type=Path, required=True, help="release folder")
+        if name == "preview":
+            p.add_argument("--occluded", action="store_true",
+                           help="instead: the most occluded scenes (visibility < 1, lowest first) -> "
+                                "OUT/preview_occluded.jpg (not part of the release's checksummed set)")
+            p.add_argument("--count", type=_int_in(1, 60), default=6, help="scenes on the sheet (default: 6)")
 
     p = sub.add_parser("addon", help="build the installable Blender extension zips (one per platform)",
                        description="Stage blender_addon/parcel3d with the farm's orchestration and the wheels of the "
@@ -467,7 +472,10 @@ def _dispatch(args) -> int:
         if args.command == "stats":
             release_cmds.run_stats(args.out)
             return 0
-        release_cmds.run_preview(args.out)
+        if args.occluded:
+            release_cmds.run_preview_occluded(args.out, args.count)
+        else:
+            release_cmds.run_preview(args.out, args.count)
         return 0
     if args.command == "render":
         return _render(args)

@@ -139,6 +139,27 @@ def run_preview(release: Path, count: int = 6, into: Path | None = None, plan: P
     return path
 
 
+#: The on-demand sheet of occluded scenes (beside the release's files, never in SHA256SUMS).
+PREVIEW_OCCLUDED = "preview_occluded.jpg"
+
+
+def run_preview_occluded(release: Path, count: int = 6) -> Path:
+    """Contact sheet of the ``count`` least visible targets (visibility < 1), labelled with it."""
+    records = [(folder, rec) for folder, rec in Plan(release).records()
+               if rec["annotations"][0]["visibility"] < 1.0]
+    if not records:
+        raise ConfigError(release, "no finished scene has an occluded target (visibility < 1)")
+    records = sorted(records, key=lambda r: (r[1]["annotations"][0]["visibility"], r[1]["spec"]["index"]))[:count]
+    images = [annotated_scene(folder, rec) for folder, rec in records]
+    labels = [f"{rec['spec']['scene_id']}  visibility {rec['annotations'][0]['visibility']:.2f}" for _, rec in records]
+    path = Path(release) / PREVIEW_OCCLUDED
+    buf = io.BytesIO()
+    contact_sheet(images, columns=3, labels=labels).save(buf, format="JPEG", quality=90)
+    write_bytes_atomic(path, buf.getvalue())
+    print(f"preview: {path} ({len(records)} occluded scenes)")
+    return path
+
+
 def verify_checksums(release: Path, plan: Plan) -> list[str]:
     """Every file a finished scene's ``_complete.json`` lists must exist with that sha256."""
     problems = []
