@@ -198,7 +198,7 @@ def test_env_scale_normalises_the_mean_unless_the_background_would_clip():
     from parcel3d.core.scene_sampling import BACKGROUND_WHITE, env_scale
 
     environment = {"luminance": 0.5, "strength": [0.6, 1.6]}
-    assert env_scale(0.25, 0.2, environment) == pytest.approx(2.0)  # 0.2 * 2.0 * 1.6 = 0.64: no clipping
+    assert env_scale(0.25, 0.1, environment) == pytest.approx(2.0)  # 0.1 * 2.0 * 1.6 = 0.32: far from clipping
     bright = env_scale(0.15, 0.4, environment)  # the doorstep map: dim mean, sunlit pavement
     assert bright == pytest.approx(BACKGROUND_WHITE / (0.4 * 1.6)) and bright < 0.5 / 0.15
     assert env_scale(0.2, None, environment) == pytest.approx(2.5)  # nothing known of the background

@@ -182,3 +182,20 @@ def test_floor_depth_at_the_image_corners_is_z(planned, specs, tmp_path):
     problems = check_record(root, image, ann)
     assert any(p.startswith(f"{rel}: Z is ray length, not z-depth, at the image corners on the floor") for p in problems), \
         problems
+
+
+def test_a_thin_box_passes_where_voxelisers_differ_only_at_the_surface(tmp_path):
+    """Found on a 72-scene demo: a 0.12 m thin box is 6 voxels thick, binvox-style surface voxels and
+    a centre test then differ by a third (IoU 0.81); a real fault still fails."""
+    import trimesh
+
+    from parcel3d.core.scene_outputs import binvox_bytes
+    from parcel3d.core.validate import _check_voxels
+
+    box = trimesh.creation.box((0.626, 0.118, 0.394))  # Polar Fizz's variant, x = L, y = H, z = W
+    (tmp_path / "model.binvox").write_bytes(binvox_bytes(box.vertices, box.faces, [0.394, 0.118, 0.626]))
+    assert _check_voxels(tmp_path, {"voxel": "model.binvox"}, box.vertices, box.faces) == []
+    vox = binvox.read(tmp_path / "model.binvox")
+    (tmp_path / "model.binvox").write_bytes(binvox.encode(vox.grid.transpose(0, 2, 1), vox.translate, vox.scale))
+    (problem,) = _check_voxels(tmp_path, {"voxel": "model.binvox"}, box.vertices, box.faces)
+    assert problem.startswith("model.binvox: voxel: IoU ") and "counting every voxel its surface passes" in problem

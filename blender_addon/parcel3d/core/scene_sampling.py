@@ -27,8 +27,9 @@ from .spec import SPEC_VERSION, referenced_assets, with_hash
 
 UP = np.array([0.0, 0.0, 1.0])
 #: Linear luminance the background's 95th percentile may reach at the preset's strongest environment
-#: strength (1.0 = white under the Standard view transform: at most ~5% of the background clips).
-BACKGROUND_WHITE = 0.9
+#: strength (1.0 = white under the Standard view transform; 0.6 leaves room for a white parcel or
+#: distractor lit more directly than the floor: at 0.9 a night hallway's lamp-lit mailer clipped 5.9%).
+BACKGROUND_WHITE = 0.6
 
 
 @dataclass(frozen=True)

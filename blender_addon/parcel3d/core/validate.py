@@ -338,11 +338,22 @@ def _check_voxels(release, ann, v, faces) -> list[str]:
                     f"(< {100 * VOXEL_IOU_MIN:.0f}%): wrong axis order, translate or scale?"]
         return []
     iou = (ours & vox.grid).sum() / max(1, (ours | vox.grid).sum())
-    if iou < VOXEL_IOU_MIN:
-        return [f"{rel}: voxel: IoU {iou:.3f} with our voxelisation of the GT mesh (< {VOXEL_IOU_MIN}): wrong axis "
-                f"order, translate or scale? (dim {vox.dims[0]}, translate {np.round(vox.translate, 5).tolist()}, "
-                f"scale {vox.scale:.5f})"]
-    return []
+    if iou >= VOXEL_IOU_MIN:
+        return []
+    # Voxels the surface passes through are in or out depending on the voxeliser's rule (binvox marks
+    # them, a centre test may not): a thin box 6 voxels thick differs by up to a third. So the grid
+    # passes when it matches either rule.
+    pts, _ = trimesh.sample.sample_surface(mesh, 50_000, seed=2)
+    idx = np.clip(np.floor((pts - vox.translate) / pitch).astype(int), 0, vox.dims[0] - 1)
+    marked = ours.copy()
+    marked[tuple(idx.T)] = True  # the conservative rule: every voxel the surface passes through
+    iou_marked = (marked & vox.grid).sum() / max(1, (marked | vox.grid).sum())
+    if iou_marked >= VOXEL_IOU_MIN:
+        return []
+    return [f"{rel}: voxel: IoU {iou:.3f} with our voxelisation of the GT mesh ({iou_marked:.3f} counting every "
+            f"voxel its surface passes through; < {VOXEL_IOU_MIN}): wrong axis "
+            f"order, translate or scale? (dim {vox.dims[0]}, translate {np.round(vox.translate, 5).tolist()}, "
+            f"scale {vox.scale:.5f})"]
 
 
 def validate_dataset(release: Path, dataset: dict, name: str = "dataset") -> list[str]:
