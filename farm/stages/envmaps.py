@@ -37,7 +37,8 @@ def code_version() -> str:
 
     root = Path(parcel3d.__file__).parent
     h = hashlib.sha256()
-    for rel in ("bl/envmaps.py", "bl/mesh.py", "core/envmap_rooms.py"):
+    for rel in ("bl/envmaps.py", "bl/envmap_geometry.py", "bl/envmap_materials.py", "bl/compat.py", "bl/mesh.py",
+                "core/envmap_rooms.py"):
         h.update(rel.encode() + b"\0" + (root / rel).read_bytes())
     return h.hexdigest()
 
