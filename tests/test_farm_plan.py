@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 from conftest import REPO
 
@@ -53,3 +54,21 @@ def test_shard_from_scheduler_environment(monkeypatch):
     assert shard_from_env() == 4
     monkeypatch.setenv("SLURM_ARRAY_TASK_ID", "2")
     assert shard_from_env() == 2
+
+
+def test_the_plan_stamp_follows_the_sampling_code(tmp_path, monkeypatch):
+    """A change to how scenes are drawn (any core module) re-plans; a checkout elsewhere does not."""
+    import shutil
+
+    import parcel3d.core as core
+
+    from farm.stages.plan import sampling_code
+
+    here = sampling_code()
+    copy = tmp_path / "core"
+    shutil.copytree(Path(core.__file__).parent, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(core, "__file__", str(copy / "__init__.py"))
+    assert sampling_code() == here  # same code at another path: same stamp
+    layout = copy / "scene_layout.py"
+    layout.write_text(layout.read_text().replace("OCCLUDER_TRIES = 60", "OCCLUDER_TRIES = 61"))
+    assert sampling_code() != here
