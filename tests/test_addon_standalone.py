@@ -59,26 +59,9 @@ def _wheel_from_installed(name: str, folder: Path) -> Path:
 
 def _blender_like_site(dest: Path) -> Path:
     """bpy and its own requirements (what a Blender binary bundles), linked into one folder."""
-    seen: dict[str, metadata.Distribution] = {}
+    from farm.tools.compat_session import build_site
 
-    def walk(name: str) -> None:
-        key = _norm(name)
-        if key in seen:
-            return
-        try:
-            seen[key] = metadata.distribution(name)
-        except metadata.PackageNotFoundError:
-            return
-        for req in seen[key].requires or []:
-            if ";" not in req or "extra" not in req.split(";", 1)[1]:
-                walk(re.split(r"[ ;<>=!~\[(]", req, maxsplit=1)[0])
-
-    walk("bpy")
-    dest.mkdir(parents=True)
-    for dist in seen.values():
-        for top in {str(f).split("/")[0] for f in dist.files if not str(f).startswith("..")} - {"__pycache__"}:
-            if not (dest / top).exists() and Path(dist.locate_file(top)).exists():
-                (dest / top).symlink_to(dist.locate_file(top))
+    seen = build_site(dest)
     assert not {_norm(p) for p in WHEEL_PACKAGES} & set(seen), "bpy itself brings a package the zip must ship"
     return dest
 

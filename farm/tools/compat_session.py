@@ -20,7 +20,8 @@ from pathlib import Path
 WHEEL_IMPORTS = ("trimesh", "scipy.spatial", "manifold3d", "OpenEXR", "PIL.Image", "rtree", "tqdm")
 
 
-def build_site(dest: Path) -> None:
+def build_site(dest: Path) -> list[str]:
+    """Link bpy and every package it requires (normalised names, returned sorted) into ``dest``."""
     from importlib import metadata
 
     seen: dict = {}
@@ -43,7 +44,7 @@ def build_site(dest: Path) -> None:
         for top in {str(f).split("/")[0] for f in dist.files if not str(f).startswith("..")} - {"__pycache__"}:
             if not (dest / top).exists() and Path(dist.locate_file(top)).exists():
                 (dest / top).symlink_to(dist.locate_file(top))
-    print("SITE " + json.dumps(sorted(seen)))
+    return sorted(seen)
 
 
 def addon_session(zip_path: str, model: str, spec_file: str, home: str) -> dict:
@@ -91,6 +92,6 @@ def addon_session(zip_path: str, model: str, spec_file: str, home: str) -> dict:
 
 if __name__ == "__main__":
     if sys.argv[1] == "site":
-        build_site(Path(sys.argv[2]))
+        print("SITE " + json.dumps(build_site(Path(sys.argv[2]))))
     else:
         print("REPORT " + json.dumps(addon_session(*sys.argv[2:6])), flush=True)
