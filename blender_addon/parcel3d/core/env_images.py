@@ -12,7 +12,6 @@ import os
 import numpy as np
 
 from . import panorama
-from .errors import Parcel3DError
 from .safeio import check_regular
 
 SUFFIXES = panorama.SUFFIXES
@@ -28,12 +27,18 @@ def measure_envmap(path: os.PathLike | str) -> tuple[tuple[int, int], float, flo
     truncated or corrupt, is not 2:1, or holds NaN / infinite values.
     """
     check_regular(path, what="environment map")
-    suffix = os.path.splitext(os.fspath(path))[1].lower()
-    if suffix not in SUFFIXES:
-        raise Parcel3DError(path, f"environment maps must be {' or '.join(SUFFIXES)}")
-    rgb = panorama.read_panorama(path)
+    rgb = panorama.read_panorama(path)  # refuses other suffixes, truncation, non-2:1, NaN
     h, w = rgb.shape[:2]
-    return (w, h), mean_luminance(rgb), background_p95(rgb)
+    small = _subsample(rgb)
+    return (w, h), mean_luminance(small), background_p95(small)
+
+
+def _subsample(rgb: np.ndarray) -> np.ndarray:
+    """A regular subsample of at most :data:`LUMINANCE_SIZE` pixels, negatives clipped (a mean or a
+    percentile needs no more)."""
+    step_y = max(1, rgb.shape[0] // LUMINANCE_SIZE[0])
+    step_x = max(1, rgb.shape[1] // LUMINANCE_SIZE[1])
+    return np.maximum(rgb[::step_y, ::step_x], 0.0)
 
 
 #: The band of a panorama a parcel camera sees behind its target: from the nadir up to this many
@@ -45,9 +50,7 @@ def background_p95(rgb: np.ndarray) -> float:
     """95th percentile of the luminance of the background band (:data:`BACKGROUND_UP_TO_DEG`) of an
     equirectangular (h, w, 3) image: how bright the brightest part of what the camera sees is, which
     a map's mean (dominated by a sun or lamps) does not tell."""
-    step_y = max(1, rgb.shape[0] // LUMINANCE_SIZE[0])
-    step_x = max(1, rgb.shape[1] // LUMINANCE_SIZE[1])
-    small = np.maximum(rgb[::step_y, ::step_x], 0.0)
+    small = _subsample(rgb)
     h = small.shape[0]
     top = int(round(h * (0.5 - BACKGROUND_UP_TO_DEG / 180.0)))
     return float(np.percentile(small[top:] @ panorama.LUMINANCE, 95))
@@ -56,6 +59,4 @@ def background_p95(rgb: np.ndarray) -> float:
 def mean_luminance(rgb: np.ndarray) -> float:
     """Solid-angle weighted mean luminance of an equirectangular (h, w, 3) float image, measured on a
     regular subsample of at most :data:`LUMINANCE_SIZE` pixels (rows weigh by the sphere they cover)."""
-    step_y = max(1, rgb.shape[0] // LUMINANCE_SIZE[0])
-    step_x = max(1, rgb.shape[1] // LUMINANCE_SIZE[1])
-    return panorama.mean_luminance(np.maximum(rgb[::step_y, ::step_x], 0.0))
+    return panorama.mean_luminance(_subsample(rgb))
