@@ -113,3 +113,67 @@ def test_obb_of_a_ball_is_axis_aligned_and_stable():
     jittered = trimesh.Trimesh(ball.vertices + 1e-12 * np.random.default_rng(0).normal(size=ball.vertices.shape),
                                ball.faces, process=False)
     assert np.allclose(fit_obb(jittered).transform, obb.transform, atol=1e-9)
+
+
+def _posed_box(rotation: Rotation, edges=(0.26, 0.17, 0.15)) -> trimesh.Trimesh:
+    box = trimesh.creation.box(edges)
+    m = np.eye(4)
+    m[:3, :3] = rotation.as_matrix()
+    m[:3, 3] = [0.01, 0.02, 0.09]
+    box.apply_transform(m)
+    return box
+
+
+def test_box_axes_do_not_flip_with_rounding_noise():
+    """A box axis lying on the hull search's hemisphere boundary (z ~ 0) tilted by +-1e-9 degrees:
+    the same box to any precision, so the same signed frame (the search alone flips it)."""
+    for yaw_deg in range(10, 290, 7):
+        yaw = Rotation.from_euler("z", yaw_deg, degrees=True)
+        frames = [fit_obb(_posed_box(yaw * Rotation.from_euler("x", 90 + eps, degrees=True)
+                                     * Rotation.from_euler("y", 90, degrees=True))).transform
+                  for eps in (1e-9, -1e-9)]
+        assert np.abs(frames[0] - frames[1]).max() < 1e-6, yaw_deg
+
+
+def test_canonical_signs_ignore_the_axes_signs():
+    from parcel3d.core.cuboid import canonical_signs
+
+    for rot in Rotation.random(200, random_state=4).as_matrix():
+        want = canonical_signs(rot)
+        assert np.allclose(np.abs(want), np.abs(rot), atol=1e-12)  # the same axes, up to sign
+        assert np.linalg.det(want) == pytest.approx(1.0)
+        for flips in ([-1, -1, 1], [-1, 1, -1], [1, -1, -1]):
+            assert np.array_equal(canonical_signs(rot * flips), want)
+
+
+def test_equal_edges_are_ordered_by_direction_not_by_noise():
+    rng = np.random.default_rng(1)
+    for rot in Rotation.random(20, random_state=5):
+        cube = _posed_box(rot, (0.2, 0.2, 0.1))
+        ref = fit_obb(cube).transform
+        noisy = trimesh.Trimesh(cube.vertices + 1e-12 * rng.normal(size=cube.vertices.shape), cube.faces,
+                                process=False)
+        assert np.abs(fit_obb(noisy).transform - ref).max() < 1e-6
+
+
+def test_same_box_in_processes_with_different_memory_layouts(sample_pack, tmp_path):
+    """Rounding noise differs between processes (SIMD alignment): the catalog's box must not."""
+    import json
+    import subprocess
+    import sys
+
+    from conftest import REPO
+
+    code = ("import sys, json, numpy as np\n"
+            "pad = np.zeros(int(sys.argv[1]), np.uint8)\n"
+            "import farm  # puts the add-on on sys.path\n"
+            "from parcel3d.core.catalog import catalog_model\n"
+            "from parcel3d.core.cuboid import CuboidParams\n"
+            "out = {p: catalog_model(p, extract_root=sys.argv[2], params=CuboidParams(samples=500), seed=5)['obb']\n"
+            "       for p in sys.argv[3:]}\n"
+            "print(json.dumps(out))\n")
+    models = [str(sample_pack / name) for name in ("Brightwave_Speaker_Box", "Kornblume_Muesli_750g")]
+    results = {subprocess.run([sys.executable, "-c", code, str(pad), str(tmp_path), *models], capture_output=True,
+                              text=True, check=True, cwd=REPO).stdout for pad in (1, 7, 13, 100, 333, 5001)}
+    assert len(results) == 1, results
+    assert len(json.loads(results.pop())) == 2

@@ -24,7 +24,7 @@ from .objio import read_obj
 from .rounding import MEASURE, rounded
 from .roots import Roots
 
-CATALOG_VERSION = 2
+CATALOG_VERSION = 3  # 3: box axes signed canonically (cuboid.canonical_signs)
 #: Bump when scoring or the entry's content changes: every model is then scored again.
 CATALOG_STAGE = 2
 CLASSES = (PICKED, REMOVED, DISTRACTOR)

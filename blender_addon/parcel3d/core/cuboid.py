@@ -22,6 +22,16 @@ PICKED, REMOVED, DISTRACTOR = "picked", "removed", "distractor"
 #: Relative volume margin within which the axis-aligned box is preferred to the hull-search OBB.
 AABB_PREFERENCE = 0.01
 
+#: Generic directions that decide each box axis's sign (the first one the axis is not nearly
+#: perpendicular to; three independent ones, so one always decides). Generic, so no box a person
+#: would author (axis-aligned, 45 degrees) is near a tie.
+SIGN_REFERENCES = np.array([[0.5773, 0.4082, 0.7071], [-0.3162, 0.8944, 0.3162], [0.8165, -0.2673, -0.5121]])
+SIGN_REFERENCES = SIGN_REFERENCES / np.linalg.norm(SIGN_REFERENCES, axis=1, keepdims=True)
+SIGN_TIE = 1e-3
+
+#: Decimals (m) at which two box edges count as equal when ordering the axes.
+EXTENT_DIGITS = 7
+
 
 @dataclass(frozen=True)
 class CuboidParams:
@@ -68,8 +78,8 @@ class CuboidScore:
 def fit_obb(mesh: trimesh.Trimesh) -> Obb:
     """Minimum-volume-style OBB (trimesh's hull-based search), axes sorted by extent.
 
-    The axis order is canonical (longest first) and the frame is kept right-handed, so the
-    same mesh in any rigid pose gets the same box.
+    The axis order is canonical (longest first), each axis's sign too (``canonical_signs``) and
+    the frame is kept right-handed, so the same mesh in any rigid pose gets the same box.
     """
     to_origin, extents = trimesh.bounds.oriented_bounds(mesh)
     lo, hi = mesh.bounds
@@ -80,14 +90,32 @@ def fit_obb(mesh: trimesh.Trimesh) -> Obb:
         to_origin, extents = np.eye(4), hi - lo
         to_origin[:3, 3] = -(hi + lo) / 2
     box_to_mesh = np.linalg.inv(to_origin)
-    order = np.argsort(-np.asarray(extents), kind="stable")
-    rot = box_to_mesh[:3, :3][:, order]
-    if np.linalg.det(rot) < 0:
-        rot[:, 2] = -rot[:, 2]
+    axes = box_to_mesh[:3, :3]
+    # Longest first; edges equal to rounding noise (a cube) are ordered by direction, not by noise.
+    ties = np.abs(SIGN_REFERENCES[0] @ axes)
+    order = np.lexsort((-ties, -np.round(np.asarray(extents, float), EXTENT_DIGITS)))
+    rot = canonical_signs(axes[:, order])
     transform = np.eye(4)
     transform[:3, :3] = rot
     transform[:3, 3] = box_to_mesh[:3, 3]
     return Obb(transform=transform, extents=np.asarray(extents, float)[order])
+
+
+def canonical_signs(rot: np.ndarray) -> np.ndarray:
+    """The rotation ``rot`` (3, 3) float (box axes as columns) with x and y signed canonically and
+    z = x cross y.
+
+    A box's axes are defined only up to sign, and the hull search returns either sign by rounding
+    noise that differs between processes; this makes the box a function of the mesh alone.
+    """
+    rot = np.array(rot, float)
+    for axis in (0, 1):
+        dots = SIGN_REFERENCES @ rot[:, axis]
+        pick = dots[np.argmax(np.abs(dots) > SIGN_TIE)]
+        if pick < 0:
+            rot[:, axis] = -rot[:, axis]
+    rot[:, 2] = np.cross(rot[:, 0], rot[:, 1])
+    return rot
 
 
 def _nn_terms(a_pts, a_nrm, b_pts, b_nrm):
