@@ -53,10 +53,19 @@ def interpreter(python: str) -> str:
     candidates += [shutil.which(f"python{python}")]
     candidates += sorted(str(p) for p in Path.home().glob(f".pyenv/versions/{python}.*/bin/python{python}"))
     for c in candidates:
-        if c and Path(c).is_file():
+        if c and Path(c).is_file() and _runs_as(c, python):  # a pyenv shim of an unselected version does not
             return c
     raise Parcel3DError(None, f"python{python} not found (needed for bpy on Python {python}): put it on PATH "
                               f"or set PYTHON{python.replace('.', '')}=/path/to/python{python}")
+
+
+def _runs_as(path: str, python: str) -> bool:
+    try:
+        proc = subprocess.run([path, "-c", "import sys; print('%d.%d' % sys.version_info[:2])"], capture_output=True,
+                              text=True, timeout=60)
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    return proc.returncode == 0 and proc.stdout.strip() == python
 
 
 def requirements(engine: str, python: str) -> str:
@@ -138,7 +147,7 @@ def check_addon(py: Path, engine: str, root: Path, zip_path: Path, model: Path, 
         return False, f"site: {_fail_line(proc)}"
     home = work / "home"
     env = {"BLENDER_USER_RESOURCES": str(home), "PATH": "/usr/bin:/bin", "HOME": str(work),
-           "PYTHONPATH": str(work / "site-packages"), "PARCEL3D_NO_PROGRESS": "1"}
+           "PYTHONPATH": str(work / "site-packages"), "PARCEL3D_NO_PROGRESS": "1", "PARCEL3D_DATA": str(work / "data")}
     proc = _run(py, ["-S", str(session), "addon", str(zip_path), str(model), str(spec_file), str(home)],
                 work / "session.log", env=env, cwd=work, timeout=900)
     line = next((l for l in proc.stdout.splitlines() if l.startswith("REPORT ")), None)
@@ -281,15 +290,14 @@ def compare(ref: Path, other: Path) -> dict:
 # --- engine timing ----------------------------------------------------------------------------------------------
 
 
-def bench_engines(pythons: dict[str, Path], root: Path, pack: Path, width: int, height: int, samples: int,
+def bench_engines(pythons: dict[str, Path], root: Path, width: int, height: int, samples: int,
                   rounds: int = 2) -> dict[str, list[float]]:
     """Cycles seconds of the render bench scene per engine: the same spec, engines alternating."""
     bench = root / "bench"
     spec_file = bench / "scene.jsonl"
     ref = pythons[PINNED]
-    extra = (f'assets.gso=["{pack}"]',)
     code = ("import json, sys\nfrom pathlib import Path\nimport farm\nfrom farm.tools.bench import _bench_spec\n"
-            f"spec = _bench_spec(Path({str(bench / 'plan')!r}), {width}, {height}, {samples}, 0.0, False, {extra!r})\n"
+            f"spec = _bench_spec(Path({str(bench)!r}), {width}, {height}, {samples}, 0.0, False)\n"
             f"Path({str(spec_file)!r}).write_text(json.dumps(spec) + '\\n')\n")
     bench.mkdir(parents=True, exist_ok=True)
     proc = _run(ref, ["-c", code], bench / "spec.log")
@@ -302,6 +310,9 @@ def bench_engines(pythons: dict[str, Path], root: Path, pack: Path, width: int, 
         for engine, py in pythons.items():
             out = bench / engine / f"round{k}"
             shutil.rmtree(out, ignore_errors=True)
+            # a spec names its assets by id: it renders into a copy of the release it was planned in
+            shutil.copytree(bench / "plan", out, copy_function=_link_or_copy,
+                            ignore=shutil.ignore_patterns("scenes", "logs", ".*"))
             before = resource.getrusage(resource.RUSAGE_CHILDREN)
             proc = _farm(py, ["render", "--out", str(out), "--specs", str(spec_file), "--workers", "1"],
                          bench / engine / f"round{k}.log")
@@ -310,8 +321,16 @@ def bench_engines(pythons: dict[str, Path], root: Path, pack: Path, width: int, 
             if proc.returncode or marker is None:
                 raise Parcel3DError(out, f"bench render on {engine}: {_fail_line(proc)}")
             cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)  # farm + its worker
-            times[engine].append((json.loads(marker.read_text())["timings_s"]["render"], cpu))
+            timing = out / "logs" / "timings" / f"{marker.parent.name}.json"  # the worker's, beside the release
+            times[engine].append((json.loads(timing.read_text())["render"], cpu))
     return times
+
+
+def _link_or_copy(src: str, dst: str) -> None:
+    try:
+        os.link(src, dst)
+    except OSError:  # another file system
+        shutil.copy2(src, dst)
 
 
 # --- the table --------------------------------------------------------------------------------------------------
@@ -325,12 +344,9 @@ def _table(rows: list[list[str]], head: list[str]) -> str:
 
 def run_bench_only(root: Path, size: tuple[int, int, int], rounds: int) -> int:
     """Only the engine timing (venvs as compat makes them)."""
-    from .samplepack import build_sample_pack
-
     root = Path(root).resolve()
-    pack = build_sample_pack(root / "sample_pack", quiet=True)
     pythons = {e: ensure_venv(root, e, p)[0] for e, p in ENGINES if e in BENCH_ENGINES}
-    _print_timing(bench_engines(pythons, root, pack, *size, rounds=rounds), size)
+    _print_timing(bench_engines(pythons, root, *size, rounds=rounds), size)
     return 0
 
 
@@ -356,11 +372,8 @@ def run_compat(root: Path, engines: list[str] | None = None, bench: bool = False
         numpy_version = subprocess.run([str(py), "-c", "import numpy; print(numpy.__version__)"],
                                        capture_output=True, text=True).stdout.strip()
         rel_ok, rel_msg, rel = tiny_release(py, engine, root, pack)
-        spec_file = rel / "specs" / "scenes.jsonl"
-        one_spec = root / engine / "one.jsonl"
-        one_spec.parent.mkdir(parents=True, exist_ok=True)
-        one_spec.write_text(spec_file.read_text().splitlines()[0] + "\n" if spec_file.is_file() else "")
-        add_ok, add_msg = check_addon(py, engine, root, zip_path, model, one_spec)
+        # the Scene panel loads spec lines from a planned release (its assets live there)
+        add_ok, add_msg = check_addon(py, engine, root, zip_path, model, rel / "specs" / "scenes.jsonl")
         results[engine] = {"python": python, "numpy": numpy_version, "venv": venv_state, "addon": (add_ok, add_msg),
                            "release": (rel_ok, rel_msg), "release_dir": rel, "seconds": time.perf_counter() - t0}
         print(f"  addon: {add_msg}\n  release: {rel_msg}", flush=True)
@@ -406,7 +419,7 @@ def run_compat(root: Path, engines: list[str] | None = None, bench: bool = False
         w, h, n = bench_size
         print(f"compat: render bench scene at {w}x{h}, {n} samples on {', '.join(BENCH_ENGINES)}, alternating ...",
               flush=True)
-        timing = bench_engines({e: p for e, p in pythons.items() if e in BENCH_ENGINES}, root, pack, w, h, n,
+        timing = bench_engines({e: p for e, p in pythons.items() if e in BENCH_ENGINES}, root, w, h, n,
                                rounds=rounds)
     print()
     print(f"== compat: {len(results)} engines, linux-x64 zip {zip_path.name} "

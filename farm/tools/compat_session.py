@@ -13,6 +13,7 @@ folder, disables it and prints one ``REPORT {json}`` line.
 from __future__ import annotations
 
 import json
+import os
 import re
 import sys
 from pathlib import Path
@@ -81,7 +82,8 @@ def addon_session(zip_path: str, model: str, spec_file: str, home: str) -> dict:
         except Exception as exc:
             ops[panel] = f"{type(exc).__name__}: {' '.join(str(exc).split())[:300]}"
     report["ops"] = ops
-    user = Path(home, "extensions", ".user", "user_default", "parcel3d", "presets", "damage", "from_compat.json")
+    # the artist's data folder (PARCEL3D_DATA here), never inside the extension that uninstall deletes
+    user = Path(os.environ["PARCEL3D_DATA"], "presets", "damage", "from_compat.json")
     report["user_preset"] = user.is_file()
     bpy.ops.preferences.addon_disable(module=module)
     report["left"] = sorted(n for n in dir(bpy.types) if n.startswith("PARCEL3D")) + \

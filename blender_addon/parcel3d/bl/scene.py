@@ -14,6 +14,7 @@ import bpy
 import numpy as np
 from mathutils import Matrix
 
+from ..core import procedural_sky
 from ..core.errors import Parcel3DError
 from ..core.objio import read_obj
 from ..core.spec_files import SceneFiles
@@ -251,14 +252,13 @@ def _world(spec_env: dict, scene: bpy.types.Scene, envmap: Path | None, cache_ma
     ramp = nt.nodes.new("ShaderNodeValToRGB")
     nt.links.new(mapping.outputs["Vector"], sep.inputs["Vector"])
     nt.links.new(sep.outputs["Z"], ramp.inputs["Fac"])
-    ramp.color_ramp.elements[0].position = 0.45
-    ramp.color_ramp.elements[0].color = (0.28, 0.26, 0.24, 1.0)
-    ramp.color_ramp.elements[1].position = 0.75
-    ramp.color_ramp.elements[1].color = (0.62, 0.72, 0.85, 1.0)
+    for element, (position, colour) in zip(ramp.color_ramp.elements, procedural_sky.SKY_RAMP):
+        element.position = position
+        element.color = (*colour, 1.0)
     nt.links.new(ramp.outputs["Color"], bg.inputs["Color"])
     sun_data = bpy.data.lights.new("Sun", "SUN")
-    sun_data.energy = 3.0 * float(spec_env["strength"])
-    sun_data.angle = math.radians(3.0)
+    sun_data.energy = procedural_sky.SUN_IRRADIANCE * float(spec_env["strength"])
+    sun_data.angle = math.radians(procedural_sky.SUN_ANGLE_DEG)
     sun = bpy.data.objects.new("Sun", sun_data)
     el, az = math.radians(spec_env["sun_elevation_deg"]), math.radians(spec_env["sun_azimuth_deg"])
     sun.rotation_euler = (math.pi / 2 - el, 0.0, az + math.pi / 2)

@@ -37,6 +37,11 @@ class Layout:
     target_visibility: float | None = None
 
 
+def _cross2(a: np.ndarray, b: np.ndarray) -> float:
+    """z of the cross product of two 2D vectors (numpy 2 no longer takes 2D vectors in ``np.cross``)."""
+    return float(a[0] * b[1] - a[1] * b[0])
+
+
 def outline(corners_world: np.ndarray) -> np.ndarray:
     """(k, 2) convex outline (counter-clockwise) of (n, 3) box corners seen from above."""
     pts = np.unique(np.round(np.asarray(corners_world, float)[:, :2], 12), axis=0)
@@ -47,7 +52,7 @@ def outline(corners_world: np.ndarray) -> np.ndarray:
     def half(points):
         out = []
         for p in points:
-            while len(out) >= 2 and np.cross(out[-1] - out[-2], p - out[-2]) <= 0:
+            while len(out) >= 2 and _cross2(out[-1] - out[-2], p - out[-2]) <= 0:
                 out.pop()
             out.append(p)
         return out

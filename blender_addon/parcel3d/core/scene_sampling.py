@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import raster
+from . import procedural_sky, raster
 from .camera import focal_pixels, intrinsics, world_to_omni
 from . import splits
 from .cuboid_frame import box_frame
@@ -266,6 +266,8 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
     if mean:
         env["normalised_from"] = rounded(mean, MEASURE)
         strength *= env_scale(mean, background, preset["environment"])
+    elif not envmaps:  # the studio sky's sun would blow out a white parcel at the strongest strengths
+        strength *= procedural_sky.exposure_scale(env["sun_elevation_deg"], preset["environment"]["strength"][1])
     env["strength"] = rounded(strength, MEASURE)
     env["rotation_deg"] = _u(rng, preset["environment"]["rotation_deg"])
 
