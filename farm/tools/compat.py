@@ -202,6 +202,9 @@ def tiny_release(py: Path, engine: str, root: Path, pack: Path) -> tuple[bool, s
 def render_plan(py: Path, engine: str, root: Path, plan: Path) -> tuple[bool, str, Path]:
     out = root / engine / "same-plan"
     shutil.rmtree(out, ignore_errors=True)
+    # the plan's specs name assets by id: render them in a copy of the release they were planned in
+    shutil.copytree(plan.parent.parent, out, copy_function=_link_or_copy,
+                    ignore=shutil.ignore_patterns("scenes", "logs", ".*", "Parcel3D_*.json", "SHA256SUMS"))
     proc = _farm(py, ["render", "--out", str(out), "--specs", str(plan), "--workers", "1"],
                  root / engine / "logs" / "same-plan.log")
     return proc.returncode == 0, _fail_line(proc), out
