@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from parcel3d.core.atomic import link_or_copy
 from parcel3d.core.errors import Parcel3DError
 
 from ..paths import REPO_ROOT
@@ -200,11 +201,7 @@ def tiny_release(py: Path, engine: str, root: Path, pack: Path) -> tuple[bool, s
 
 
 def render_plan(py: Path, engine: str, root: Path, plan: Path) -> tuple[bool, str, Path]:
-    out = root / engine / "same-plan"
-    shutil.rmtree(out, ignore_errors=True)
-    # the plan's specs name assets by id: render them in a copy of the release they were planned in
-    shutil.copytree(plan.parent.parent, out, copy_function=_link_or_copy,
-                    ignore=shutil.ignore_patterns("scenes", "logs", ".*", "Parcel3D_*.json", "SHA256SUMS"))
+    out = _planned_copy(plan.parent.parent, root / engine / "same-plan")
     proc = _farm(py, ["render", "--out", str(out), "--specs", str(plan), "--workers", "1"],
                  root / engine / "logs" / "same-plan.log")
     return proc.returncode == 0, _fail_line(proc), out
@@ -311,11 +308,7 @@ def bench_engines(pythons: dict[str, Path], root: Path, width: int, height: int,
     times: dict[str, list[tuple[float, float]]] = {e: [] for e in pythons}
     for k in range(rounds):
         for engine, py in pythons.items():
-            out = bench / engine / f"round{k}"
-            shutil.rmtree(out, ignore_errors=True)
-            # a spec names its assets by id: it renders into a copy of the release it was planned in
-            shutil.copytree(bench / "plan", out, copy_function=_link_or_copy,
-                            ignore=shutil.ignore_patterns("scenes", "logs", ".*"))
+            out = _planned_copy(bench / "plan", bench / engine / f"round{k}")
             before = resource.getrusage(resource.RUSAGE_CHILDREN)
             proc = _farm(py, ["render", "--out", str(out), "--specs", str(spec_file), "--workers", "1"],
                          bench / engine / f"round{k}.log")
@@ -329,11 +322,13 @@ def bench_engines(pythons: dict[str, Path], root: Path, width: int, height: int,
     return times
 
 
-def _link_or_copy(src: str, dst: str) -> None:
-    try:
-        os.link(src, dst)
-    except OSError:  # another file system
-        shutil.copy2(src, dst)
+def _planned_copy(release: Path, out: Path) -> Path:
+    """``release`` without its scenes, hard-linked into a fresh ``out``: specs name their assets by id,
+    so they render only in (a copy of) the release they were planned in."""
+    shutil.rmtree(out, ignore_errors=True)
+    shutil.copytree(release, out, copy_function=link_or_copy,
+                    ignore=shutil.ignore_patterns("scenes", "logs", ".*", "Parcel3D_*.json", "SHA256SUMS"))
+    return out
 
 
 # --- the table --------------------------------------------------------------------------------------------------

@@ -24,9 +24,9 @@ from .objio import read_obj
 from .rounding import MEASURE, rounded
 from .roots import Roots
 
-CATALOG_VERSION = 3  # 3: box axes signed canonically (cuboid.canonical_signs)
+CATALOG_VERSION = 2
 #: Bump when scoring or the entry's content changes: every model is then scored again.
-CATALOG_STAGE = 2
+CATALOG_STAGE = 3  # 3: box axes signed canonically (cuboid.canonical_signs)
 CLASSES = (PICKED, REMOVED, DISTRACTOR)
 
 

@@ -7,6 +7,8 @@ exposed as carefully as one with (``exposure_scale``).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 #: Colour ramp over the view direction's z: (position, linear RGB); constant beyond the ends.
@@ -34,12 +36,16 @@ def sky_radiance(z: np.ndarray) -> np.ndarray:
     return (1.0 - t) * np.asarray(c0) + t * np.asarray(c1)
 
 
+@functools.cache
 def _directions() -> np.ndarray:
+    """(_SAMPLES, 3) float unit vectors, computed once (every planned studio-sky scene uses them)."""
     i = np.arange(_SAMPLES) + 0.5
     z = 1.0 - 2.0 * i / _SAMPLES
     phi = np.pi * (1.0 + 5.0 ** 0.5) * i
     r = np.sqrt(1.0 - z * z)
-    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+    d = np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+    d.flags.writeable = False
+    return d
 
 
 def white_radiance(sun_elevation_deg: float) -> float:
