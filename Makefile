@@ -21,11 +21,14 @@ help:
 	@echo "make catalog - catalog the manifest's GSO roots into OUT/catalog.json"
 	@echo "make clean   - remove out/ (keeps .venv)"
 
-# The venv is rebuilt only when requirements.txt changes; otherwise this is a no-op.
-$(STAMP): requirements.txt
+# The venv is rebuilt only when requirements.txt or pyproject.toml changes; otherwise this is a no-op.
+# The project itself is installed editable (`parcel3d` / `python -m farm` from any folder), with the
+# pinned setuptools of requirements.txt and nothing else: no dependency resolution, no download.
+$(STAMP): requirements.txt pyproject.toml
 	@command -v $(PYTHON_BOOTSTRAP) >/dev/null || { echo "error: $(PYTHON_BOOTSTRAP) not found (bpy 5.0.1 needs Python 3.11); set PYTHON_BOOTSTRAP=/path/to/python3.11" >&2; exit 1; }
 	@test -x $(PY) || $(PYTHON_BOOTSTRAP) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-index --no-deps --no-build-isolation -e .
 	@touch $@
 
 venv: $(STAMP)

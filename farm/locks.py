@@ -17,7 +17,7 @@ from pathlib import Path
 
 from parcel3d.core.errors import Parcel3DError
 from parcel3d.core.layout import LOCKS
-from parcel3d.core.procs import host, pid_alive
+from parcel3d.core.io.procs import host, pid_alive
 
 
 class LockError(Parcel3DError):

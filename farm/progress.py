@@ -68,9 +68,10 @@ def default_workers() -> int:
     return max(1, os.cpu_count() or 1)
 
 
-def default_render_workers() -> int:
-    """One Blender worker per 8 cores: Cycles uses the threads; more workers only add memory."""
-    return max(1, (os.cpu_count() or 1) // 8)
+def default_render_workers(cores_per_worker: int) -> int:
+    """One Blender worker per ``cores_per_worker`` cores (the recipe's ``render.cores_per_worker``):
+    Cycles uses the threads; more workers only add memory."""
+    return max(1, (os.cpu_count() or 1) // max(1, int(cores_per_worker)))
 
 
 def _die_with_parent() -> None:

@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from parcel3d.core.cuboid_frame import CORNER_SIGNS
-from parcel3d.core.objio import write_obj
-from parcel3d.core.scene_outputs import binvox_bytes
-from parcel3d.core.sim_mesh import box_template
+from parcel3d.core.geometry.cuboid_frame import CORNER_SIGNS
+from parcel3d.core.io.objio import write_obj
+from parcel3d.core.scenes.outputs import binvox_bytes
+from parcel3d.core.damage.sim_mesh import box_template
 
 WIDTH, HEIGHT, FOCAL = 320, 240, 300.0
 K = np.array([[FOCAL, 0, WIDTH / 2], [0, FOCAL, HEIGHT / 2], [0, 0, 1.0]])
@@ -101,7 +101,7 @@ def gt_predictions(doc: dict, score=lambda i: 1.0 - 0.1 * i) -> list[dict]:
 
 def write_gt_meshes(release: Path, doc: dict, folder: Path) -> None:
     """Each GT mesh in the Omni3D camera frame as ``<image_id>_0.obj``."""
-    from parcel3d.core.objio import read_obj
+    from parcel3d.core.io.objio import read_obj
 
     folder.mkdir(parents=True, exist_ok=True)
     for a in doc["annotations"]:

@@ -44,19 +44,19 @@ def sample_pack(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
-def demo_manifest(sample_pack) -> dict:
+def demo_recipe(sample_pack):
     """The repository's manifest with the test session's sample pack as its GSO root."""
-    from parcel3d.core.manifest import load_manifest
+    from parcel3d.core.config.manifest import load_recipe
 
-    return load_manifest(REPO / "manifest.json", [f'assets.gso=["{sample_pack}"]'])
+    return load_recipe(REPO / "manifest.json", [f'assets.gso=["{sample_pack}"]'])
 
 
 @pytest.fixture(scope="session")
-def sample_catalog(sample_pack, demo_manifest, tmp_path_factory) -> tuple[Path, dict]:
+def sample_catalog(sample_pack, demo_recipe, tmp_path_factory) -> tuple[Path, dict]:
     from farm.stages.catalog import run_catalog
 
     out = tmp_path_factory.mktemp("catalog") / "catalog.json"
-    doc = run_catalog([str(sample_pack)], out, demo_manifest, workers=2)
+    doc = run_catalog([str(sample_pack)], out, demo_recipe, workers=2)
     doc.pop("_stats")
     return out, doc
 
@@ -77,24 +77,24 @@ def blender():
 
 
 @pytest.fixture(scope="session")
-def sample_variants(sample_catalog, demo_manifest, tmp_path_factory) -> Path:
+def sample_variants(sample_catalog, demo_recipe, tmp_path_factory) -> Path:
     from farm.stages.variants import run_variants
 
     out = tmp_path_factory.mktemp("variants") / "scaled"
-    run_variants(sample_catalog[0], out, demo_manifest, workers=2)
+    run_variants(sample_catalog[0], out, demo_recipe, workers=2)
     return out
 
 
-def tiny_manifest(demo_manifest: dict, **render) -> dict:
-    m = copy.deepcopy(demo_manifest)
-    m["render"].update({"width": 160, "height": 120, "samples": 2, **render})
-    m["scenes"]["per_group"] = 2
-    return m
+def tiny_manifest(demo_recipe, **render):
+    """The demo recipe at test size: 160x120, 2 samples (or ``render`` keys), 2 scenes per group."""
+    values = {"render.width": 160, "render.height": 120, "render.samples": 2, "scenes.per_group": 2}
+    values.update({f"render.{k}": v for k, v in render.items()})
+    return demo_recipe.with_values(values, "a test")
 
 
 def rehash(spec: dict) -> dict:
     """A spec edited by a test, made valid again (assets listed, hash recomputed)."""
-    from parcel3d.core.spec import referenced_assets, with_hash
+    from parcel3d.core.scenes.spec import referenced_assets, with_hash
 
     spec = copy.deepcopy(spec)
     known = spec.get("assets", {})
@@ -102,11 +102,13 @@ def rehash(spec: dict) -> dict:
     return with_hash(spec)
 
 
-def write_manifest(path: Path, manifest: dict) -> Path:
+def write_manifest(path: Path, manifest) -> Path:
+    """A manifest file of a recipe (``Recipe``) or of a plain dict of keys."""
     import json
 
+    doc = manifest.to_dict() if hasattr(manifest, "to_dict") else manifest
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    Path(path).write_text(json.dumps({k: v for k, v in manifest.items() if not k.startswith("_")}))
+    Path(path).write_text(json.dumps({k: v for k, v in doc.items() if not k.startswith("_")}))
     return Path(path)
 
 
@@ -147,8 +149,8 @@ def add_env_asset(release: Path, path: Path, name: str) -> tuple[str, str]:
     """Put a copy of an environment map into a release's registry as plan would; (asset id, its sha256)."""
     import json
 
-    from parcel3d.core.hashing import sha256_file
-    from parcel3d.core.registry import _asset
+    from parcel3d.core.io.hashing import sha256_file
+    from parcel3d.core.assets.registry import _asset
 
     target = Path(release) / "assets" / "envmaps" / f"{name}{Path(path).suffix}"
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -183,12 +185,12 @@ def write_plan(release: Path, specs: list[dict]) -> Path:
 
 
 @pytest.fixture(scope="session")
-def planned(demo_manifest, tmp_path_factory) -> Path:
+def planned(demo_recipe, tmp_path_factory) -> Path:
     """A planned tiny release of the sample pack: one intact scene per group (160x120, 4 samples),
     3 boards at 64 px and the decal artwork; no damage (see test_damage for damaged scenes)."""
-    m = tiny_manifest(demo_manifest, samples=4)
-    m["scenes"].update(per_group=1, damaged_fraction=0.0)
-    m["textures"].update(count=3, size=64, composite_size=256)
+    m = tiny_manifest(demo_recipe, samples=4).with_values(
+        {"scenes.per_group": 1, "scenes.damaged_fraction": 0.0, "textures.count": 3, "textures.size": 64,
+         "textures.composite_size": 256})
     return plan_release(tmp_path_factory.mktemp("planned") / "release", m)
 
 
@@ -214,19 +216,18 @@ def release(planned, specs, tmp_path_factory):
     return out, chosen
 
 
-def planner(release: Path, manifest: dict, preset: str | dict = "paper"):
-    """A scene planner over a planned release's registry with another manifest (no stage reruns)."""
-    from parcel3d.core.manifest import release_manifest
-    from parcel3d.core.presets import load_preset
-    from parcel3d.core.registry import Registry
-    from parcel3d.core.scene_plan import ScenePlanner
+def planner(release: Path, recipe, preset: str | dict = "paper"):
+    """A scene planner over a planned release's registry with another recipe (no stage reruns)."""
+    from parcel3d.core.config.presets import load_preset
+    from parcel3d.core.assets.registry import Registry
+    from parcel3d.core.scenes.plan import ScenePlanner
 
     preset = load_preset("scenes", preset) if isinstance(preset, str) else preset
-    return ScenePlanner(Registry.load(release), release_manifest(manifest), preset)
+    return ScenePlanner(Registry.load(release), recipe, preset)
 
 
 def resolved(release: Path, spec: dict):
-    from parcel3d.core.registry import Registry
-    from parcel3d.core.spec_files import resolve
+    from parcel3d.core.assets.registry import Registry
+    from parcel3d.core.assets.spec_files import resolve
 
     return resolve(spec, Registry.load(release))

@@ -3,7 +3,7 @@
 import numpy as np
 import trimesh
 
-from parcel3d.core.objio import read_obj
+from parcel3d.core.io.objio import read_obj
 
 
 def ray_cast_z(folder, ann, xs, ys) -> np.ndarray:

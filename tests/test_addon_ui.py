@@ -150,7 +150,7 @@ def test_quantify_colours_a_dented_box_and_shows_its_numbers(blender):
     import sys
 
     from parcel3d.bl.mesh import new_mesh
-    from parcel3d.core.sim_mesh import box_template
+    from parcel3d.core.damage.sim_mesh import box_template
 
     sys.path.insert(0, str(REPO / "tests"))
     from analysis_synth import dent
@@ -189,7 +189,7 @@ def test_quantify_colours_a_dented_box_and_shows_its_numbers(blender):
 
 
 def test_apply_cardboard_uses_the_presets_draw(blender):
-    from parcel3d.core.cardboard import node_inputs, sample_parameters
+    from parcel3d.core.look.cardboard import node_inputs, sample_parameters
     from parcel3d.ui.presets_store import load
 
     ob = _cube(bpy)
@@ -269,7 +269,7 @@ def test_add_decal_needs_uvs(blender):
 
 
 def test_presets_export_and_import_round_trip(blender, tmp_path):
-    from parcel3d.core.presets import load_preset
+    from parcel3d.core.config.presets import load_preset
     from parcel3d.ui.presets_store import user_folder
 
     settings = bpy.context.scene.parcel3d
@@ -362,7 +362,7 @@ def test_spec_round_trip_gives_the_farms_pixels(blender, release, output):
 
 
 def test_save_scene_spec_records_what_the_artist_moved(blender, release, tmp_path):
-    from parcel3d.core.spec import parse_spec_line, spec_hash
+    from parcel3d.core.scenes.spec import parse_spec_line, spec_hash
 
     out, chosen = release
     settings = bpy.context.scene.parcel3d

@@ -148,7 +148,7 @@ def test_scaled_dimensions_and_a_shifted_centre(tiny):
 
 
 def test_mesh_ap_counts_a_wrong_mesh_as_a_false_positive(tiny):
-    from parcel3d.core.objio import read_obj, write_obj
+    from parcel3d.core.io.objio import read_obj, write_obj
 
     tmp_path, doc = tiny
     write_gt_meshes(tmp_path / "rel", doc, tmp_path / "meshes")

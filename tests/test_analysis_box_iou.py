@@ -5,7 +5,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from parcel3d.core.analysis.box_iou import box_volume, iou_2d_matrix, iou_3d, iou_3d_matrix, is_valid_box
-from parcel3d.core.cuboid_frame import corners_object
+from parcel3d.core.geometry.cuboid_frame import corners_object
 
 
 def box(center=(0, 0, 0), dims=(1.0, 1.0, 1.0), R=np.eye(3)):

@@ -14,8 +14,8 @@ from parcel3d.core.analysis import patterns
 from parcel3d.core.analysis.deformation import deformed_threshold, quantify
 from parcel3d.core.analysis.proximity import closest_points
 from parcel3d.core.analysis.voxels import grid_around, normalised_difference, voxelize_box, voxelize_mesh
-from parcel3d.core.objio import write_obj
-from parcel3d.core.sim_mesh import box_template
+from parcel3d.core.io.objio import write_obj
+from parcel3d.core.damage.sim_mesh import box_template
 
 EXT = np.array([0.4, 0.3, 0.2])
 

@@ -5,7 +5,7 @@ import pytest
 
 from parcel3d.core.analysis.mesh_metrics import compare_meshes, gt_scale, sample_surface, sampling_metrics
 from parcel3d.core.analysis.mesh_ap import voc_ap
-from parcel3d.core.sim_mesh import box_template
+from parcel3d.core.damage.sim_mesh import box_template
 
 
 def _brute(pp, pn, gp, gn, thresholds=(0.1, 0.2, 0.3, 0.4, 0.5)):

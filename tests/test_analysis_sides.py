@@ -12,8 +12,8 @@ from PIL import Image
 from scipy.spatial.transform import Rotation
 
 from conftest import REPO
-from parcel3d.core.analysis.rectify import HALF_TURN, compare_faces, half_turn_image, rectify_face, visible_faces
-from parcel3d.core.cuboid_frame import corners_object
+from parcel3d.core.analysis.rectify import (HALF_TURN, compare_faces, half_turn_image, rectify_face, visible_faces)
+from parcel3d.core.geometry.cuboid_frame import corners_object
 
 W, H = 480, 360
 K = np.array([[520.0, 0, W / 2], [0, 520.0, H / 2], [0, 0, 1]])

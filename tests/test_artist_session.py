@@ -47,7 +47,7 @@ polys.active = max(range(len(polys)), key=lambda i: polys[i].area)  # the decal 
 assert bpy.ops.parcel3d.add_decal() == {"FINISHED"}
 for ob in bpy.context.selected_objects: ob.select_set(False)
 tea.select_set(True); bpy.context.view_layer.objects.active = tea
-from parcel3d.core.presets import load_preset
+from parcel3d.core.config.presets import load_preset
 from parcel3d.ui.presets_store import save
 p = load_preset("damage", "paper"); p["template"]["cells_longest"] = 10
 save("damage", "quick_reopen", p)
@@ -55,7 +55,7 @@ s.damage_preset = "user:quick_reopen"
 assert bpy.ops.parcel3d.simulate_damage() == {"FINISHED"}
 assert bpy.ops.parcel3d.apply_damage() == {"FINISHED"}
 cam = bpy.data.objects.new("Cam", bpy.data.cameras.new("Cam")); bpy.context.scene.collection.objects.link(cam)
-from parcel3d.core.camera import look_at
+from parcel3d.core.geometry.camera import look_at
 mid = (np.array(box.matrix_world.translation) + np.array(tea.matrix_world.translation)) / 2 + [0.2, 0, 0.1]
 cam.matrix_world = Matrix(look_at(mid + [0.0, -1.6, 0.9], mid).tolist()); bpy.context.scene.camera = cam
 sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN")); bpy.context.scene.collection.objects.link(sun)
@@ -96,7 +96,7 @@ def test_save_and_reopen_renders_the_same_pixels(sample_pack, tmp_path):
 
 
 def test_two_spec_lines_in_one_file_render_and_save(blender, release, tmp_path, monkeypatch):
-    from parcel3d.core.spec import parse_spec_line
+    from parcel3d.core.scenes.spec import parse_spec_line
     from parcel3d.ui import preferences
 
     out, chosen = release
@@ -153,9 +153,9 @@ def test_damage_preset_limits_hold_for_imported_presets(blender, tmp_path):
 def test_a_stopped_simulation_leaves_the_file_as_it_was(blender, sample_pack, tmp_path, monkeypatch):
     """What Esc does in the modal Simulate Impact: the pipeline's generator is closed mid-drop."""
     from parcel3d.bl.damage_gui import damage_input
-    from parcel3d.bl.damage_stage import damage_steps
-    from parcel3d.core.manifest import DEFAULTS
-    from parcel3d.core.presets import load_preset
+    from parcel3d.bl.damage import damage_steps
+    from parcel3d.core.config.recipe import Recipe
+    from parcel3d.core.config.presets import load_preset
     from parcel3d.ui import preferences
 
     monkeypatch.setattr(preferences._DEFAULTS, "output_folder", str(tmp_path / "rel"))
@@ -164,8 +164,9 @@ def test_a_stopped_simulation_leaves_the_file_as_it_was(blender, sample_pack, tm
     before = (sorted(o.name for o in bpy.data.objects), [s.name for s in bpy.data.scenes], len(bpy.data.meshes))
     preset = load_preset("damage", "paper")
     preset["template"]["cells_longest"] = 8
-    steps = damage_steps(damage_input(ob, tmp_path / "rel", DEFAULTS), out=tmp_path / "rel" / "assets" / "damaged",
-                         preset=preset, window=(0.75, 0.9), max_retries=0, seed=1)
+    recipe = Recipe().with_values({"damage.max_retries": 0, "seed": 1})
+    steps = damage_steps(damage_input(ob, tmp_path / "rel", recipe), out=tmp_path / "rel" / "assets" / "damaged",
+                         preset=preset, settings=recipe.damage, seed=recipe.seed)
     progress = [next(steps) for _ in range(5)]
     assert progress[-1][1] == 5 and progress[-1][2] == preset["drop"]["frames"]  # (attempt, frame, frames)
     assert len(bpy.data.scenes) == 2  # the drop's own scene, while it runs

@@ -60,9 +60,9 @@ def test_missing_texture_is_a_warning(blender, shared_dir):
     assert bpy.ops.parcel3d.classify_selected() == {"FINISHED"} and ob["parcel3d_class"] == "picked"
 
 
-def test_classify_matches_the_catalog(blender, sample_pack, sample_catalog, demo_manifest):
+def test_classify_matches_the_catalog(blender, sample_pack, sample_catalog, demo_recipe):
     bpy = blender
-    bpy.context.scene.parcel3d.seed = demo_manifest["seed"]
+    bpy.context.scene.parcel3d.seed = demo_recipe.seed
     assert bpy.ops.parcel3d.classify_selected.poll() is False  # nothing selected yet
     bpy.ops.parcel3d.import_gso(directory=str(sample_pack))
     for ob in bpy.data.objects:
@@ -78,12 +78,12 @@ def test_classify_matches_the_catalog(blender, sample_pack, sample_catalog, demo
         assert ob["parcel3d_normal_consistency"] == pytest.approx(m["normal_consistency"], abs=5e-3)
 
 
-def test_make_variants_uses_the_farms_factors(blender, sample_pack, sample_catalog, demo_manifest, tmp_path):
+def test_make_variants_uses_the_farms_factors(blender, sample_pack, sample_catalog, demo_recipe, tmp_path):
     from farm.stages.variants import run_variants
-    from parcel3d.core.objio import read_obj
+    from parcel3d.core.io.objio import read_obj
 
     bpy = blender
-    bpy.context.scene.parcel3d.seed = demo_manifest["seed"]
+    bpy.context.scene.parcel3d.seed = demo_recipe.seed
     name = "Brightwave_Router_AX3000"
     bpy.ops.parcel3d.import_gso(directory=str(sample_pack / name))
     ob = bpy.data.objects[name]
@@ -93,7 +93,7 @@ def test_make_variants_uses_the_farms_factors(blender, sample_pack, sample_catal
     assert len(variants) == 10
     catalog_path, _ = sample_catalog
     out = tmp_path / "scaled"
-    run_variants(catalog_path, out, demo_manifest, workers=1)
+    run_variants(catalog_path, out, demo_recipe, workers=1)
     record = json.loads((out / name / "variants.json").read_text())
     for gui, farm_v in zip(variants, record["variants"]):
         assert list(gui["parcel3d_factors"]) == pytest.approx(farm_v["factors"], abs=1e-9)
@@ -113,15 +113,15 @@ def test_panel_is_in_the_parcel3d_tab(blender):
 
 
 @pytest.fixture
-def gui_release(demo_manifest, tmp_path, monkeypatch):
+def gui_release(demo_recipe, tmp_path, monkeypatch):
     """The add-on's output folder, holding the recipe (a planned release's specs/manifest.json)."""
-    from parcel3d.core.manifest import release_manifest
+    from parcel3d.core.config.manifest import release_manifest
     from parcel3d.ui import preferences
 
     out = tmp_path / "gui_release"
     (out / "specs").mkdir(parents=True)
-    recipe = release_manifest(demo_manifest)
-    recipe["damage"]["max_retries"] = 12  # presets at test resolution need more tries now and then
+    # presets at test resolution need more tries now and then
+    recipe = release_manifest(demo_recipe.with_values({"damage.max_retries": 12}))
     (out / "specs" / "manifest.json").write_text(json.dumps(recipe))
     monkeypatch.setattr(preferences._DEFAULTS, "output_folder", str(out))
     return out
@@ -130,7 +130,7 @@ def gui_release(demo_manifest, tmp_path, monkeypatch):
 def _quick_preset(base: str = "paper") -> str:
     """A shipped damage preset at test resolution, saved as the user's (the GUI and the farm read it
     by the same key)."""
-    from parcel3d.core.presets import load_preset
+    from parcel3d.core.config.presets import load_preset
     from parcel3d.ui.presets_store import save
 
     preset = load_preset("damage", base)
@@ -139,21 +139,20 @@ def _quick_preset(base: str = "paper") -> str:
     return f"user:quick_{base}"
 
 
-def test_gui_damage_is_the_farms_byte_for_byte(blender, sample_pack, sample_catalog, sample_variants, demo_manifest,
+def test_gui_damage_is_the_farms_byte_for_byte(blender, sample_pack, sample_catalog, sample_variants, demo_recipe,
                                                gui_release, tmp_path):
     from farm.stages.damage import damage_one, plan_items
-    from parcel3d.core.damage import check_preset
-    from parcel3d.core.presets import load_preset
+    from parcel3d.core.damage.drop import check_preset
+    from parcel3d.core.config.presets import load_preset
     from parcel3d.ui.presets_store import user_folder
 
     bpy = blender
     key = _quick_preset()
     try:
-        d = demo_manifest["damage"]
-        item = plan_items(sample_catalog[1], sample_variants, 1, seed=demo_manifest["seed"])[0]  # k = 0
+        settings = demo_recipe.with_values({"damage.max_retries": 12}).damage
+        item = plan_items(sample_catalog[1], sample_variants, 1, seed=demo_recipe.seed)[0]  # k = 0
         farm = damage_one(item, out=str(tmp_path / "farm"), preset=check_preset(load_preset("damage", key)),
-                          window=(d["volume_min"], d["volume_max"]), max_retries=12,
-                          seed=demo_manifest["seed"], preview=False)
+                          settings=settings, seed=demo_recipe.seed, preview=False)
         # the same model, variant, preset and seed through the Damage panel
         bpy.ops.parcel3d.import_gso(directory=str(sample_pack / item["model"]))
         source = bpy.data.objects[item["model"]]
@@ -177,7 +176,7 @@ def test_gui_damage_is_the_farms_byte_for_byte(blender, sample_pack, sample_cata
 
 @pytest.mark.parametrize("preset", ["paper", "corner_drop", "flat_crush", "soft_mailer"])
 def test_what_simulate_reports_is_what_apply_keeps(blender, sample_pack, gui_release, preset):
-    from parcel3d.core.volume import manifold_volume
+    from parcel3d.core.geometry.volume import manifold_volume
 
     bpy = blender
     bpy.ops.parcel3d.import_gso(directory=str(sample_pack / "Polar_Fizz_Cola_12_Pack"))
@@ -230,8 +229,8 @@ def test_damage_panel_saves_a_preset(blender, sample_pack):
     assert (user_folder("damage") / "gentle.json").is_file()
     assert not (REPO / "blender_addon/parcel3d/presets/damage/gentle.json").exists()
     # the farm reads the very same file by the same key
-    from parcel3d.core.damage import check_preset
-    from parcel3d.core.presets import load_preset
+    from parcel3d.core.damage.drop import check_preset
+    from parcel3d.core.config.presets import load_preset
 
     assert check_preset(load_preset("damage", "user:gentle")) == saved
     (user_folder("damage") / "gentle.json").unlink()

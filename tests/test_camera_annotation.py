@@ -3,10 +3,11 @@
 import numpy as np
 import pytest
 
-from parcel3d.core import raster, rle
-from parcel3d.core.camera import intrinsics, look_at, orbit_position, project, world_to_omni
-from parcel3d.core.cuboid_frame import box_frame, corners_object
-from parcel3d.core.omni3d import annotation_record, tight_box
+from parcel3d.core.geometry import raster
+from parcel3d.core.release import rle
+from parcel3d.core.geometry.camera import intrinsics, look_at, orbit_position, project, world_to_omni
+from parcel3d.core.geometry.cuboid_frame import box_frame, corners_object
+from parcel3d.core.release.omni3d import annotation_record, tight_box
 
 
 def test_hand_computed_camera_and_box():

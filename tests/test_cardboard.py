@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from parcel3d.core.cardboard import check_preset, node_inputs, sample_parameters
+from parcel3d.core.look.cardboard import check_preset, node_inputs, sample_parameters
 from parcel3d.core.errors import ConfigError
-from parcel3d.core.presets import load_preset, shipped
+from parcel3d.core.config.presets import load_preset, shipped
 
 BOARDS = ("brown_corrugated", "white_mailer", "grey_recycled")
 

@@ -13,7 +13,7 @@ import pytest
 
 from farm.stages.catalog import run_catalog
 from farm.tools.samplepack import expected_classes
-from parcel3d.core.objio import read_obj
+from parcel3d.core.io.objio import read_obj
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -37,7 +37,7 @@ def test_sample_pack_lands_in_intended_classes(sample_catalog):
 def test_catalog_format_and_checksums(sample_catalog, sample_pack):
     import hashlib
 
-    from parcel3d.core.roots import Roots
+    from parcel3d.core.assets.roots import Roots
 
     path, doc = sample_catalog
     roots = Roots([sample_pack], path.parent)
@@ -59,19 +59,19 @@ def test_catalog_format_and_checksums(sample_catalog, sample_pack):
     assert groups["Trailrunner_Shoebox_42"] == "trailrunner/shoe"  # name-stem fallback
 
 
-def test_deterministic_and_independent_of_worker_count(sample_pack, demo_manifest, tmp_path):
-    a = run_catalog([str(sample_pack)], tmp_path / "a" / "catalog.json", demo_manifest, workers=1)
-    b = run_catalog([str(sample_pack)], tmp_path / "b" / "catalog.json", demo_manifest, workers=2)
+def test_deterministic_and_independent_of_worker_count(sample_pack, demo_recipe, tmp_path):
+    a = run_catalog([str(sample_pack)], tmp_path / "a" / "catalog.json", demo_recipe, workers=1)
+    b = run_catalog([str(sample_pack)], tmp_path / "b" / "catalog.json", demo_recipe, workers=2)
     assert (tmp_path / "a/catalog.json").read_bytes() == (tmp_path / "b/catalog.json").read_bytes()
     assert a.pop("_stats") == {"scored": 24, "reused": 0, "skipped": 0}
     assert b.pop("_stats")["scored"] == 24 and b == a
-    again = run_catalog([str(sample_pack)], tmp_path / "a" / "catalog.json", demo_manifest, workers=2)
+    again = run_catalog([str(sample_pack)], tmp_path / "a" / "catalog.json", demo_recipe, workers=2)
     assert again.pop("_stats") == {"scored": 0, "reused": 24, "skipped": 0}  # keyed by content: nothing rescored
     assert json.dumps(again, sort_keys=True) == json.dumps(a, sort_keys=True)
     # the same models under another root path (moved, renamed): same bytes, nothing rescored
     moved = tmp_path / "elsewhere" / "pack"
     shutil.copytree(sample_pack, moved)
-    c = run_catalog([str(moved)], tmp_path / "a" / "catalog.json", demo_manifest, workers=2)
+    c = run_catalog([str(moved)], tmp_path / "a" / "catalog.json", demo_recipe, workers=2)
     assert c.pop("_stats")["reused"] == 24 and json.dumps(c, sort_keys=True) == json.dumps(a, sort_keys=True)
 
 
@@ -137,22 +137,22 @@ def test_bad_inputs_are_one_line_errors_and_the_batch_goes_on(sample_pack, tmp_p
     assert [p.name for p in out.parent.iterdir() if p.name.startswith(".")] == []
 
 
-def test_variants_command_builds_resumes_and_matches_factors(sample_catalog, demo_manifest, tmp_path):
+def test_variants_command_builds_resumes_and_matches_factors(sample_catalog, demo_recipe, tmp_path):
     from farm.stages.variants import run_variants
-    from parcel3d.core.variants import scale_factors
+    from parcel3d.core.catalog.variants import scale_factors
 
     catalog_path, doc = sample_catalog
     out = tmp_path / "scaled"
-    first = run_variants(catalog_path, out, demo_manifest, workers=2)
+    first = run_variants(catalog_path, out, demo_recipe, workers=2)
     assert (first["built"], first["reused"], first["failed"]) == (14, 0, [])
-    again = run_variants(catalog_path, out, demo_manifest, workers=2)
+    again = run_variants(catalog_path, out, demo_recipe, workers=2)
     assert (again["built"], again["reused"]) == (0, 14)  # resumed, nothing redone
     entry = next(m for m in doc["models"] if m["name"] == "Polar_Fizz_Cola_12_Pack")
     record = json.loads((out / entry["name"] / "variants.json").read_text())
     assert len(record["variants"]) == 10
-    original = read_obj(demo_manifest["assets"]["gso"][0] + "/" + entry["files"]["mesh"]["path"].removeprefix("gso:"))
+    original = read_obj(demo_recipe.assets.gso[0] + "/" + entry["files"]["mesh"]["path"].removeprefix("gso:"))
     for v in record["variants"]:
-        factors = scale_factors(demo_manifest["seed"], entry["name"], v["index"])
+        factors = scale_factors(demo_recipe.seed, entry["name"], v["index"], demo_recipe.variants)
         assert v["factors"] == pytest.approx(factors, abs=1e-9)
         scaled = read_obj(out / entry["name"] / v["file"])
         # independent check: in the OBB frame, the scaled mesh's extent is the original's times the factors
@@ -165,7 +165,7 @@ def test_variants_command_builds_resumes_and_matches_factors(sample_catalog, dem
     assert "map_Kd texture.png" in mtl and (out / entry["name"] / "texture.png").is_file()
     # a damaged output is rebuilt: "the file exists" never counts as done
     (out / entry["name"] / "model_03.obj").write_text("v 0 0 0\n")
-    third = run_variants(catalog_path, out, demo_manifest, workers=2)
+    third = run_variants(catalog_path, out, demo_recipe, workers=2)
     assert (third["built"], third["reused"]) == (1, 13)
     assert read_obj(out / entry["name"] / "model_03.obj").vertices.shape == scaled.vertices.shape
 
@@ -178,8 +178,8 @@ def test_cli_help_and_missing_roots(tmp_path):
     assert proc.returncode == 1 and f"{tmp_path / 'nope'}: GSO root (assets.gso) is not a folder or a zip" in proc.stderr
 
 
-def test_real_gso_sample_catalog(shared_dir, demo_manifest, tmp_path):
-    doc = run_catalog([str(shared_dir / "gso_sample")], tmp_path / "catalog.json", demo_manifest, workers=2)
+def test_real_gso_sample_catalog(shared_dir, demo_recipe, tmp_path):
+    doc = run_catalog([str(shared_dir / "gso_sample")], tmp_path / "catalog.json", demo_recipe, workers=2)
     classes = {m["name"]: m["class"] for m in doc["models"]}
     assert classes == {"Vans_Cereal_Honey_Nut_Crunch_11_oz_box": "picked", "Room_Essentials_Mug_White_Yellow": "distractor"}
     cereal = next(m for m in doc["models"] if m["class"] == "picked")

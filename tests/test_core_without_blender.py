@@ -27,9 +27,10 @@ names = [m.name for m in pkgutil.walk_packages(core.__path__, 'parcel3d.core.') 
 for n in names:
     importlib.import_module(n)
 import trimesh
-from parcel3d.core.cuboid import score_cuboid, classify
-s = score_cuboid(trimesh.creation.box((0.3, 0.2, 0.1)))
-assert classify(s.chamfer, s.normal_consistency) == 'picked'
+from parcel3d.core.config.recipe import CuboidSettings
+from parcel3d.core.geometry.cuboid import score_cuboid, classify
+s = score_cuboid(trimesh.creation.box((0.3, 0.2, 0.1)), CuboidSettings())
+assert classify(s.chamfer, s.normal_consistency, CuboidSettings()) == 'picked'
 leaked = [m for m in sys.modules if m.split('.')[0] in ('bpy', 'mathutils', 'bmesh')]
 assert not leaked, leaked
 print('core ok:', len(names), 'modules')

@@ -5,12 +5,11 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from parcel3d.core.cuboid import (CuboidParams, DISTRACTOR, PICKED, chamfer_and_normals, classify, fit_obb,
-                                  score_cuboid, surface_samples)
-from parcel3d.core.mesh import checked_trimesh
-from parcel3d.core.objio import read_obj
+from parcel3d.core.geometry.cuboid import (CuboidSettings, DISTRACTOR, PICKED, chamfer_and_normals, classify, fit_obb, score_cuboid, surface_samples)
+from parcel3d.core.geometry.mesh import checked_trimesh
+from parcel3d.core.io.objio import read_obj
 
-PARAMS = CuboidParams()
+PARAMS = CuboidSettings()
 
 
 def brute_force_scores(a, b, samples, seed):
@@ -35,9 +34,9 @@ def test_kdtree_scores_equal_brute_force():
 def test_exact_cuboid_scores_at_the_sampling_floor():
     # Two independent 10k-point samplings of the same surface are ~0.016 apart in Chamfer-L2
     # at gt-10 scale; that is the metric's floor, an order of magnitude below the 0.1 threshold.
-    s = score_cuboid(trimesh.creation.box((0.3, 0.2, 0.1)))
+    s = score_cuboid(trimesh.creation.box((0.3, 0.2, 0.1)), PARAMS)
     assert s.chamfer < 0.02 and s.normal_consistency > 0.97
-    assert classify(s.chamfer, s.normal_consistency) == PICKED
+    assert classify(s.chamfer, s.normal_consistency, PARAMS) == PICKED
     assert np.allclose(s.obb.extents, [0.3, 0.2, 0.1], atol=1e-9)
 
 
@@ -52,8 +51,8 @@ def test_any_pose_and_anisotropic_scale_stays_picked(seed):
     t[:3, :3] = Rotation.random(random_state=seed).as_matrix()
     t[:3, 3] = rng.uniform(-5, 5, 3)
     box.apply_transform(t)
-    s = score_cuboid(box)
-    assert classify(s.chamfer, s.normal_consistency) == PICKED
+    s = score_cuboid(box, PARAMS)
+    assert classify(s.chamfer, s.normal_consistency, PARAMS) == PICKED
     assert np.allclose(s.obb.extents, np.sort(size)[::-1], rtol=1e-6)
     # the OBB maps the box frame back onto the posed box: its corners are the mesh's corners
     corners = trimesh.transform_points(trimesh.creation.box(s.obb.extents).vertices, s.obb.transform)
@@ -67,22 +66,22 @@ def test_any_pose_and_anisotropic_scale_stays_picked(seed):
     trimesh.creation.torus(0.1, 0.03),
 ], ids=["sphere", "cylinder", "torus"])
 def test_round_shapes_are_distractors(mesh):
-    s = score_cuboid(mesh)
-    assert classify(s.chamfer, s.normal_consistency) == DISTRACTOR
+    s = score_cuboid(mesh, PARAMS)
+    assert classify(s.chamfer, s.normal_consistency, PARAMS) == DISTRACTOR
 
 
 def test_deterministic_for_a_seed_and_seed_matters():
     mesh = trimesh.creation.cylinder(radius=0.05, height=0.2, sections=32)
-    a, b = score_cuboid(mesh, seed=11), score_cuboid(mesh, seed=11)
-    c = score_cuboid(mesh, seed=12)
+    a, b = score_cuboid(mesh, PARAMS, seed=11), score_cuboid(mesh, PARAMS, seed=11)
+    c = score_cuboid(mesh, PARAMS, seed=12)
     assert (a.chamfer, a.normal_consistency) == (b.chamfer, b.normal_consistency)
     assert a.chamfer != c.chamfer
 
 
 def test_thresholds_come_from_params():
-    assert classify(0.2, 0.95) == "removed"
-    assert classify(0.2, 0.95, CuboidParams(picked_chamfer_max=0.3)) == PICKED
-    assert classify(0.6, 0.95) == DISTRACTOR and classify(0.3, 0.7) == DISTRACTOR
+    assert classify(0.2, 0.95, PARAMS) == "removed"
+    assert classify(0.2, 0.95, CuboidSettings(picked_chamfer_max=0.3)) == PICKED
+    assert classify(0.6, 0.95, PARAMS) == DISTRACTOR and classify(0.3, 0.7, PARAMS) == DISTRACTOR
 
 
 def test_obb_axes_sorted_and_right_handed():
@@ -98,10 +97,10 @@ def _real(shared_dir, name):
 
 
 def test_real_cereal_box_picked_and_mug_distractor(shared_dir):
-    box = score_cuboid(_real(shared_dir, "Vans_Cereal_Honey_Nut_Crunch_11_oz_box"))
-    mug = score_cuboid(_real(shared_dir, "Room_Essentials_Mug_White_Yellow"))
-    assert classify(box.chamfer, box.normal_consistency) == PICKED
-    assert classify(mug.chamfer, mug.normal_consistency) == DISTRACTOR
+    box = score_cuboid(_real(shared_dir, "Vans_Cereal_Honey_Nut_Crunch_11_oz_box"), PARAMS)
+    mug = score_cuboid(_real(shared_dir, "Room_Essentials_Mug_White_Yellow"), PARAMS)
+    assert classify(box.chamfer, box.normal_consistency, PARAMS) == PICKED
+    assert classify(mug.chamfer, mug.normal_consistency, PARAMS) == DISTRACTOR
     # an 11 oz cereal box is roughly 28 x 20 x 5.6 cm
     assert box.obb.extents == pytest.approx([0.281, 0.199, 0.0556], abs=0.005)
 
@@ -136,7 +135,7 @@ def test_box_axes_do_not_flip_with_rounding_noise():
 
 
 def test_canonical_signs_ignore_the_axes_signs():
-    from parcel3d.core.cuboid import canonical_signs
+    from parcel3d.core.geometry.cuboid import canonical_signs
 
     for rot in Rotation.random(200, random_state=4).as_matrix():
         want = canonical_signs(rot)
@@ -167,9 +166,9 @@ def test_same_box_in_processes_with_different_memory_layouts(sample_pack, tmp_pa
     code = ("import sys, json, numpy as np\n"
             "pad = np.zeros(int(sys.argv[1]), np.uint8)\n"
             "import farm  # puts the add-on on sys.path\n"
-            "from parcel3d.core.catalog import catalog_model\n"
-            "from parcel3d.core.cuboid import CuboidParams\n"
-            "out = {p: catalog_model(p, extract_root=sys.argv[2], params=CuboidParams(samples=500), seed=5)['obb']\n"
+            "from parcel3d.core.catalog.entry import catalog_model\n"
+            "from parcel3d.core.geometry.cuboid import CuboidSettings\n"
+            "out = {p: catalog_model(p, extract_root=sys.argv[2], params=CuboidSettings(samples=500), seed=5)['obb']\n"
             "       for p in sys.argv[3:]}\n"
             "print(json.dumps(out))\n")
     models = [str(sample_pack / name) for name in ("Brightwave_Speaker_Box", "Kornblume_Muesli_750g")]

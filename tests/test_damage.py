@@ -9,12 +9,13 @@ import numpy as np
 import pytest
 from conftest import REPO
 
-from parcel3d.core.damage import check_preset, drop_parameters, select_frame
+from parcel3d.core.config.recipe import Recipe
+from parcel3d.core.damage.drop import check_preset, drop_parameters, select_frame
 from parcel3d.core.errors import ConfigError
-from parcel3d.core.objio import read_obj
-from parcel3d.core.presets import load_preset, shipped
-from parcel3d.core.sim_mesh import box_template
-from parcel3d.core.volume import manifold_volume
+from parcel3d.core.io.objio import read_obj
+from parcel3d.core.config.presets import load_preset, shipped
+from parcel3d.core.damage.sim_mesh import box_template
+from parcel3d.core.geometry.volume import manifold_volume
 
 
 def test_shipped_presets_validate_and_differ():
@@ -68,14 +69,14 @@ def test_frame_selection_takes_the_calmest_frame_in_the_window():
 
 
 @pytest.mark.blender
-def test_real_drop_lands_in_the_window_and_repeats_bytewise(sample_catalog, sample_variants, demo_manifest, tmp_path):
+def test_real_drop_lands_in_the_window_and_repeats_bytewise(sample_catalog, sample_variants, demo_recipe, tmp_path):
     pytest.importorskip("bpy", reason="bpy is not installed")
     from farm.stages.damage import damage_one, plan_items
 
     preset = check_preset(load_preset("damage", "paper"))
     preset["template"]["cells_longest"] = 10  # test resolution
     items = plan_items(sample_catalog[1], sample_variants, 1, seed=5)
-    kw = dict(preset=preset, window=(0.75, 0.9), max_retries=4, seed=5, preview=False)
+    kw = dict(preset=preset, settings=Recipe().damage, seed=5, preview=False)  # window [0.75, 0.9], 4 retries
     record = damage_one(items[0], out=str(tmp_path / "a"), **kw)
     damage_one(items[0], out=str(tmp_path / "b"), **kw)
     folder_a = tmp_path / "a" / items[0]["model"] / "0000"
@@ -118,7 +119,7 @@ def test_damage_command_isolates_failures(sample_catalog, sample_variants, tmp_p
 
 
 @pytest.fixture(scope="module")
-def damaged_release(demo_manifest, tmp_path_factory):
+def damaged_release(demo_recipe, tmp_path_factory):
     """A planned release whose scenes are all damaged (one quick drop per picked model)."""
     pytest.importorskip("bpy", reason="bpy is not installed")
     from conftest import plan_release, tiny_manifest
@@ -128,10 +129,10 @@ def damaged_release(demo_manifest, tmp_path_factory):
     # coarse for speed, but not coarser: at 10 cells a long thin variant (0.42 x 0.12 x 0.12 m) is too
     # stiff to buckle into the volume window in any of its tries
     (users / "damage" / "quick.json").write_text(json.dumps({"template": {"cells_longest": 12}}))
-    m = tiny_manifest(demo_manifest, samples=2)
-    m["scenes"].update(damaged_fraction=1.0, per_group=2)
-    m["damage"].update(per_model=1, preset="user:quick", max_retries=6)
-    m["textures"].update(count=3, size=32)
+    m = tiny_manifest(demo_recipe, samples=2)
+    m = m.with_values({"scenes.damaged_fraction": 1.0, "scenes.per_group": 2})
+    m = m.with_values({"damage.per_model": 1, "damage.preset": 'user:quick', "damage.max_retries": 6})
+    m = m.with_values({"textures.count": 3, "textures.size": 32})
     return plan_release(tmp_path_factory.mktemp("damaged") / "rel", m, env={"PARCEL3D_USER_PRESETS": str(users)})
 
 
@@ -140,8 +141,8 @@ def test_damaged_scenes_face_the_impact_and_validate(damaged_release):
     from conftest import read_plan
 
     from parcel3d.bl.render import render_spec
-    from parcel3d.core.registry import Registry
-    from parcel3d.core.validate import check_record
+    from parcel3d.core.assets.registry import Registry
+    from parcel3d.core.release.validate import check_record
 
     specs = read_plan(damaged_release)
     registry = Registry.load(damaged_release)

@@ -7,7 +7,7 @@ import sys
 import pytest
 from conftest import REPO
 
-from parcel3d.core import devices
+from parcel3d.core.config import devices
 from parcel3d.core.errors import ConfigError
 
 TWO_NVIDIA = {"OPTIX": [{"id": "CUDA_RTX_0000:01:00_OptiX", "name": "NVIDIA RTX A6000"},
@@ -53,14 +53,14 @@ def test_bad_values_name_the_key():
 
 
 def test_manifest_key_defaults_to_cpu_and_is_checked(tmp_path):
-    from parcel3d.core.manifest import load_manifest
+    from parcel3d.core.config.manifest import load_recipe
 
-    assert load_manifest(None)["render"]["device"] == "cpu"
-    assert load_manifest(None, ["render.device=auto"])["render"]["device"] == "auto"
+    assert load_recipe(None).render.device == "cpu"
+    assert load_recipe(None, ["render.device=auto"]).render.device == "auto"
     path = tmp_path / "m.json"
     path.write_text(json.dumps({"render": {"device": "cuda"}}))
     with pytest.raises(ConfigError, match=r"m.json: 'render.device' must be one of cpu, gpu, auto, got 'cuda'"):
-        load_manifest(path)
+        load_recipe(path)
 
 
 def test_one_worker_per_gpu_each_pinned_to_its_own_device():
@@ -135,7 +135,7 @@ def test_farm_render_auto_says_so_once_and_gpu_is_a_one_line_error(planned, spec
     out = copy_release(planned, tmp_path / "rel")
     write_specs([specs[0]], out / "specs" / "scenes.jsonl")
     manifest = json.loads((out / "specs" / "manifest.json").read_text())
-    manifest["render"]["device"] = "gpu"  # the plan's choice
+    manifest = manifest.with_values({"render.device": "gpu"})  # the plan's choice
     (out / "specs" / "manifest.json").write_text(json.dumps(manifest))
     env_cmd = [sys.executable, "-m", "farm", "render", "--out", str(out)]
     failed = subprocess.run(env_cmd, cwd=REPO, capture_output=True, text=True, timeout=300)

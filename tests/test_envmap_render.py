@@ -10,7 +10,8 @@ import pytest
 from conftest import add_env_asset, copy_release, rehash, with_env_map
 from PIL import Image
 
-from parcel3d.core import hdr, panorama
+from parcel3d.core.io import hdr
+from parcel3d.core.envmaps import panorama
 
 pytestmark = pytest.mark.blender
 bpy = pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from farm.stages import envmaps as stage
-from parcel3d.core import envmap_rooms, splits
+from parcel3d.core.envmaps import rooms as envmap_rooms
+from parcel3d.core.assets import splits
 
 
 @pytest.fixture
@@ -60,10 +61,10 @@ def test_code_changes_rerender_and_stale_maps_of_ours_are_removed(renders, tmp_p
     assert (tmp_path / "users_own_map.exr").read_bytes() == b"not ours"
 
 
-def test_enough_authored_maps_for_every_split_with_the_demo_seed(demo_manifest):
+def test_enough_authored_maps_for_every_split_with_the_demo_seed(demo_recipe):
     names = sorted(envmap_rooms.ROOMS)
     assert 9 <= len(names) <= 12 and {envmap_rooms.ROOMS[n]["kind"] for n in names} == set(envmap_rooms.KINDS)
-    fractions = demo_manifest["catalog"]["splits"]
-    assigned = splits.assign(names, int(demo_manifest["seed"]), "env", fractions)  # as the registry does
+    fractions = demo_recipe.catalog.splits.as_dict()
+    assigned = splits.assign(names, int(demo_recipe.seed), "env", fractions)  # as the registry does
     counts = {s: list(assigned.values()).count(s) for s in fractions}
     assert all(n >= 1 for n in counts.values()), counts

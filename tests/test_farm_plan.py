@@ -69,6 +69,7 @@ def test_the_plan_stamp_follows_the_sampling_code(tmp_path, monkeypatch):
     shutil.copytree(Path(core.__file__).parent, copy, ignore=shutil.ignore_patterns("__pycache__"))
     monkeypatch.setattr(core, "__file__", str(copy / "__init__.py"))
     assert sampling_code() == here  # same code at another path: same stamp
-    layout = copy / "scene_layout.py"
-    layout.write_text(layout.read_text().replace("OCCLUDER_TRIES = 60", "OCCLUDER_TRIES = 61"))
+    placement = copy / "scenes" / "placement.py"
+    assert "OCCLUDER_TOL = 0.02" in placement.read_text()
+    placement.write_text(placement.read_text().replace("OCCLUDER_TOL = 0.02", "OCCLUDER_TOL = 0.03"))
     assert sampling_code() != here

@@ -15,18 +15,18 @@ from conftest import REPO, copy_release, planner, tiny_manifest
 from PIL import Image
 
 from farm.stages.plan import plan_specs, write_specs
-from parcel3d.core import exr
+from parcel3d.core.io import exr
 
 pytestmark = pytest.mark.blender
 pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")
 
 
 @pytest.fixture(scope="module")
-def spec_file(planned, demo_manifest, tmp_path_factory):
+def spec_file(planned, demo_recipe, tmp_path_factory):
     """Six tiny specs (64x48, 1 sample) of the planned release, in a file outside it."""
-    m = tiny_manifest(demo_manifest, width=64, height=48, samples=1)
-    m["scenes"].update(per_group=1, damaged_fraction=0.0)
-    m["textures"]["count"] = 3
+    m = tiny_manifest(demo_recipe, width=64, height=48, samples=1)
+    m = m.with_values({"scenes.per_group": 1, "scenes.damaged_fraction": 0.0})
+    m = m.with_values({"textures.count": 3})
     path = tmp_path_factory.mktemp("plan") / "scenes.jsonl"
     write_specs(plan_specs(planner(planned, m)), path)
     return path

@@ -1,5 +1,5 @@
-from parcel3d.core.grouping import group_key, name_stem, normalise
-from parcel3d.core.splits import assign, quotas
+from parcel3d.core.catalog.grouping import group_key, name_stem, normalise
+from parcel3d.core.assets.splits import assign, quotas
 
 FRACTIONS = {"train": 0.7, "validation": 0.15, "test": 0.15}
 

@@ -14,7 +14,7 @@ import pytest
 from conftest import REPO, copy_release, rehash, write_manifest
 
 from parcel3d.core.errors import ConfigError
-from parcel3d.core.manifest import load_manifest
+from parcel3d.core.config.manifest import load_recipe
 
 
 def farm(*args, timeout=600, **kw):
@@ -61,7 +61,7 @@ SET_CASES = [
 @pytest.mark.parametrize("item, source, message", SET_CASES)
 def test_bad_set_values_are_one_line_errors_naming_the_key(item, source, message, tmp_path):
     with pytest.raises(ConfigError) as err:
-        load_manifest(REPO / "manifest.json", [item])
+        load_recipe(REPO / "manifest.json", [item])
     assert str(err.value).startswith(f"{source}: ") and message in str(err.value), str(err.value)
     assert "manifest.json" not in str(err.value)  # blamed on --set, not on the file
 
@@ -86,7 +86,7 @@ def test_bad_manifest_files_name_the_file(content, message, tmp_path):
     path = tmp_path / "manifest.json"
     path.write_bytes(content)
     with pytest.raises(ConfigError) as err:
-        load_manifest(path)
+        load_recipe(path)
     assert str(err.value).startswith(f"{path}: ") and message in str(err.value), str(err.value)
 
 
@@ -182,7 +182,7 @@ def test_links_out_of_a_model_or_its_root_skip_that_model_only(sample_pack, tmp_
 
 
 def test_scene_preset_with_min_above_max_is_one_line(tmp_path):
-    from parcel3d.core.presets import load_preset
+    from parcel3d.core.config.presets import load_preset
 
     (tmp_path / "scenes").mkdir()
     (tmp_path / "scenes" / "p4.json").write_text(json.dumps({"distractors": {"min": 5, "max": 1}}))
@@ -197,7 +197,7 @@ def test_scene_preset_with_min_above_max_is_one_line(tmp_path):
 def test_hostile_mtl_cannot_pull_files_from_outside_the_model(sample_pack, tmp_path):
     import shutil
 
-    from parcel3d.core.gso import load_model
+    from parcel3d.core.catalog.gso import load_model
 
     model = tmp_path / "gso" / "Dr_Gruen_Mint_Tea"
     shutil.copytree(sample_pack / "Dr_Gruen_Mint_Tea", model)
@@ -262,8 +262,8 @@ def test_spec_ids_cannot_leave_the_release(field, value, message, rel, specs, tm
 
 
 def test_spec_asset_ids_resolve_only_inside_the_release(rel, specs, tmp_path):
-    from parcel3d.core.registry import Registry
-    from parcel3d.core.spec_files import resolve
+    from parcel3d.core.assets.registry import Registry
+    from parcel3d.core.assets.spec_files import resolve
 
     spec = json.loads(json.dumps(specs[0]))
     spec["assets"]["board:/etc/passwd"] = "0" * 64
@@ -332,7 +332,7 @@ def test_a_second_render_of_a_shard_says_who_holds_it_and_stale_locks_are_taken_
         assert one_error_line(replan).startswith(f"error: {rel}: 1 render(s) running here (render-shard-00000-of-00001"
                                                  f": pid {os.getpid()} on ")
     stale = lock_path(rel, "plan")
-    stale.write_text(json.dumps({"host": __import__("parcel3d.core.procs").core.procs.host(), "pid": 2**22 + 12345,
+    stale.write_text(json.dumps({"host": __import__("parcel3d.core.io.procs").core.io.procs.host(), "pid": 2**22 + 12345,
                                  "since": 0}))
     with exclusive(rel, "plan", "plan") as path:  # its owner is dead: taken over
         assert json.loads(path.read_text())["pid"] == os.getpid()
@@ -379,7 +379,7 @@ def test_release_on_a_full_disk_writes_no_half_release(release, tmp_path):
     (("target", "box", "dimensions"), [1e300, 0.1, 0.1], "target.box.dimensions[0] must be within [0.0001, 1000.0]"),
 ])
 def test_spec_values_beyond_sane_limits_are_refused(specs, path, value, message):
-    from parcel3d.core.spec import validate_spec
+    from parcel3d.core.scenes.spec import validate_spec
 
     spec = json.loads(json.dumps(specs[0]))
     node = spec
@@ -391,8 +391,8 @@ def test_spec_values_beyond_sane_limits_are_refused(specs, path, value, message)
 
 
 def test_an_edited_spec_cannot_take_an_asset_of_another_split(rel, specs):
-    from parcel3d.core.registry import Registry
-    from parcel3d.core.spec_files import resolve
+    from parcel3d.core.assets.registry import Registry
+    from parcel3d.core.assets.spec_files import resolve
 
     registry = Registry.load(rel)
     spec = next(s for s in specs if s["split"] != "train" and s["decals"])
@@ -419,8 +419,8 @@ def test_a_deleted_output_makes_the_scene_unfinished(release, tmp_path):
 
 
 def test_stale_staging_of_a_killed_run_is_cleared_and_a_live_one_kept(tmp_path):
-    from parcel3d.core.atomic import clear_stale_temps, temp_suffix
-    from parcel3d.core.procs import host
+    from parcel3d.core.io.atomic import clear_stale_temps, temp_suffix
+    from parcel3d.core.io.procs import host
 
     dead = tmp_path / f".release-{host()}-{2**22 + 4321}"
     live = tmp_path / f".release-{temp_suffix()}"

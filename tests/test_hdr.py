@@ -12,7 +12,8 @@ import numpy as np
 import OpenEXR
 import pytest
 
-from parcel3d.core import hdr, panorama
+from parcel3d.core.io import hdr
+from parcel3d.core.envmaps import panorama
 from parcel3d.core.errors import Parcel3DError
 
 
@@ -182,7 +183,7 @@ def test_mean_luminance_weighs_rows_by_solid_angle():
 
 
 def test_background_p95_sees_the_floor_not_the_sun():
-    from parcel3d.core.env_images import background_p95
+    from parcel3d.core.envmaps.files import background_p95
 
     h, w = 64, 128
     sky = np.full((h, w, 3), 0.1, np.float32)
@@ -195,7 +196,7 @@ def test_background_p95_sees_the_floor_not_the_sun():
 
 
 def test_env_scale_normalises_the_mean_unless_the_background_would_clip():
-    from parcel3d.core.scene_sampling import BACKGROUND_WHITE, env_scale
+    from parcel3d.core.scenes.sampling import BACKGROUND_WHITE, env_scale
 
     environment = {"luminance": 0.5, "strength": [0.6, 1.6]}
     assert env_scale(0.25, 0.1, environment) == pytest.approx(2.0)  # 0.1 * 2.0 * 1.6 = 0.32: far from clipping

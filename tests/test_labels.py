@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from parcel3d.core import code128
-from parcel3d.core.labels import fragile_label, logo, shipping_label, write_label_set
+from parcel3d.core.look import code128
+from parcel3d.core.look.labels import fragile_label, logo, shipping_label, write_label_set
 
 zxingcpp = pytest.importorskip("zxingcpp", reason="zxing-cpp (barcode reader) is not installed")
 

@@ -9,7 +9,7 @@ import pytest
 from conftest import rehash
 from PIL import Image
 
-from parcel3d.core.parcel_look import compose
+from parcel3d.core.look.parcel import compose
 
 pytestmark = pytest.mark.blender
 pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")
@@ -22,8 +22,8 @@ def look_release(planned, tmp_path_factory):
     """A copy of the planned release whose only board is plain brown and only label plain blue."""
     from conftest import copy_release
 
-    from parcel3d.core.hashing import sha256_file
-    from parcel3d.core.registry import _asset
+    from parcel3d.core.io.hashing import sha256_file
+    from parcel3d.core.assets.registry import _asset
 
     rel = copy_release(planned, tmp_path_factory.mktemp("look") / "rel")
     board = rel / "assets" / "textures" / "board_brown.png"
@@ -44,25 +44,25 @@ def look_release(planned, tmp_path_factory):
     return rel
 
 
-def _look_spec(look_release, demo_manifest):
+def _look_spec(look_release, demo_recipe):
     from conftest import planner, tiny_manifest
 
     from farm.stages.plan import plan_specs
 
-    m = tiny_manifest(demo_manifest, samples=4)
-    m["scenes"].update(per_group=1, damaged_fraction=0.0)
-    m["textures"].update(cardboard_p=1.0, count=1)
-    m["decals"].update(logos=[0, 0], shipping_p=1.0, fragile=[0, 0], fragile_p=0.0)
+    m = tiny_manifest(demo_recipe, samples=4)
+    m = m.with_values({"scenes.per_group": 1, "scenes.damaged_fraction": 0.0})
+    m = m.with_values({"textures.cardboard_p": 1.0, "textures.count": 1})
+    m = m.with_values({"decals.logos": [0, 0], "decals.shipping_p": 1.0, "decals.fragile": [0, 0], "decals.fragile_p": 0.0})
     spec = next(s for s in plan_specs(planner(look_release, m)) if s["decals"])
     return rehash({**copy.deepcopy(spec), "distractors": []})
 
 
-def test_cardboard_and_a_label_show_on_the_rendered_parcel(look_release, demo_manifest):
+def test_cardboard_and_a_label_show_on_the_rendered_parcel(look_release, demo_recipe):
     from conftest import resolved
 
     from parcel3d.bl.render import render_spec
 
-    spec = _look_spec(look_release, demo_manifest)
+    spec = _look_spec(look_release, demo_recipe)
     assert spec["texture"]["kind"] == "cardboard" and spec["decals"][0]["kind"] == "shipping"
     texture = compose(spec, resolved(look_release, spec))
     h, w = spec["texture"]["size"][1], spec["texture"]["size"][0]
@@ -79,13 +79,13 @@ def test_cardboard_and_a_label_show_on_the_rendered_parcel(look_release, demo_ma
     assert brownish.mean() > 0.4  # the parcel reads as cardboard, not as its product print
 
 
-def test_missing_decal_artwork_fails_the_scene_naming_the_file(look_release, demo_manifest, tmp_path):
+def test_missing_decal_artwork_fails_the_scene_naming_the_file(look_release, demo_recipe, tmp_path):
     from conftest import copy_release
 
     from farm.render.worker import render_line
 
     rel = copy_release(look_release, tmp_path / "rel")
-    spec = _look_spec(rel, demo_manifest)
+    spec = _look_spec(rel, demo_recipe)
     (rel / "assets" / "labels" / "shipping" / "blue.png").unlink()
     result = render_line(rel, "scenes.jsonl:1", json.dumps(spec))
     assert result["status"] == "failed"

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from parcel3d.core.errors import MeshError
-from parcel3d.core.mesh import checked_trimesh
-from parcel3d.core.objio import parse_obj, read_obj, write_obj
+from parcel3d.core.geometry.mesh import checked_trimesh
+from parcel3d.core.io.objio import parse_obj, read_obj, write_obj
 
 QUAD = """mtllib model.mtl
 v 0 0 0
@@ -95,7 +95,7 @@ def test_errors_survive_pickling_between_processes():
 
 def test_fast_path_gives_the_careful_parsers_arrays(sample_pack):
     """The vectorised common case and the line-by-line parser agree on real and odd files."""
-    from parcel3d.core import objio
+    from parcel3d.core.io import objio
 
     texts = [p.read_text() for p in sorted(sample_pack.glob("*/meshes/model.obj"))]
     texts += ["v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",

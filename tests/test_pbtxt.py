@@ -1,8 +1,8 @@
 import pytest
 
-from parcel3d.core import pbtxt
+from parcel3d.core.io import pbtxt
 from parcel3d.core.errors import MetadataError
-from parcel3d.core.gso import read_metadata
+from parcel3d.core.catalog.gso import read_metadata
 
 GSO_LIKE = r'''
 model {
@@ -93,7 +93,7 @@ def test_deep_nesting_is_a_one_line_error_not_a_recursion_error(tmp_path):
 
 
 def test_metadata_over_its_size_limit_is_refused_before_parsing(tmp_path):
-    from parcel3d.core.limits import MAX_METADATA_BYTES
+    from parcel3d.core.tolerances import MAX_METADATA_BYTES
 
     path = tmp_path / "metadata.pbtxt"
     with open(path, "wb") as fh:

@@ -8,7 +8,7 @@ import pytest
 from conftest import planner, tiny_manifest
 
 from farm.stages.plan import plan_specs
-from parcel3d.core import procedural_sky as sky
+from parcel3d.core.envmaps import sky
 
 
 @pytest.mark.parametrize("elevation_deg", [25.0, 47.5, 70.0])
@@ -28,9 +28,9 @@ def test_white_radiance_equals_an_independent_integral(elevation_deg):
     assert sky.white_radiance(elevation_deg) == pytest.approx(want, rel=5e-3)
 
 
-def test_planned_studio_skies_keep_a_white_face_below_white(planned, demo_manifest):
-    m = tiny_manifest(demo_manifest)
-    m["scenes"].update(per_group=40, damaged_fraction=0.0)
+def test_planned_studio_skies_keep_a_white_face_below_white(planned, demo_recipe):
+    m = tiny_manifest(demo_recipe)
+    m = m.with_values({"scenes.per_group": 40, "scenes.damaged_fraction": 0.0})
     specs = plan_specs(planner(planned, m))
     envs = [s["environment"] for s in specs]
     assert len(envs) >= 200 and all(e["kind"] == "procedural" for e in envs)
@@ -48,7 +48,7 @@ def test_blender_lights_a_white_patch_as_the_model_says(blender, tmp_path):
 
     from parcel3d.bl.compat import new_material, set_output_format
     from parcel3d.bl.scene import _world
-    from parcel3d.core import exr
+    from parcel3d.core.io import exr
 
     elevation, strength = 40.0, 0.5
     scene = bpy.context.scene

@@ -14,7 +14,7 @@ import pytest
 from conftest import REPO, write_manifest
 from PIL import Image
 
-from parcel3d.core import exr
+from parcel3d.core.io import exr
 
 pytestmark = pytest.mark.blender
 pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")

@@ -11,8 +11,9 @@ from conftest import REPO, add_env_asset, copy_release, rehash as _rehash
 from raycast_oracle import ray_cast_z
 from PIL import Image, ImageDraw
 
-from parcel3d.core import exr, rle
-from parcel3d.core.objio import read_obj
+from parcel3d.core.io import exr
+from parcel3d.core.release import rle
+from parcel3d.core.io.objio import read_obj
 
 pytestmark = pytest.mark.blender
 bpy = pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")
@@ -90,7 +91,7 @@ def test_visibility_is_measured_from_masks(release):
 
 
 def test_merged_release_validates_and_tampering_is_caught(release, tmp_path):
-    from parcel3d.core.validate import validate_dataset, validate_release
+    from parcel3d.core.release.validate import validate_dataset, validate_release
 
     out, _ = release
     checked, problems = validate_release(out)
@@ -134,7 +135,7 @@ def test_worker_script_skips_done_scenes_and_isolates_a_corrupt_line(release, sp
 
 def test_grounded_effects_render(specs, planned, tmp_path):
     from parcel3d.bl.render import render_spec
-    from parcel3d.core.validate import check_record
+    from parcel3d.core.release.validate import check_record
 
     spec = copy.deepcopy(specs[4])
     spec["effects"] = {"floor": True, "dof": {"fstop": 4.0, "focus_m": spec["camera"]["distance_m"]},
@@ -176,7 +177,7 @@ def test_env_map_loads_and_an_undecodable_map_names_itself(specs, planned, share
 
 def test_authored_envmap_renders_an_hdr_panorama(tmp_path):
     from parcel3d.bl.envmaps import render_envmap
-    from parcel3d.core.envmap_rooms import ROOMS
+    from parcel3d.core.envmaps.rooms import ROOMS
 
     assert len(ROOMS) >= 6
     path = render_envmap("office", tmp_path / "office.exr", size=(64, 32), samples=2)

@@ -3,8 +3,8 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from parcel3d.core.rigid import kabsch, ransac_rigid, rotation_angle_deg
-from parcel3d.core.volume import manifold_volume, signed_volume
+from parcel3d.core.geometry.rigid import kabsch, ransac_rigid, rotation_angle_deg
+from parcel3d.core.geometry.volume import manifold_volume, signed_volume
 
 
 def _pose(seed):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from parcel3d.core import rle
+from parcel3d.core.release import rle
 
 
 def _masks():

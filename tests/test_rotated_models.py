@@ -16,9 +16,9 @@ from PIL import Image
 from raycast_oracle import ray_cast_z
 
 from farm.tools.samplepack import load_products, rotation_zyx
-from parcel3d.core import exr
-from parcel3d.core.camera import world_to_omni
-from parcel3d.core.objio import read_obj
+from parcel3d.core.io import exr
+from parcel3d.core.geometry.camera import world_to_omni
+from parcel3d.core.io.objio import read_obj
 
 pytestmark = pytest.mark.blender
 
@@ -53,19 +53,19 @@ def test_the_pack_has_rotated_boxes_and_the_catalog_finds_their_axes(sample_cata
         assert sorted(j) == [0, 1, 2]
         assert np.allclose(np.asarray(m["obb"]["extents"]), extents[j], atol=1e-4)
         # and the mesh really is rotated in its file: its axis-aligned box is much larger than its OBB
-        v = read_obj(sample_pack / m["files"]["mesh"]["path"].removeprefix("gso:")).vertices
+        v = read_obj(sample_pack / m["files"]["mesh"]["path"]["removeprefix"]("gso:")).vertices
         assert np.prod(np.ptp(v, axis=0)) > 1.2 * np.prod(extents)
 
 
 @pytest.fixture(scope="module")
-def rotated_scenes(planned, demo_manifest, tmp_path_factory):
+def rotated_scenes(planned, demo_recipe, tmp_path_factory):
     """One scene per rotated model, 320x240, no distractors: the mask is the whole silhouette."""
     pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")
     from farm.stages.plan import plan_specs
     from parcel3d.bl.render import render_spec
 
-    manifest = tiny_manifest(demo_manifest, width=320, height=240, samples=2, denoise=False)
-    manifest["scenes"].update(per_group=8, damaged_fraction=0.0)  # planning is cheap; renders are two
+    manifest = tiny_manifest(demo_recipe, width=320, height=240, samples=2, denoise=False)
+    manifest = manifest.with_values({"scenes.per_group": 8, "scenes.damaged_fraction": 0.0})  # planning is cheap; renders are two
     out = copy_release(planned, tmp_path_factory.mktemp("rotated") / "release")
     first = {}
     for spec in plan_specs(planner(out, manifest)):
@@ -129,7 +129,7 @@ def test_annotation_box_follows_the_authored_rotation_and_bounds_the_mask(rotate
 
 
 def test_depth_is_a_ray_cast_of_the_rotated_gt_mesh(rotated_scenes):
-    from parcel3d.core.validate import check_record
+    from parcel3d.core.release.validate import check_record
 
     out, scenes = rotated_scenes
     for _, rec, folder in scenes:

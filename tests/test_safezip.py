@@ -5,7 +5,7 @@ import zipfile
 import pytest
 
 from parcel3d.core.errors import ArchiveError
-from parcel3d.core.safezip import ZipLimits, extract_zip
+from parcel3d.core.io.safezip import ZipLimits, extract_zip
 
 
 def make_zip(path, entries, mode=None):

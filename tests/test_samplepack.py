@@ -2,7 +2,7 @@ import hashlib
 from pathlib import Path
 
 from farm.tools.samplepack import build_sample_pack, load_products, pbtxt_string
-from parcel3d.core import pbtxt
+from parcel3d.core.io import pbtxt
 
 
 def digest_tree(root: Path) -> dict:

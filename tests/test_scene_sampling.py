@@ -9,42 +9,42 @@ import pytest
 from conftest import planner, resolved, tiny_manifest
 
 from farm.stages.plan import plan_specs
-from parcel3d.core.camera import intrinsics, project, world_to_omni
-from parcel3d.core.cuboid_frame import corners_object
+from parcel3d.core.geometry.camera import intrinsics, project, world_to_omni
+from parcel3d.core.geometry.cuboid_frame import corners_object
 from parcel3d.core.errors import ConfigError
-from parcel3d.core.objio import read_obj
-from parcel3d.core.presets import load_preset
-from parcel3d.core.registry import Registry
-from parcel3d.core.scene_sampling import distractor_assets, sample_scene, target_assets
-from parcel3d.core.spec import spec_hash, validate_spec
+from parcel3d.core.io.objio import read_obj
+from parcel3d.core.config.presets import load_preset
+from parcel3d.core.assets.registry import Registry
+from parcel3d.core.scenes.sampling import distractor_assets, sample_scene, target_assets
+from parcel3d.core.scenes.spec import spec_hash, validate_spec
 
 
-def _manifest(demo_manifest):
-    m = tiny_manifest(demo_manifest)
-    m["scenes"].update(per_group=5, damaged_fraction=0.0)
-    m["textures"]["count"] = 3
+def _manifest(demo_recipe):
+    m = tiny_manifest(demo_recipe)
+    m = m.with_values({"scenes.per_group": 5, "scenes.damaged_fraction": 0.0})
+    m = m.with_values({"textures.count": 3})
     return m
 
 
 @pytest.fixture(scope="module")
-def specs(planned, demo_manifest):
-    return plan_specs(planner(planned, _manifest(demo_manifest)))
+def specs(planned, demo_recipe):
+    return plan_specs(planner(planned, _manifest(demo_recipe)))
 
 
-def test_specs_valid_hashed_and_deterministic(specs, planned, demo_manifest):
+def test_specs_valid_hashed_and_deterministic(specs, planned, demo_recipe):
     assert len(specs) == 6 * 5
     for s in specs:
         validate_spec(s)
         assert s["hash"] == spec_hash(s)
-    again = plan_specs(planner(planned, _manifest(demo_manifest)))
+    again = plan_specs(planner(planned, _manifest(demo_recipe)))
     assert [json.dumps(a, sort_keys=True) for a in again] == [json.dumps(a, sort_keys=True) for a in specs]
 
 
-def test_scene_depends_only_on_seed_and_index(planned, demo_manifest):
+def test_scene_depends_only_on_seed_and_index(planned, demo_recipe):
     registry = Registry.load(planned)
     targets = [a for a in target_assets(registry) if a.split == "train"]
     kw = dict(seed=5, split="train", targets=targets, distractors=distractor_assets(registry), envmaps=[],
-              preset=load_preset("scenes", "paper"), render=tiny_manifest(demo_manifest)["render"],
+              preset=load_preset("scenes", "paper"), render=tiny_manifest(demo_recipe).render, settings=demo_recipe.scenes,
               hashes={i: a["sha256"] for i, a in registry.assets.items()})
     a = sample_scene(index=7, **kw)
     sample_scene(index=3, **kw)  # planning other scenes in between changes nothing

@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from parcel3d.core.objio import read_obj
-from parcel3d.core.sim_mesh import box_template, impact_side, laplacian_smooth, map_to_surface, transfer_uvs
-from parcel3d.core.volume import manifold_volume
+from parcel3d.core.io.objio import read_obj
+from parcel3d.core.damage.sim_mesh import (box_template, impact_side, laplacian_smooth, map_to_surface, transfer_uvs)
+from parcel3d.core.geometry.volume import manifold_volume
 
 
 def test_template_is_watertight_uniform_and_exact():

@@ -18,13 +18,12 @@ from conftest import copy_release, tiny_manifest
 
 from farm.stages.imports import import_envmaps
 from farm.stages.plan import plan_specs
-from parcel3d.core import catalog as cat
-from parcel3d.core import registry as reg
+from parcel3d.core.catalog import entry as cat
+from parcel3d.core.assets import registry as reg
 from parcel3d.core.errors import ConfigError
-from parcel3d.core.hashing import sha256_file
-from parcel3d.core.manifest import release_manifest
-from parcel3d.core.presets import load_preset
-from parcel3d.core.scene_plan import ScenePlanner
+from parcel3d.core.io.hashing import sha256_file
+from parcel3d.core.config.presets import load_preset
+from parcel3d.core.scenes.plan import ScenePlanner
 
 SEEDS = (23, 1, 7, 99, 2024)
 PER_GROUP = 70  # 6 groups: 420 scenes a seed, 2,100 in all
@@ -88,19 +87,19 @@ def _uses(spec) -> dict[str, set[str]]:
 
 
 @pytest.fixture(scope="module")
-def sampled(stage_records, demo_manifest):
+def sampled(stage_records, demo_recipe):
     """(seed, registry, specs) for every seed: a few thousand scenes of the paper preset."""
     rel, records = stage_records
     # 320x240: the occlusion pre-check (a quarter of the size) must resolve a few percent of the target
-    manifest = tiny_manifest(demo_manifest, width=320, height=240)
-    manifest["scenes"].update(per_group=PER_GROUP, damaged_fraction=0.5)
-    manifest["textures"]["count"] = 3
+    manifest = tiny_manifest(demo_recipe, width=320, height=240)
+    manifest = manifest.with_values({"scenes.per_group": PER_GROUP, "scenes.damaged_fraction": 0.5})
+    manifest = manifest.with_values({"textures.count": 3})
     preset = load_preset("scenes", "paper")
     out = []
     for seed in SEEDS:
-        manifest["seed"] = seed
-        registry = _registry(rel, records, seed, manifest["catalog"]["splits"])
-        out.append((seed, registry, plan_specs(ScenePlanner(registry, release_manifest(manifest), preset))))
+        manifest = manifest.with_values({"seed": seed})
+        registry = _registry(rel, records, seed, manifest.catalog.splits.as_dict())
+        out.append((seed, registry, plan_specs(ScenePlanner(registry, manifest, preset))))
     return out
 
 
@@ -126,23 +125,23 @@ def test_no_asset_of_a_validation_or_test_scene_is_used_by_a_train_scene(sampled
     assert {"variant", "damaged", "model", "env", "board", "label", "group"} <= kinds_seen, kinds_seen
 
 
-def test_a_split_without_an_asset_of_a_kind_is_an_error_never_a_fallback(stage_records, demo_manifest):
+def test_a_split_without_an_asset_of_a_kind_is_an_error_never_a_fallback(stage_records, demo_recipe):
     rel, records = stage_records
-    manifest = tiny_manifest(demo_manifest, width=64, height=48)
-    manifest["textures"]["count"] = 3
-    fractions = manifest["catalog"]["splits"]
+    manifest = tiny_manifest(demo_recipe, width=64, height=48)
+    manifest = manifest.with_values({"textures.count": 3})
+    fractions = manifest.catalog.splits.as_dict()
     two_maps = {**records, "envmaps": records["envmaps"][:2]}  # two maps cannot cover three splits
     registry = _registry(rel, two_maps, 23, fractions)
     with pytest.raises(ConfigError, match=r"no environment map in split '\w+' .*add maps to assets.hdri"):
-        ScenePlanner(registry, release_manifest(manifest), load_preset("scenes", "paper"))
+        ScenePlanner(registry, manifest, load_preset("scenes", "paper"))
     # ... unless the user shares that kind on purpose (recorded in the datasheet)
     registry = _registry(rel, two_maps, 23, fractions, shared=("envmaps",))
-    planner = ScenePlanner(registry, release_manifest(manifest), load_preset("scenes", "paper"))
+    planner = ScenePlanner(registry, manifest, load_preset("scenes", "paper"))
     assert {registry.get(i)["split"] for i in registry.ids("env")} == {"shared"}
     assert len(plan_specs(planner)) == 12
     one_board = {**records, "boards": records["boards"][:1]}
     with pytest.raises(ConfigError, match="no cardboard board in split"):
-        ScenePlanner(_registry(rel, one_board, 23, fractions), release_manifest(manifest),
+        ScenePlanner(_registry(rel, one_board, 23, fractions), manifest,
                      load_preset("scenes", "paper"))
 
 
@@ -223,17 +222,17 @@ def test_occluders_hit_their_visibility_range_and_distractors_their_counts(sampl
         assert _binomial_ok(requested.count(c), n, 1 / (dist["max"] - dist["min"] + 1)), c
 
 
-def test_truncation_hits_its_target_in_the_grounded_preset(stage_records, demo_manifest):
-    from parcel3d.core.camera import intrinsics
-    from parcel3d.core.scene_camera import box_truncation
+def test_truncation_hits_its_target_in_the_grounded_preset(stage_records, demo_recipe):
+    from parcel3d.core.geometry.camera import intrinsics
+    from parcel3d.core.scenes.camera_sampling import box_truncation
 
     rel, records = stage_records
-    manifest = tiny_manifest(demo_manifest, width=64, height=48)
-    manifest["scenes"].update(per_group=50, damaged_fraction=0.0)
-    manifest["textures"]["count"] = 3
+    manifest = tiny_manifest(demo_recipe, width=64, height=48)
+    manifest = manifest.with_values({"scenes.per_group": 50, "scenes.damaged_fraction": 0.0})
+    manifest = manifest.with_values({"textures.count": 3})
     preset = load_preset("scenes", "grounded")
-    registry = _registry(rel, records, 23, manifest["catalog"]["splits"])
-    specs = plan_specs(ScenePlanner(registry, release_manifest(manifest), preset))
+    registry = _registry(rel, records, 23, manifest.catalog.splits.as_dict())
+    specs = plan_specs(ScenePlanner(registry, manifest, preset))
     truncated = [s for s in specs if s["camera"]["truncation_target"] is not None]
     assert _binomial_ok(len(truncated), len(specs), preset["truncation"]["share"])
     lo, hi = preset["truncation"]["range"]

@@ -76,7 +76,7 @@ def _plan(site: Path, manifest: dict, out: Path) -> dict:
 def _files(release: Path) -> dict[str, str]:
     """sha256 of every file the planned release consists of (what SHA256SUMS would list)."""
     from farm.release.commands import Plan, release_files
-    from parcel3d.core.hashing import sha256_file
+    from parcel3d.core.io.hashing import sha256_file
 
     return {rel: sha256_file(release / rel) for rel in release_files(release, Plan(release))}
 

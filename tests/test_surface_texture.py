@@ -5,12 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from parcel3d.core.decals import Placement
+from parcel3d.core.look.decals import Placement
 from parcel3d.core.errors import ConfigError
-from parcel3d.core.parcel_look import LookPools, bottom_face, sample_look
-from parcel3d.core.spec import validate_spec
-from parcel3d.core.surface_texture import Decal, face_extents, paint, rasterize_uv
-from parcel3d.core.texture_fill import fill_outside
+from parcel3d.core.look.parcel import LookPools, bottom_face, sample_look
+from parcel3d.core.scenes.spec import validate_spec
+from parcel3d.core.look.surface_texture import Decal, face_extents, paint, rasterize_uv
+from parcel3d.core.look.texture_fill import fill_outside
 
 EXTENTS = np.array([0.4, 0.3, 0.2])
 SIZE = 256
@@ -189,7 +189,7 @@ def test_decals_on_side_faces_stand_upright_within_their_tilt():
 
 
 def test_malformed_registry_names_the_file(tmp_path):
-    from parcel3d.core.registry import Registry
+    from parcel3d.core.assets.registry import Registry
 
     (tmp_path / "assets").mkdir()
     path = tmp_path / "assets" / "registry.json"

@@ -3,8 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from parcel3d.core.decals import _inside_convex, decal_counts, place
-from parcel3d.core.texture_fill import extrapolate, island_mask
+from parcel3d.core.look.decals import _inside_convex, decal_counts, place
+from parcel3d.core.look.texture_fill import extrapolate, island_mask
 
 
 def test_decals_stay_inside_the_face_for_1000_draws():

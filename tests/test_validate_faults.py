@@ -10,7 +10,7 @@ import shutil
 import numpy as np
 import pytest
 
-from parcel3d.core import binvox, exr
+from parcel3d.core.io import binvox, exr
 
 pytestmark = pytest.mark.blender
 pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")
@@ -34,7 +34,7 @@ def _first(copy):
 
 
 def _problems(copy):
-    from parcel3d.core.validate import validate_release
+    from parcel3d.core.release.validate import validate_release
 
     checked, problems = validate_release(copy)
     assert checked == 3
@@ -141,7 +141,7 @@ def test_voxelize_is_an_independent_occupancy():
     """Our ray-cast voxels of an axis-aligned box are exactly the voxels the box overlaps."""
     import trimesh
 
-    from parcel3d.core.validate import voxelize
+    from parcel3d.core.release.validate import voxelize
 
     box = trimesh.creation.box(extents=(0.4, 0.2, 0.1))
     vox = binvox.Voxels(np.zeros((16, 16, 16), bool), np.array([-0.2, -0.2, -0.2]) * 1.0001, 0.4 * 1.0001)
@@ -164,7 +164,7 @@ def test_floor_depth_at_the_image_corners_is_z(planned, specs, tmp_path):
     from conftest import copy_release, rehash
 
     from parcel3d.bl.render import render_spec
-    from parcel3d.core.validate import check_record
+    from parcel3d.core.release.validate import check_record
 
     spec = _copy.deepcopy(specs[4])
     spec["effects"] = {**spec["effects"], "floor": True}
@@ -189,8 +189,8 @@ def test_a_thin_box_passes_where_voxelisers_differ_only_at_the_surface(tmp_path)
     a centre test then differ by a third (IoU 0.81); a real fault still fails."""
     import trimesh
 
-    from parcel3d.core.scene_outputs import binvox_bytes
-    from parcel3d.core.validate import _check_voxels
+    from parcel3d.core.scenes.outputs import binvox_bytes
+    from parcel3d.core.release.validate import _check_voxels
 
     box = trimesh.creation.box((0.626, 0.118, 0.394))  # Polar Fizz's variant, x = L, y = H, z = W
     (tmp_path / "model.binvox").write_bytes(binvox_bytes(box.vertices, box.faces, [0.394, 0.118, 0.626]))

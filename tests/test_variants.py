@@ -3,16 +3,16 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from parcel3d.core.cuboid import fit_obb
-from parcel3d.core.objio import parse_obj, write_obj
-from parcel3d.core.variants import VariantParams, box_scale_matrix, scale_factors, transform_obj_text
+from parcel3d.core.geometry.cuboid import fit_obb
+from parcel3d.core.io.objio import parse_obj, write_obj
+from parcel3d.core.catalog.variants import VariantSettings, box_scale_matrix, scale_factors, transform_obj_text
 
 
 def test_factors_seeded_bounded_and_triangular():
-    a = scale_factors(3, "box", 0)
-    assert (a == scale_factors(3, "box", 0)).all()
-    assert not (a == scale_factors(3, "box", 1)).all() and not (a == scale_factors(4, "box", 0)).all()
-    draws = np.concatenate([scale_factors(0, f"m{i}", k) for i in range(400) for k in range(10)])
+    a = scale_factors(3, "box", 0, VariantSettings())
+    assert (a == scale_factors(3, "box", 0, VariantSettings())).all()
+    assert not (a == scale_factors(3, "box", 1, VariantSettings())).all() and not (a == scale_factors(4, "box", 0, VariantSettings())).all()
+    draws = np.concatenate([scale_factors(0, f"m{i}", k, VariantSettings()) for i in range(400) for k in range(10)])
     assert draws.min() >= 0.5 and draws.max() <= 2.0
     # triangular(0.5, 1, 2): mean 7/6, P(x < 1) = (1 - 0.5) / (2 - 0.5) = 1/3
     n = len(draws)
@@ -53,5 +53,8 @@ def test_obj_rewrite_keeps_uvs_faces_and_renormalises_normals(tmp_path):
 
 
 def test_params_validate_types():
-    p = VariantParams.from_dict({"per_model": 3, "scale_low": 1, "scale_mode": 1, "scale_high": 1})
+    from parcel3d.core.config.recipe import Recipe
+
+    p = Recipe().with_values({"variants.per_model": 3, "variants.scale_low": 1, "variants.scale_mode": 1,
+                              "variants.scale_high": 1}).variants
     assert p.per_model == 3 and isinstance(p.scale_low, float)

@@ -19,7 +19,7 @@ def _fmt(p):
 
 
 def add_parsers(sub) -> None:
-    from parcel3d.core.analysis import tolerances as tol
+    from parcel3d.core import tolerances as tol
 
     from ..progress import default_workers
 
@@ -170,7 +170,7 @@ def _run(args) -> int:
 def _write_gt(args) -> int:
     import numpy as np
 
-    from parcel3d.core.objio import write_obj
+    from parcel3d.core.io.objio import write_obj
 
     from .evaluate import dump, gt_as_predictions
     from .release_io import load_split, mesh_arrays

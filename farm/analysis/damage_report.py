@@ -11,7 +11,7 @@ import numpy as np
 
 from parcel3d.core.analysis import patterns
 from parcel3d.core.analysis.deformation import DamageParams, quantify
-from parcel3d.core.atomic import write_text_atomic
+from parcel3d.core.io.atomic import write_text_atomic
 
 from ..progress import parallel_map
 from ..report import error_line
@@ -95,7 +95,7 @@ def _summary(records: list[dict]) -> dict:
 def _summary_sheet(records, clusters, pictures: Path, out: Path) -> None:
     from PIL import Image
 
-    from parcel3d.core.preview import contact_sheet
+    from parcel3d.core.release.preview import contact_sheet
 
     from .pictures import save_png
 

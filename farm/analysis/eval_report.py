@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from parcel3d.core.analysis import tolerances as tol
+from parcel3d.core import tolerances as tol
 
 
 def _f(x, nd=1) -> str:
@@ -19,7 +19,7 @@ def write_outputs(metrics: dict, out: Path) -> dict[str, Path]:
     paths = {"json": out / "metrics.json", "report": out / "report.md", "plot": out / "pr_curves.png"}
     dump(metrics, paths["json"])
     plot_pr_curves(metrics, paths["plot"])
-    from parcel3d.core.atomic import write_text_atomic
+    from parcel3d.core.io.atomic import write_text_atomic
 
     write_text_atomic(paths["report"], markdown(metrics, paths["plot"].name))
     for name, p in paths.items():
@@ -69,7 +69,7 @@ def plot_pr_curves(m: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from parcel3d.core.atomic import write_bytes_atomic
+    from parcel3d.core.io.atomic import write_bytes_atomic
     import io
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.4))

@@ -11,17 +11,17 @@ from pathlib import Path
 import numpy as np
 
 from parcel3d.core.analysis import ap, mesh_ap, omni3d_gt
-from parcel3d.core.analysis import tolerances as tol
+from parcel3d.core import tolerances as tol
 from parcel3d.core.analysis.box_iou import BOX_FACES, iou_2d_matrix, iou_3d_matrix
 from parcel3d.core.analysis.mesh_metrics import compare_meshes
 from parcel3d.core.analysis.predictions import Detection, load_predictions
-from parcel3d.core.camera import OMNI_TO_PIX3D
+from parcel3d.core.geometry.camera import OMNI_TO_PIX3D
 
 from ..progress import bar
 from .release_io import AnalysisError, load_split, mesh_arrays
 
 MESH_FRAMES = ("omni3d", "pix3d", "object")
-#: Two triangles per box face, outward (corner order of core.cuboid_frame).
+#: Two triangles per box face, outward (corner order of core.geometry.cuboid_frame).
 _CUBOID_TRIANGLES = np.array([[f[0], f[1], f[2]] for f in BOX_FACES] + [[f[0], f[2], f[3]] for f in BOX_FACES])
 
 
@@ -269,7 +269,7 @@ def json_ready(obj):
 
 
 def dump(obj, path: Path) -> None:
-    from parcel3d.core.atomic import write_text_atomic
+    from parcel3d.core.io.atomic import write_text_atomic
 
     write_text_atomic(path, json.dumps(json_ready(obj), indent=1) + "\n")
 

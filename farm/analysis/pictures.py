@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw
 
-from parcel3d.core import raster
+from parcel3d.core.geometry import raster
 from parcel3d.core.analysis.colors import deformation_colours
 from parcel3d.core.analysis.deformation import surface_depth
-from parcel3d.core.camera import look_at, world_to_omni
-from parcel3d.core.cuboid_frame import CUBOID_EDGES, corners_object
-from parcel3d.core.atomic import write_bytes_atomic
+from parcel3d.core.geometry.camera import look_at, world_to_omni
+from parcel3d.core.geometry.cuboid_frame import CUBOID_EDGES, corners_object
+from parcel3d.core.io.atomic import write_bytes_atomic
 
 BACKGROUND = (30, 30, 34)
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from parcel3d.core.errors import Parcel3DError
-from parcel3d.core.objio import read_obj
+from parcel3d.core.io.objio import read_obj
 from parcel3d.core.analysis.rectify import extents_xyz
 
 

@@ -11,10 +11,9 @@ import numpy as np
 from PIL import Image
 
 from parcel3d.core.layout import ANNOTATIONS
-from parcel3d.core.analysis import tolerances as tol
-from parcel3d.core.analysis.rectify import (HALF_TURN, RectifiedFace, compare_faces, half_turn_image, rectify_face,
-                                            visible_faces)
-from parcel3d.core.preview import draw_box
+from parcel3d.core import tolerances as tol
+from parcel3d.core.analysis.rectify import (HALF_TURN, RectifiedFace, compare_faces, half_turn_image, rectify_face, visible_faces)
+from parcel3d.core.release.preview import draw_box
 
 from ..progress import bar
 from .pictures import change_tile, face_tile, labelled_row, save_png, stack

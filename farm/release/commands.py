@@ -18,14 +18,14 @@ import numpy as np
 
 from parcel3d import __version__
 from parcel3d.core import layout
-from parcel3d.core.atomic import clear_stale_temps, temp_suffix, write_bytes_atomic, write_json_atomic, write_text_atomic
+from parcel3d.core.io.atomic import (clear_stale_temps, temp_suffix, write_bytes_atomic, write_json_atomic, write_text_atomic)
 from parcel3d.core.errors import ConfigError, Parcel3DError
-from parcel3d.core.hashing import sha256_file
-from parcel3d.core.jsonfile import read_json_object
+from parcel3d.core.io.hashing import sha256_file
+from parcel3d.core.io.jsonfile import read_json_object
 from parcel3d.core.names import SPLITS
-from parcel3d.core.omni3d import merge
-from parcel3d.core.preview import annotated_scene, contact_sheet
-from parcel3d.core.validate import validate_release
+from parcel3d.core.release.omni3d import merge
+from parcel3d.core.release.preview import annotated_scene, contact_sheet
+from parcel3d.core.release.validate import validate_release
 
 from ..render.worker import is_complete, parse_line, read_specs
 
@@ -91,23 +91,30 @@ def run_merge(release: Path, plan: Plan | None = None, into: Path | None = None)
     return counts
 
 
-#: No image of a release may have more of its pixels saturated (blown-out highlights) than this.
-MAX_CLIPPED = 0.05
+def max_clipped_fraction(release: Path) -> float:
+    """How much of an image may be saturated (blown-out highlights): the release recipe's
+    ``release.max_clipped_fraction`` (the default when the release has no resolved manifest)."""
+    from parcel3d.core.config.manifest import load_resolved
+    from parcel3d.core.config.recipe import Recipe
+
+    planned = Path(release) / layout.RESOLVED_MANIFEST
+    return (load_resolved(planned) if planned.is_file() else Recipe()).release.max_clipped_fraction
 
 
 def check_exposure(release: Path, plan: Plan) -> list[str]:
     """Every finished image's clipped fraction, measured again from its rgb.png."""
     from PIL import Image
 
-    from parcel3d.core.scene_outputs import clipped_fraction
+    from parcel3d.core.scenes.outputs import clipped_fraction
 
+    limit = max_clipped_fraction(release)
     problems = []
     for spec in plan.finished:
         path = Path(release) / layout.scene_dir_rel(spec) / "rgb.png"
         with Image.open(path) as im:
             share = clipped_fraction(np.asarray(im.convert("RGB")))
-        if share > MAX_CLIPPED:
-            problems.append(f"{path}: {100 * share:.1f}% of its pixels are clipped (limit {100 * MAX_CLIPPED:g}%)")
+        if share > limit:
+            problems.append(f"{path}: {100 * share:.1f}% of its pixels are clipped (limit {100 * limit:g}%)")
     return problems
 
 
@@ -178,7 +185,7 @@ def release_files(release: Path, plan: Plan) -> list[str]:
     """Every file a release consists of (relative paths): catalog, registry and the assets it lists,
     the plan, the finished scenes of the plan, and the release's own outputs. Logs, locks, temp
     files and folders of earlier plans are not part of it."""
-    from parcel3d.core.registry import Registry
+    from parcel3d.core.assets.registry import Registry
 
     release = Path(release)
     names = {layout.CATALOG, layout.REGISTRY}

@@ -9,9 +9,9 @@ from pathlib import Path
 
 from parcel3d import __version__
 from parcel3d.core import layout
-from parcel3d.core.atomic import write_text_atomic
-from parcel3d.core.devices import describe
-from parcel3d.core.jsonfile import read_json_object
+from parcel3d.core.io.atomic import write_text_atomic
+from parcel3d.core.config.devices import describe
+from parcel3d.core.io.jsonfile import read_json_object
 
 PACKAGES = ("bpy", "numpy", "scipy", "trimesh", "manifold3d", "OpenEXR", "pillow", "matplotlib")
 GSO_ATTRIBUTION = ("Google Scanned Objects, Google LLC (Downs et al., \"Google Scanned Objects: A High-Quality "
@@ -32,8 +32,8 @@ def _versions() -> list[str]:
 def _distribution_rows(release: Path, records: list[dict]) -> list[str]:
     from .stats import _recipe, distributions, summary_table
 
-    manifest, preset = _recipe(release)
-    return summary_table(distributions(records, manifest, preset))
+    recipe, preset = _recipe(release)
+    return summary_table(distributions(records, recipe, preset))
 
 
 def write_datasheet(release: Path, records: list[dict], into: Path | None = None) -> Path:

@@ -7,22 +7,24 @@ from pathlib import Path
 
 import numpy as np
 
-from parcel3d.core.atomic import write_bytes_atomic
+from parcel3d.core.config.manifest import load_resolved
+from parcel3d.core.config.recipe import Recipe
+from parcel3d.core.io.atomic import write_bytes_atomic
 
 
 def _recipe(release: Path) -> tuple[dict, dict]:
-    """(resolved manifest, scene preset) of the release: the target ranges, never hard-coded."""
+    """(resolved recipe, scene preset) of the release: the target ranges, never hard-coded."""
     from parcel3d.core import layout
-    from parcel3d.core.jsonfile import read_json_object
+    from parcel3d.core.io.jsonfile import read_json_object
 
-    manifest = read_json_object(Path(release) / layout.RESOLVED_MANIFEST, "resolved manifest")
+    recipe = load_resolved(Path(release) / layout.RESOLVED_MANIFEST)
     preset = read_json_object(Path(release) / layout.SCENE_PRESET, "scene preset")
-    return manifest, preset
+    return recipe, preset
 
 
-def distributions(records: list[dict], manifest: dict, preset: dict) -> dict[str, tuple[np.ndarray, tuple | None, str]]:
+def distributions(records: list[dict], recipe: Recipe, preset: dict) -> dict[str, tuple[np.ndarray, tuple | None, str]]:
     """name -> (values, (lo, hi) target range from the recipe or None, x label)."""
-    from parcel3d.core.resting import SIZES
+    from parcel3d.core.scenes.resting import SIZES
 
     specs = [r["spec"] for r in records]
     anns = [r["annotations"][0] for r in records]
@@ -31,7 +33,7 @@ def distributions(records: list[dict], manifest: dict, preset: dict) -> dict[str
               for s in damaged]
     cam, occ, trunc = preset["camera"], preset["occlusion"], preset["truncation"]
     window = cam["damaged_azimuth_window_deg"]
-    d, v = manifest["damage"], manifest["decals"]
+    d, v = recipe.damage, recipe.decals
 
     def box_area(r):
         x0, y0, x1, y1 = r["annotations"][0]["bbox2D_tight"]
@@ -54,17 +56,17 @@ def distributions(records: list[dict], manifest: dict, preset: dict) -> dict[str
                        "truncated fraction of the projected box"),
         "box_area": (np.array([box_area(r) for r in records]), None, "target's 2D box / image area"),
         "clipped": (np.array([a.get("clipped_fraction") if a.get("clipped_fraction") is not None else np.nan
-                              for a in anns]), (0.0, 0.05), "clipped (saturated) pixels per image"),
+                              for a in anns]), (0.0, recipe.release.max_clipped_fraction), "clipped (saturated) pixels per image"),
         "resting_face": (np.array([SIZES.index(s["target"]["resting"]["size"]) for s in specs]), (0, 2),
                          "face down: " + ", ".join(f"{k}={n}" for k, n in enumerate(SIZES))),
         "impact_visible": (np.array([float(s["target"]["damage"]["impact_visible"]) for s in damaged]), (1, 1),
                            "damaged: impact visible (1) or up/down (0)"),
         "distractors": (np.array([len(s["distractors"]) for s in specs]),
                         (preset["distractors"]["min"], preset["distractors"]["max"]), "distractors per scene"),
-        "decals": (np.array([len(s["decals"]) for s in specs]), (0, v["logos"][1] + 1 + v["fragile"][1]),
+        "decals": (np.array([len(s["decals"]) for s in specs]), (0, v.logos[1] + 1 + v.fragile[1]),
                    "decals per parcel"),
         "volume_ratio": (np.array([s["target"]["damage"].get("volume_ratio", np.nan) for s in damaged]),
-                         (d["volume_min"], d["volume_max"]), "damaged: volume ratio to the intact box"),
+                         d.window, "damaged: volume ratio to the intact box"),
     }
 
 
@@ -121,12 +123,12 @@ def _plot(values: np.ndarray, target, label: str, title: str) -> bytes:
 def write_stats(release: Path, records: list[dict], into: Path | None = None) -> list[Path]:
     """One PNG per distribution under ``stats/`` (of ``into``, default the release); deterministic bytes."""
     out = []
-    manifest, preset = _recipe(release)
+    recipe, preset = _recipe(release)
     texture_kinds: dict[str, int] = {}
     for r in records:
         kind = r["spec"]["texture"]["kind"]
         texture_kinds[kind] = texture_kinds.get(kind, 0) + 1
-    for name, (values, target, label) in distributions(records, manifest, preset).items():
+    for name, (values, target, label) in distributions(records, recipe, preset).items():
         path = Path(into or release) / "stats" / f"{name}.png"
         write_bytes_atomic(path, _plot(np.asarray(values, float), target, label, name))
         out.append(path)

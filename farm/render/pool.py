@@ -6,7 +6,7 @@ Blender's own console output goes to ``OUT/logs/worker-K.log``. A worker that di
 SIGKILL, out of memory) is restarted and its scene retried up to ``retries`` times; then the
 scene is recorded as failed with the reason.
 
-Render devices (``render.device``, core/devices.py): for ``gpu`` / ``auto`` the pool asks the
+Render devices (``render.device``, core/config/devices.py): for ``gpu`` / ``auto`` the pool asks the
 Blender that renders which GPUs it sees (``worker --probe-devices``), then starts one worker per
 GPU (unless ``workers`` says otherwise), each pinned to its own device through its environment.
 """
@@ -22,7 +22,8 @@ import threading
 import time
 from pathlib import Path
 
-from parcel3d.core import devices
+from parcel3d.core.config import devices
+from parcel3d.core.config.recipe import RenderSettings
 from parcel3d.core.errors import Parcel3DError
 
 from ..paths import REPO_ROOT
@@ -53,7 +54,8 @@ def probe_devices(blender: str | None = None) -> dict:
     return json.loads(line[len(PROBE_PREFIX):])
 
 
-def plan_devices(device: str, workers: int | None, blender: str | None = None) -> list[dict]:
+def plan_devices(device: str, workers: int | None, blender: str | None = None,
+                 cores_per_worker: int = RenderSettings().cores_per_worker) -> list[dict]:
     """Each worker's device environment; prints the one line of an ``auto`` fallback."""
     devices.check_kind(device)
     choice = devices.choose(device, probe_devices(blender)) if device != "cpu" else devices.Choice("cpu")
@@ -62,7 +64,7 @@ def plan_devices(device: str, workers: int | None, blender: str | None = None) -
     elif choice.kind == "gpu":
         names = ", ".join(f"{k}: {d['name']}" for k, d in enumerate(choice.devices))
         print(f"render.device = {device}: {choice.backend} ({names})", file=sys.stderr)
-    return devices.worker_envs(choice, workers, default_render_workers())
+    return devices.worker_envs(choice, workers, default_render_workers(cores_per_worker))
 
 
 def _reply_channel(write_fd: int) -> tuple[str, dict]:
@@ -144,15 +146,15 @@ class WorkerProcess:
 
 def run_local(todo: list[tuple[str, str]], release: Path, workers: int | None, retries: int = 2,
               desc: str = "render", blender: str | None = None, device: str = "cpu", pre_failed: list[dict] = (),
-              scenes: Path | None = None) -> dict:
+              scenes: Path | None = None, cores_per_worker: int = RenderSettings().cores_per_worker) -> dict:
     """Render ``todo`` [(where, spec line)] with persistent processes: ``workers`` of them, or by default
-    one per 8 cores (CPU) / one per GPU; ``device`` is ``render.device``.
+    one per ``cores_per_worker`` cores (CPU) / one per GPU; ``device`` is ``render.device``.
 
     ``pre_failed``: results of lines refused before rendering (duplicates), counted in the summary;
     ``scenes``: write scene folders there instead of into the release (assets still from it).
     """
     release = Path(release)
-    envs = plan_devices(device, workers, blender) if todo else []
+    envs = plan_devices(device, workers, blender, cores_per_worker) if todo else []
     workers = len(envs)
     total_threads = os.cpu_count() or 1
     threads = max(1, total_threads // max(1, workers))

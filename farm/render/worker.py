@@ -15,14 +15,14 @@ import sys
 import time
 from pathlib import Path
 
-from parcel3d.core.atomic import write_json_atomic
+from parcel3d.core.io.atomic import write_json_atomic
 from parcel3d.core.errors import ConfigError, Parcel3DError
-from parcel3d.core.hashing import sha256_file
-from parcel3d.core.jsonfile import read_json_object
+from parcel3d.core.io.hashing import sha256_file
+from parcel3d.core.io.jsonfile import read_json_object
 from parcel3d.core.layout import ANNOTATIONS, COMPLETE, LOGS, SCENES_JSONL, scene_dir_rel
-from parcel3d.core.limits import MAX_SPECS_BYTES
-from parcel3d.core.safeio import read_bytes
-from parcel3d.core.spec import parse_spec_line
+from parcel3d.core.tolerances import MAX_SPECS_BYTES
+from parcel3d.core.io.safeio import read_bytes
+from parcel3d.core.scenes.spec import parse_spec_line
 
 from ..progress import bar, install_stop_handler, stop_requested
 from ..report import error_line, log_failure

@@ -10,16 +10,16 @@ import functools
 import sys
 from pathlib import Path
 
-from parcel3d.core import catalog as cat
+from parcel3d.core.catalog import entry as cat
 from parcel3d.core import layout
-from parcel3d.core.atomic import write_json_atomic
-from parcel3d.core.cuboid import CuboidParams
+from parcel3d.core.io.atomic import write_json_atomic
+from parcel3d.core.config.recipe import CuboidSettings, Recipe
 from parcel3d.core.errors import ConfigError, Parcel3DError
-from parcel3d.core.gso import discover
-from parcel3d.core.jsonfile import read_json_object
+from parcel3d.core.catalog.gso import discover
+from parcel3d.core.io.jsonfile import read_json_object
 from parcel3d.core.layout import EXTRACTED
-from parcel3d.core.roots import Roots
-from parcel3d.core.safeio import is_inside
+from parcel3d.core.assets.roots import Roots
+from parcel3d.core.io.safeio import is_inside
 
 from ..progress import parallel_map
 from ..report import error_line, log_failure
@@ -29,7 +29,7 @@ def _identify(source: Path, *, extract_root: str) -> dict:
     return cat.identify(source, extract_root)
 
 
-def _score(source: Path, *, extract_root: str, params: CuboidParams, seed: int) -> dict:
+def _score(source: Path, *, extract_root: str, params: CuboidSettings, seed: int) -> dict:
     return cat.catalog_model(source, extract_root=extract_root, params=params, seed=seed)
 
 
@@ -63,13 +63,13 @@ def check_roots(roots: list[str], source: str = "assets.gso") -> list[str]:
     return roots
 
 
-def run_catalog(roots: list[str], out: Path, manifest: dict, workers: int, verbose: bool = False) -> dict:
+def run_catalog(roots: list[str], out: Path, recipe: Recipe, workers: int, verbose: bool = False) -> dict:
     """Catalog ``roots`` into ``out`` (JSON). Returns the document (with ``_stats``); prints a summary."""
     check_roots(roots)
     out = Path(out)
-    params = CuboidParams.from_dict(manifest["catalog"]["cuboid"])
-    seed = int(manifest["seed"])
-    fractions = manifest["catalog"]["splits"]
+    params = recipe.catalog.cuboid
+    seed = recipe.seed
+    fractions = recipe.catalog.splits.as_dict()
     home = out.parent
     home.mkdir(parents=True, exist_ok=True)
     stored = Roots(roots, home)

@@ -7,13 +7,14 @@ import json
 import time
 from pathlib import Path
 
-from parcel3d.core.catalog import picked
-from parcel3d.core.damage import check_preset, damage_item
+from parcel3d.core.catalog.entry import picked
+from parcel3d.core.config.recipe import DamageSettings, Recipe
+from parcel3d.core.damage.drop import check_preset, damage_item
 from parcel3d.core.errors import ConfigError
-from parcel3d.core.hashing import stable_int
-from parcel3d.core.jsonfile import read_json_object
-from parcel3d.core.presets import load_preset
-from parcel3d.core.preview import contact_sheet
+from parcel3d.core.io.hashing import stable_int
+from parcel3d.core.io.jsonfile import read_json_object
+from parcel3d.core.config.presets import load_preset
+from parcel3d.core.release.preview import contact_sheet
 
 from ..progress import parallel_map
 from ..report import error_line, log_failure
@@ -43,14 +44,14 @@ def plan_items(catalog: dict, variants_dir: Path, count: int, seed: int) -> list
     return items
 
 
-def damage_one(item: dict, *, out: str, preset: dict, window: tuple, max_retries: int, seed: int,
+def damage_one(item: dict, *, out: str, preset: dict, settings: DamageSettings, seed: int,
                preview: bool) -> dict:
-    """The shared damage pipeline (bl/damage_stage.py) for one item, timed; resumable."""
-    from parcel3d.bl.damage_stage import item_folder, make_damaged, write_timing
+    """The shared damage pipeline (core/damage/steps.py with Blender's drop) for one item, timed; resumable."""
+    from parcel3d.bl.damage import make_damaged
+    from parcel3d.core.damage.steps import item_folder, write_timing
 
     t0 = time.perf_counter()
-    record = make_damaged(item, out=out, preset=preset, window=window, max_retries=max_retries, seed=seed,
-                          preview=preview)
+    record = make_damaged(item, out=out, preset=preset, settings=settings, seed=seed, preview=preview)
     if record.get("skipped"):
         return record
     seconds = time.perf_counter() - t0
@@ -59,7 +60,7 @@ def damage_one(item: dict, *, out: str, preset: dict, window: tuple, max_retries
 
 
 def run_damage(catalog_path: Path, variants_dir: Path, out: Path, preset_name: str, count: int, seed: int,
-               manifest: dict, workers: int, preview: bool = False, allow_file: bool = False,
+               recipe: Recipe, workers: int, preview: bool = False, allow_file: bool = False,
                logs: Path | None = None) -> dict:
     """Make ``count`` damaged models. Returns ``{"built", "skipped", "failed", "records", ...}``;
     ``records`` lists the finished items' records in item order."""
@@ -67,10 +68,9 @@ def run_damage(catalog_path: Path, variants_dir: Path, out: Path, preset_name: s
 
     catalog = load_catalog(catalog_path)
     preset = check_preset(load_preset("damage", preset_name, allow_file=allow_file), preset_name)
-    d = manifest["damage"]
+    d = recipe.damage
     items = plan_items(catalog, variants_dir, count, seed)
-    fn = functools.partial(damage_one, out=str(out), preset=preset, window=(d["volume_min"], d["volume_max"]),
-                           max_retries=int(d["max_retries"]), seed=int(seed), preview=preview)
+    fn = functools.partial(damage_one, out=str(out), preset=preset, settings=d, seed=int(seed), preview=preview)
     done, failed, first_try, times = [], [], 0, []
     for item, record, err in parallel_map(fn, items, workers=workers, desc="damage"):
         if err is not None:
@@ -85,7 +85,7 @@ def run_damage(catalog_path: Path, variants_dir: Path, out: Path, preset_name: s
                "first_try": first_try, "seconds": times, "total": len(items),
                "records": sorted(done, key=lambda r: r["k"])}
     print(f"damage: {summary['built']} built, {summary['skipped']} already done, {len(failed)} failed "
-          f"(preset {preset['_name']}, volume window [{d['volume_min']}, {d['volume_max']}]) in {out}")
+          f"(preset {preset['_name']}, volume window [{d.volume_min}, {d.volume_max}]) in {out}")
     for f in failed:
         print(f"  {f}")
     if preview:

@@ -1,7 +1,7 @@
 """``python -m farm envmaps``: the project's authored environment maps (procedural rooms, Cycles).
 
 Each map ``NAME.exr`` gets a sidecar ``NAME.json`` holding its key: the sha256 of its recipe
-(:data:`parcel3d.core.envmap_rooms.ROOMS`), render size and samples, the builder's source code and
+(:data:`parcel3d.core.envmaps.rooms.ROOMS`), render size and samples, the builder's source code and
 the bpy version. A map is skipped only when the sidecar's key matches *and* the EXR's sha256 is
 the one the sidecar recorded; anything else (no sidecar, another recipe, an edited or truncated
 EXR) renders it again. Maps of ours (with a sidecar) whose name left ``ROOMS`` are removed.
@@ -26,7 +26,7 @@ SIDECAR_VERSION = 1
 
 def _rooms() -> dict:
     # pure data: the parent must not import bpy before forking its render workers (they would hang)
-    from parcel3d.core.envmap_rooms import ROOMS
+    from parcel3d.core.envmaps.rooms import ROOMS
 
     return ROOMS
 
@@ -38,7 +38,7 @@ def code_version() -> str:
     root = Path(parcel3d.__file__).parent
     h = hashlib.sha256()
     for rel in ("bl/envmaps.py", "bl/envmap_geometry.py", "bl/envmap_materials.py", "bl/compat.py", "bl/mesh.py",
-                "core/envmap_rooms.py"):
+                "core/envmaps/rooms.py"):
         h.update(rel.encode() + b"\0" + (root / rel).read_bytes())
     return h.hexdigest()
 
@@ -79,7 +79,7 @@ def is_current(out: Path, name: str, key: str) -> bool:
 
 def _one(name: str, *, out: str, size: tuple[int, int], samples: int, code: str) -> dict:
     from parcel3d.bl.envmaps import render_envmap
-    from parcel3d.core.objio import write_text_atomic
+    from parcel3d.core.io.objio import write_text_atomic
 
     out_dir = Path(out)
     key, recipe = recipe_key(name, size, samples, code)
@@ -146,8 +146,8 @@ def write_contact_sheet(paths: list[str], dest: Path, width: int = 1024, columns
     import numpy as np
     from PIL import Image, ImageDraw
 
-    from parcel3d.core.objio import write_bytes_atomic
-    from parcel3d.core.panorama import mean_luminance, read_panorama
+    from parcel3d.core.io.objio import write_bytes_atomic
+    from parcel3d.core.envmaps.panorama import mean_luminance, read_panorama
 
     tiles = []
     for p in paths:

@@ -10,17 +10,17 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-from parcel3d.core.atomic import link_or_copy, write_text_atomic
-from parcel3d.core.catalog import resolved_files
-from parcel3d.core.env_images import measure_envmap
-from parcel3d.core.panorama import list_panoramas
+from parcel3d.core.io.atomic import link_or_copy, write_text_atomic
+from parcel3d.core.catalog.entry import resolved_files
+from parcel3d.core.envmaps.files import measure_envmap
+from parcel3d.core.envmaps.panorama import list_panoramas
 from parcel3d.core.errors import ConfigError, Parcel3DError
-from parcel3d.core.hashing import content_key
-from parcel3d.core.jsonfile import read_json_object
+from parcel3d.core.io.hashing import content_key
+from parcel3d.core.io.jsonfile import read_json_object
 from parcel3d.core.names import check_component
-from parcel3d.core.records import current_record, write_record
-from parcel3d.core.roots import Roots, cached_sha256
-from parcel3d.core.variants import rewrite_mtl
+from parcel3d.core.assets.records import current_record, write_record
+from parcel3d.core.assets.roots import Roots, cached_sha256
+from parcel3d.core.catalog.variants import rewrite_mtl
 
 #: Bump when the imported files' layout changes.
 IMPORT_STAGE = 2

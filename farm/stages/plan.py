@@ -3,7 +3,7 @@
 Stages rerun exactly when their inputs' content or their parameters change: the catalog per
 model, variants per model, damage per drop, boards per board, the artwork as a set, imports per
 file. The registry then lists every asset with its split and hash, and the specs are sampled
-from it alone; they are rewritten only when the registry, the manifest or the preset changed.
+from it alone; they are rewritten only when the registry, the recipe or the preset changed.
 """
 
 from __future__ import annotations
@@ -12,21 +12,22 @@ import json
 from pathlib import Path
 
 from parcel3d.core import layout
-from parcel3d.core import registry as reg
-from parcel3d.core.atomic import write_json_atomic, write_text_atomic
+from parcel3d.core.assets import registry as reg
+from parcel3d.core.io.atomic import write_json_atomic, write_text_atomic
 from parcel3d.core.errors import ConfigError
-from parcel3d.core.hashing import content_key, sha256_file
-from parcel3d.core.manifest import release_manifest
+from parcel3d.core.io.hashing import content_key, sha256_file
+from parcel3d.core.config.manifest import release_manifest
+from parcel3d.core.config.recipe import Recipe
 from parcel3d.core.names import SPLITS
-from parcel3d.core.presets import load_preset
-from parcel3d.core.roots import Roots
-from parcel3d.core.scene_plan import ScenePlanner
-from parcel3d.core.spec import spec_line
+from parcel3d.core.config.presets import load_preset
+from parcel3d.core.assets.roots import Roots
+from parcel3d.core.scenes.plan import ScenePlanner
+from parcel3d.core.scenes.spec import spec_line
 
 from ..locks import exclusive, live_holders
 from ..progress import bar
 
-#: Bump when the planning logic changes the specs for the same registry and manifest.
+#: Bump when the planning logic changes the specs for the same registry and recipe.
 PLAN_STAGE = 2
 
 
@@ -56,76 +57,76 @@ def write_shards(specs: list[dict], out: Path, num_shards: int) -> list[Path]:
     return paths
 
 
-def _check_failures(stage: str, failed: list[str], total: int, manifest: dict) -> None:
+def _check_failures(stage: str, failed: list[str], total: int, recipe: Recipe) -> None:
     """Stop when a stage failed for more than ``plan.max_failed_fraction`` of its items."""
-    limit = float(manifest["plan"]["max_failed_fraction"])
+    limit = recipe.plan.max_failed_fraction
     if failed and len(failed) > limit * total:
         raise ConfigError("plan", f"{stage}: {len(failed)} of {total} failed (plan.max_failed_fraction "
                                   f"{limit:g}); first: {failed[0]}")
 
 
-def _assets(manifest: dict, out: Path, workers: int) -> tuple[dict, dict]:
+def _assets(recipe: Recipe, out: Path, workers: int) -> tuple[dict, dict]:
     """Run every asset stage; returns (registry document, per-stage counts)."""
     from .catalog import run_catalog
     from .imports import import_envmaps, import_models
     from .variants import run_variants
 
     stats = {}
-    catalog = run_catalog(manifest["assets"]["gso"], out / layout.CATALOG, manifest, workers)
+    catalog = run_catalog(recipe.assets.gso, out / layout.CATALOG, recipe, workers)
     stats["catalog"] = catalog.pop("_stats")
     if not catalog["models"]:
         raise ConfigError("assets.gso", f"no usable model in the GSO roots ({len(catalog['skipped'])} skipped)")
     if not catalog["summary"]["classes"]["picked"]:
         raise ConfigError("assets.gso", "no model is box-like enough to be picked (see the catalog table)")
-    variants = run_variants(out / layout.CATALOG, out / layout.SCALED, manifest, workers, logs=out)
-    _check_failures("variants", variants["failed"], variants["total"], manifest)
+    variants = run_variants(out / layout.CATALOG, out / layout.SCALED, recipe, workers, logs=out)
+    _check_failures("variants", variants["failed"], variants["total"], recipe)
     stats["variants"] = {"built": variants["built"], "reused": variants["reused"], "failed": len(variants["failed"])}
     damaged = []
-    if manifest["scenes"]["damaged_fraction"] > 0 and manifest["damage"]["per_model"] > 0:
+    if recipe.scenes.damaged_fraction > 0 and recipe.damage.per_model > 0:
         from .damage import run_damage
 
-        count = manifest["damage"]["per_model"] * catalog["summary"]["classes"]["picked"]
+        count = recipe.damage.per_model * catalog["summary"]["classes"]["picked"]
         summary = run_damage(out / layout.CATALOG, out / layout.SCALED, out / layout.DAMAGED,
-                             manifest["damage"]["preset"], count, int(manifest["seed"]), manifest, workers, logs=out)
-        _check_failures("damage", summary["failed"], summary["total"], manifest)
+                             recipe.damage.preset, count, recipe.seed, recipe, workers, logs=out)
+        _check_failures("damage", summary["failed"], summary["total"], recipe)
         damaged = [{k: v for k, v in r.items() if k not in ("skipped", "timing_s")} for r in summary["records"]]
         stats["damage"] = {"built": summary["built"], "reused": summary["skipped"], "failed": len(summary["failed"])}
-    roots = Roots(manifest["assets"]["gso"], out)
+    roots = Roots(recipe.assets.gso, out)
     models, failed = import_models(catalog, roots, out / layout.MODELS)
-    _check_failures("distractor import", failed, catalog["summary"]["classes"]["distractor"], manifest)
-    envmaps, failed = import_envmaps(manifest["assets"]["hdri"], out / layout.ENVMAPS)
+    _check_failures("distractor import", failed, catalog["summary"]["classes"]["distractor"], recipe)
+    envmaps, failed = import_envmaps(recipe.assets.hdri, out / layout.ENVMAPS)
     if failed:  # a broken map is never skipped quietly: the split it was meant for would lose it
         raise ConfigError("assets.hdri", f"{len(failed)} environment map(s) cannot be used: {failed[0]}")
-    boards, labels = _look_assets(manifest, out, workers, stats)
+    boards, labels = _look_assets(recipe, out, workers, stats)
     doc = reg.build(catalog=catalog, variants=variants["records"], damaged=damaged, models=models, boards=boards,
-                    labels=labels, envmaps=envmaps, seed=int(manifest["seed"]),
-                    fractions=manifest["catalog"]["splits"], shared=manifest["assets"]["shared_across_splits"])
+                    labels=labels, envmaps=envmaps, seed=recipe.seed,
+                    fractions=recipe.catalog.splits.as_dict(), shared=list(recipe.assets.shared_across_splits))
     return doc, stats
 
 
-def _look_assets(manifest: dict, out: Path, workers: int, stats: dict) -> tuple[list[dict], dict | None]:
-    """Bake the cardboard set and draw the decal artwork where the manifest asks for them."""
-    t, d = manifest["textures"], manifest["decals"]
+def _look_assets(recipe: Recipe, out: Path, workers: int, stats: dict) -> tuple[list[dict], dict | None]:
+    """Bake the cardboard set and draw the decal artwork where the recipe asks for them."""
+    t, d = recipe.textures, recipe.decals
     boards, labels = [], None
-    if t["count"] > 0 and t["cardboard_p"] > 0:
+    if t.count > 0 and t.cardboard_p > 0:
         from .textures import run_textures
 
-        summary = run_textures(out / layout.TEXTURES, int(t["count"]), int(manifest["seed"]), int(t["size"]),
-                               int(t["samples"]), t["presets"], workers, logs=out)
-        _check_failures("textures", summary["failed"], summary["total"], manifest)
+        summary = run_textures(out / layout.TEXTURES, t.count, recipe.seed, t.size, t.samples, list(t.presets),
+                               workers, logs=out)
+        _check_failures("textures", summary["failed"], summary["total"], recipe)
         boards = summary["items"]
         stats["textures"] = {"built": summary["baked"], "reused": summary["done"] - summary["baked"],
                              "failed": len(summary["failed"])}
-    if d["logos"][1] > 0 or d["shipping_p"] > 0 or (d["fragile"][1] > 0 and d["fragile_p"] > 0):
-        from parcel3d.core.labels import label_set_is_current, write_label_set
+    if d.logos[1] > 0 or d.shipping_p > 0 or (d.fragile[1] > 0 and d.fragile_p > 0):
+        from parcel3d.core.look.labels import label_set_is_current, write_label_set
 
-        same = label_set_is_current(out / layout.LABELS, int(manifest["seed"]))
-        labels = write_label_set(out / layout.LABELS, int(manifest["seed"]))
+        same = label_set_is_current(out / layout.LABELS, recipe.seed)
+        labels = write_label_set(out / layout.LABELS, recipe.seed)
         print(f"labels: {len(labels['items'])} images ({'unchanged' if same else 'drawn'}) in {out / layout.LABELS}")
     return boards, labels
 
 
-def run_plan(manifest: dict, out: Path, workers: int, num_shards: int = 1) -> dict:
+def run_plan(recipe: Recipe, out: Path, workers: int, num_shards: int = 1) -> dict:
     """Asset stages, the registry, then ``OUT/specs/scenes.jsonl`` (and shard files).
 
     Returns the per-stage counts (``built``/``reused``/``failed``) and whether specs were written.
@@ -141,13 +142,13 @@ def run_plan(manifest: dict, out: Path, workers: int, num_shards: int = 1) -> di
             name, holder = renders[0]
             raise ConfigError(out, f"{len(renders)} render(s) running here ({name}: pid {holder.get('pid')} on "
                                    f"{holder.get('host')}); plan after they finish")
-        doc, stats = _assets(manifest, out, workers)
+        doc, stats = _assets(recipe, out, workers)
         registry = reg.Registry(out, doc, out / layout.REGISTRY)
-        preset = load_preset("scenes", manifest["scenes"]["preset"])
-        recipe = release_manifest(manifest)
+        preset = load_preset("scenes", recipe.scenes.preset)
+        stored = release_manifest(recipe)
         planner = ScenePlanner(registry, recipe, preset)  # checks every split's pools before anything is written
         write_json_atomic(out / layout.REGISTRY, doc)
-        stamp = {"stage": PLAN_STAGE, "manifest": content_key(recipe), "preset": content_key(preset),
+        stamp = {"stage": PLAN_STAGE, "manifest": content_key(stored), "preset": content_key(preset),
                  "registry": sha256_file(out / layout.REGISTRY), "num_shards": num_shards, "code": sampling_code()}
         path = out / layout.SCENES_JSONL
         stamp_path = out / layout.PLAN_STAMP
@@ -159,7 +160,7 @@ def run_plan(manifest: dict, out: Path, workers: int, num_shards: int = 1) -> di
         specs = plan_specs(planner)
         write_specs(specs, path)
         write_shards(specs, out, num_shards)
-        write_json_atomic(out / layout.RESOLVED_MANIFEST, recipe)
+        write_json_atomic(out / layout.RESOLVED_MANIFEST, stored)
         write_json_atomic(out / layout.SCENE_PRESET, preset)
         write_json_atomic(stamp_path, {"stamp": stamp, "scenes_sha256": sha256_file(path)})
         per_split = {s: sum(x["split"] == s for x in specs) for s in SPLITS}
@@ -169,7 +170,7 @@ def run_plan(manifest: dict, out: Path, workers: int, num_shards: int = 1) -> di
 
 
 def sampling_code() -> str:
-    """sha256 of the pure-Python core that draws the specs (every ``core/*.py``): after a change to
+    """sha256 of the pure-Python core that draws the specs (every ``core/**/*.py``): after a change to
     how scenes are sampled the plan is drawn again. Specs that come out the same keep their hashes,
     so their renders are reused; only what really changed is rendered again."""
     import hashlib
@@ -177,8 +178,9 @@ def sampling_code() -> str:
     import parcel3d.core as core
 
     h = hashlib.sha256()
-    for f in sorted(Path(core.__file__).parent.glob("*.py")):
-        h.update(f.name.encode() + b"\0" + f.read_bytes())
+    root = Path(core.__file__).parent
+    for f in sorted(root.rglob("*.py")):
+        h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
     return h.hexdigest()
 
 

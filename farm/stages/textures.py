@@ -7,11 +7,11 @@ import json
 import time
 from pathlib import Path
 
-from parcel3d.core.atomic import write_json_atomic
-from parcel3d.core.cardboard import check_preset, sample_parameters
-from parcel3d.core.hashing import content_key
-from parcel3d.core.presets import load_preset
-from parcel3d.core.records import current_record, write_record
+from parcel3d.core.io.atomic import write_json_atomic
+from parcel3d.core.look.cardboard import check_preset, sample_parameters
+from parcel3d.core.io.hashing import content_key
+from parcel3d.core.config.presets import load_preset
+from parcel3d.core.assets.records import current_record, write_record
 
 from ..progress import parallel_map
 from ..report import error_line, log_failure
@@ -78,7 +78,7 @@ def write_sheet(out: Path, limit: int = 24) -> Path:
     """``out/sheet.png``: the first ``limit`` boards, labelled with preset and index."""
     from PIL import Image
 
-    from parcel3d.core.preview import contact_sheet
+    from parcel3d.core.release.preview import contact_sheet
 
     index = json.loads((out / "textures.json").read_text(encoding="utf-8"))
     items = index["items"][:limit]

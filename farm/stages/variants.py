@@ -5,20 +5,21 @@ from __future__ import annotations
 import functools
 from pathlib import Path
 
-from parcel3d.core.catalog import picked, resolved_files
-from parcel3d.core.roots import Roots
-from parcel3d.core.variants import VariantParams, build_model_variants
+from parcel3d.core.catalog.entry import picked, resolved_files
+from parcel3d.core.assets.roots import Roots
+from parcel3d.core.catalog.variants import build_model_variants
+from parcel3d.core.config.recipe import Recipe, VariantSettings
 
 from ..progress import parallel_map
 from ..report import error_line, log_failure
 from .catalog import load_catalog
 
 
-def _one(entry: dict, *, out: str, seed: int, params: VariantParams, roots: Roots):
+def _one(entry: dict, *, out: str, seed: int, params: VariantSettings, roots: Roots):
     return build_model_variants(entry, resolved_files(entry, roots), out, seed, params)
 
 
-def run_variants(catalog_path: Path, out: Path, manifest: dict, workers: int, logs: Path | None = None) -> dict:
+def run_variants(catalog_path: Path, out: Path, recipe: Recipe, workers: int, logs: Path | None = None) -> dict:
     """Build variants for every picked model of the catalog; the GSO roots are the manifest's.
 
     Returns ``{"built", "reused", "failed": [one line each], "records": {model: record}}``.
@@ -26,9 +27,9 @@ def run_variants(catalog_path: Path, out: Path, manifest: dict, workers: int, lo
     catalog_path = Path(catalog_path)
     doc = load_catalog(catalog_path)
     models = picked(doc)
-    params = VariantParams.from_dict(manifest["variants"])
-    roots = Roots(manifest["assets"]["gso"], catalog_path.parent)
-    fn = functools.partial(_one, out=str(out), seed=int(manifest["seed"]), params=params, roots=roots)
+    params = recipe.variants
+    roots = Roots(recipe.assets.gso, catalog_path.parent)
+    fn = functools.partial(_one, out=str(out), seed=recipe.seed, params=params, roots=roots)
     built = reused = 0
     failed, records = [], {}
     for entry, result, err in parallel_map(fn, models, workers=workers, desc="variants"):

@@ -25,7 +25,7 @@ from ..paths import ADDON_DIR, REPO_ROOT
 
 #: What the add-on's code paths import beyond Blender's bundled numpy: the GUI and its farm jobs
 #: (plan: catalog/variants/damage/boards/labels; render; bake). Not ray, matplotlib (release stats)
-#: or pycocotools (core/rle.py encodes COCO RLE itself).
+#: or pycocotools (core/release/rle.py encodes COCO RLE itself).
 WHEEL_PACKAGES = ("trimesh", "manifold3d", "scipy", "OpenEXR", "pillow", "rtree", "tqdm",
                   "scikit-learn", "joblib", "threadpoolctl", "narwhals", "cloudpickle")  # sklearn: Quantify
 #: Pythons of the supported Blenders: 3.11 (4.5 LTS, 5.0), 3.13 (5.1 and later).

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from parcel3d.core import layout
-from parcel3d.core.manifest import load_manifest
+from parcel3d.core.config.manifest import load_recipe
 
 from ..paths import DEFAULT_MANIFEST
 from .samplepack import build_sample_pack
@@ -59,19 +59,19 @@ def bench_catalog(models: int, out: Path, workers: int) -> None:
     os.environ.setdefault("PARCEL3D_NO_PROGRESS", "1")
     pack = build_sample_pack(out / "sample_pack", quiet=True)
     root = _synthetic_gso(pack, out / "gso_synthetic", models)
-    manifest = load_manifest(None)
+    recipe = load_recipe(None)
     catalog = out / layout.CATALOG
     extracted = out / "extracted"
     shutil.rmtree(extracted, ignore_errors=True)
     t0 = time.perf_counter()
-    doc = run_catalog([str(root)], catalog, manifest, workers)
+    doc = run_catalog([str(root)], catalog, recipe, workers)
     wall = time.perf_counter() - t0
     faces = sum(m["mesh"]["faces"] for m in doc["models"]) / max(1, len(doc["models"]))
     rss_self, rss_child = _peak_rss_mib()
     print()
     print("== bench: catalog ==")
     print(f"models             {len(doc['models'])} (+{len(doc['skipped'])} skipped), mean {faces:.0f} faces, "
-          f"{manifest['catalog']['cuboid']['samples']} samples per surface")
+          f"{recipe.catalog.cuboid.samples} samples per surface")
     print(f"workers            {workers} on {os.cpu_count()} cores")
     print(f"wall time          {wall:.1f} s  ({len(doc['models']) / wall:.1f} models/s)   goal: <= 60 s for 1,030 models")
     print(f"per model          {1000 * wall * workers / max(1, len(doc['models'])):.1f} ms of worker time")
@@ -92,18 +92,18 @@ def _bench_plan(out: Path) -> list[dict]:
     overrides = ["scenes.per_group=2", "scenes.preset=grounded"]
     if SHARED_HDRI.is_file():  # a real environment makes the benchmark scene realistic (one map: shared)
         overrides += [f'assets.hdri=["{SHARED_HDRI}"]', 'assets.shared_across_splits=["envmaps"]']
-    manifest = load_manifest(DEFAULT_MANIFEST, overrides)
+    recipe = load_recipe(DEFAULT_MANIFEST, overrides)
     specs_path = out / "plan" / layout.SCENES_JSONL
     if not specs_path.is_file() or not specs_path.read_text().strip():
         build_sample_pack(DEFAULT_MANIFEST.parent / "out" / "sample_pack", quiet=True)
-        run_plan(manifest, out / "plan", 2)
+        run_plan(recipe, out / "plan", 2)
     return [_json.loads(line) for line in specs_path.read_text().splitlines()]
 
 
 def _bench_spec(out: Path, width: int, height: int, samples: int, threshold: float, denoise: bool,
                 spec: dict | None = None, seed: int | None = None) -> dict:
     """A plan scene (default: the first with distractors) at the given render settings, sensor noise off."""
-    from parcel3d.core.spec import spec_hash
+    from parcel3d.core.scenes.spec import spec_hash
 
     if spec is None:
         specs = _bench_plan(out)
@@ -132,8 +132,8 @@ def _reference_crop(spec: dict, release: Path, region, folder: Path) -> np.ndarr
 
     from parcel3d.bl.compat import set_output_format
     from parcel3d.bl.scene import build_scene
-    from parcel3d.core.registry import Registry
-    from parcel3d.core.spec_files import resolve
+    from parcel3d.core.assets.registry import Registry
+    from parcel3d.core.assets.spec_files import resolve
 
     build_scene(spec, resolve(spec, Registry.load(release)))
     scene = bpy.context.scene
@@ -244,9 +244,9 @@ def _tiny_specs(out: Path, per_group: int, width: int, height: int, samples: int
 
     from ..stages.plan import run_plan
 
-    manifest = load_manifest(DEFAULT_MANIFEST, [f"scenes.per_group={per_group}", f"render.width={width}",
+    recipe = load_recipe(DEFAULT_MANIFEST, [f"scenes.per_group={per_group}", f"render.width={width}",
                                                 f"render.height={height}", f"render.samples={samples}"])
-    run_plan(manifest, out, 2)
+    run_plan(recipe, out, 2)
     return out / SCENES_JSONL
 
 
@@ -309,15 +309,15 @@ def bench_damage(out: Path, count: int = 24) -> None:
 
     os.environ.setdefault("PARCEL3D_NO_PROGRESS", "1")
     out = Path(out) / "damage"
-    manifest = load_manifest(DEFAULT_MANIFEST, ["scenes.per_group=1", "scenes.damaged_fraction=0"])
+    recipe = load_recipe(DEFAULT_MANIFEST, ["scenes.per_group=1", "scenes.damaged_fraction=0"])
     plan = out / "plan"
     if not (plan / layout.CATALOG).is_file():
-        run_plan(manifest, plan, 2)
+        run_plan(recipe, plan, 2)
     results = out / "damaged"
     shutil.rmtree(results, ignore_errors=True)
     t0 = time.perf_counter()
     summary = run_damage(plan / layout.CATALOG, plan / layout.SCALED, results, "paper", count,
-                         int(manifest["seed"]), manifest, workers=2)
+                         int(recipe.seed), recipe, workers=2)
     wall = time.perf_counter() - t0
     built = summary["built"]
     print()
@@ -332,35 +332,35 @@ def bench_damage(out: Path, count: int = 24) -> None:
 
 def bench_look(out: Path, boards: int = 3, decals: int = 8) -> None:
     """Seconds per baked 1024x1024 board and per decal composited into a real parcel's texture."""
-    from parcel3d.core.decals import place
-    from parcel3d.core.objio import read_obj
-    from parcel3d.core.parcel_look import read_rgba
-    from parcel3d.core.scene_sampling import target_assets
-    from parcel3d.core.surface_texture import Decal, face_extents, paint
+    from parcel3d.core.look.decals import place
+    from parcel3d.core.io.objio import read_obj
+    from parcel3d.core.look.parcel import read_rgba
+    from parcel3d.core.scenes.sampling import target_assets
+    from parcel3d.core.look.surface_texture import Decal, face_extents, paint
 
     from ..stages.plan import run_plan
     from ..stages.textures import run_textures
 
     os.environ.setdefault("PARCEL3D_NO_PROGRESS", "1")
     out = Path(out) / "look"
-    manifest = load_manifest(DEFAULT_MANIFEST, ["scenes.per_group=1", "scenes.damaged_fraction=0",
+    recipe = load_recipe(DEFAULT_MANIFEST, ["scenes.per_group=1", "scenes.damaged_fraction=0",
                                                 "textures.count=0", "decals.shipping_p=0", "decals.logos=[0,0]",
                                                 "decals.fragile_p=0"])
     plan = out / "plan"
-    run_plan(manifest, plan, 2)
-    from parcel3d.core.registry import Registry
+    run_plan(recipe, plan, 2)
+    from parcel3d.core.assets.registry import Registry
 
     asset = target_assets(Registry.load(plan))[0]
     mesh = read_obj(asset.mesh)
     label_dir = out / "labels"
-    from parcel3d.core.labels import write_label_set
+    from parcel3d.core.look.labels import write_label_set
 
     write_label_set(label_dir, 0)
     art = read_rgba(str(label_dir / "shipping" / "000.png"))
     shutil.rmtree(out / "boards", ignore_errors=True)
     # one process, all cores: the figure a single board costs
-    summary = run_textures(out / "boards", boards, 0, 1024, int(manifest["textures"]["samples"]),
-                           manifest["textures"]["presets"], workers=1)
+    summary = run_textures(out / "boards", boards, 0, 1024, int(recipe.textures.samples),
+                           recipe.textures.presets, workers=1)
     board = read_rgba(str(out / "boards" / "board_0000.png"))[..., :3]
     rng = np.random.default_rng(0)
     placed = []
@@ -383,7 +383,7 @@ def bench_look(out: Path, boards: int = 3, decals: int = 8) -> None:
     print()
     print(f"== bench: cardboard look ({os.cpu_count()} cores) ==")
     secs = np.asarray(summary["seconds"])
-    print(f"bake 1024x1024   {secs.mean():.2f} s per board (mean of {len(secs)}, {manifest['textures']['samples']} "
+    print(f"bake 1024x1024   {secs.mean():.2f} s per board (mean of {len(secs)}, {recipe.textures.samples} "
           f"samples, one process); 230 boards ~ {230 * secs.mean() / 60:.1f} min")
     print(f"paint 1024x1024  {base:.2f} s for {asset.model} ({len(mesh.faces)} faces): cardboard + fill")
     print(f"per decal        {(with_decals - base) / decals * 1000:.0f} ms ({decals} shipping labels on one face)")
@@ -423,8 +423,8 @@ def bench_envmap(out: Path, width: int = 8192) -> None:
 
     from parcel3d.bl import scene as bl_scene
     from parcel3d.bl.render import render_spec
-    from parcel3d.core.panorama import read_panorama
-    from parcel3d.core.spec import with_hash
+    from parcel3d.core.envmaps.panorama import read_panorama
+    from parcel3d.core.scenes.spec import with_hash
 
     from ..render.worker import rss_mib
     from ..stages.plan import run_plan
@@ -432,14 +432,14 @@ def bench_envmap(out: Path, width: int = 8192) -> None:
     os.environ.setdefault("PARCEL3D_NO_PROGRESS", "1")
     out = Path(out) / "envmap"
     path = _write_8k_map(out / f"synthetic_{width // 1024}k.hdr", width, width // 2)
-    manifest = load_manifest(DEFAULT_MANIFEST, ["scenes.per_group=1", "scenes.damaged_fraction=0", "textures.count=0",
+    recipe = load_recipe(DEFAULT_MANIFEST, ["scenes.per_group=1", "scenes.damaged_fraction=0", "textures.count=0",
                                                 "decals.shipping_p=0", "decals.logos=[0,0]", "decals.fragile_p=0",
                                                 "render.width=160", "render.height=120", "render.samples=1",
                                                 f'assets.hdri=["{path}"]', 'assets.shared_across_splits=["envmaps"]'])
     specs_path = out / "plan" / layout.SCENES_JSONL
     if not specs_path.is_file() or not specs_path.read_text().strip():
         build_sample_pack(DEFAULT_MANIFEST.parent / "out" / "sample_pack", quiet=True)  # the manifest's GSO root
-        run_plan(manifest, out / "plan", 2)
+        run_plan(recipe, out / "plan", 2)
     base = _json.loads(specs_path.read_text().splitlines()[0])
     mapped = with_hash({**base, "render": {**base["render"], "denoise": False, "adaptive_threshold": 0.0}})
     env_id = mapped["environment"]["asset"]
@@ -477,5 +477,5 @@ def bench_envmap(out: Path, width: int = 8192) -> None:
         print(f"{label:<38} {wall:7.2f} {build:8.2f} {render:9.2f} {rss:8.0f} {rss - before:+10.0f}")
     print(f"peak RSS {peak:.0f} MiB; maps kept loaded: {len(cached)} (budget PARCEL3D_ENVMAP_CACHE_MIB = "
           f"{bl_scene.envmap_cache_mib():.0f} MiB); after a factory reset {after_reset:.0f} MiB")
-    print(f"core.panorama.read_panorama (pure numpy, outside Blender): {read_s:.1f} s, "
+    print(f"core.envmaps.panorama.read_panorama (pure numpy, outside Blender): {read_s:.1f} s, "
           f"+{with_array - after_reset:.0f} MiB for the (h, w, 3) float32 array")

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from parcel3d.core.atomic import link_or_copy
+from parcel3d.core.io.atomic import link_or_copy
 from parcel3d.core.errors import Parcel3DError
 
 from ..paths import REPO_ROOT
@@ -259,7 +259,7 @@ def compare(ref: Path, other: Path) -> dict:
     """Annotations and images of the same specs rendered by two engines."""
     from PIL import Image
 
-    from parcel3d.core import rle
+    from parcel3d.core.release import rle
 
     result = {"scenes": 0, "geometric_differs": [], "mask_box_px": 0.0, "mask_iou_min": 1.0, "psnr": [],
               "missing": []}

@@ -7,24 +7,26 @@ under two environment maps, through the same specs and renderer as a release.
 
 from __future__ import annotations
 
+import dataclasses
 import copy
 import json
 from pathlib import Path
 
 from parcel3d.core import layout
 from parcel3d.core.errors import ConfigError
-from parcel3d.core.parcel_look import pools_from_registry
-from parcel3d.core.presets import load_preset
-from parcel3d.core.registry import Registry
-from parcel3d.core.scene_sampling import damaged_assets, sample_scene, target_assets
-from parcel3d.core.spec import spec_line
+from parcel3d.core.look.parcel import pools_from_registry
+from parcel3d.core.config.presets import load_preset
+from parcel3d.core.config.recipe import DecalSettings, Recipe
+from parcel3d.core.assets.registry import Registry
+from parcel3d.core.scenes.sampling import damaged_assets, sample_scene, target_assets
+from parcel3d.core.scenes.spec import spec_line
 
 
 #: Every decal kind on every lookbook parcel.
-FORCED_DECALS = {"logos": [1, 2], "shipping_p": 1.0, "fragile": [1, 1], "fragile_p": 1.0}
+FORCED_DECALS = DecalSettings(logos=(1, 2), shipping_p=1.0, fragile=(1, 1), fragile_p=1.0)
 
 
-def lookbook_specs(release: Path, manifest: dict, width: int, height: int, samples: int) -> list[dict]:
+def lookbook_specs(release: Path, recipe: Recipe, width: int, height: int, samples: int) -> list[dict]:
     """Specs of the six lookbook parcels, under the release's first two environment maps."""
     registry = Registry.load(release)
     maps = registry.ids("env")[:2]
@@ -38,18 +40,18 @@ def lookbook_specs(release: Path, manifest: dict, width: int, height: int, sampl
     preset["distractors"].update(min=0, max=0)
     preset["camera"].update(elevation_deg=[22.0, 38.0], fill=[0.62, 0.7], focal_mm=[45.0, 50.0], jitter=0.0)
     preset["environment"].update(strength=[1.0, 1.0])
-    render = {**manifest["render"], "width": width, "height": height, "samples": samples}
+    render = dataclasses.replace(recipe.render, width=width, height=height, samples=samples)
     models = sorted({a.model for a in intact})
     picks = [("intact", [a for a in intact if a.model == models[k * 3 % len(models)]]) for k in range(3)]
     picks += [("damaged", [d]) for d in damaged[:: max(1, len(damaged) // 3)][:3]]
     specs = []
     for k, (kind, pool) in enumerate(picks):
         for m, env in enumerate(maps):
-            textures = {**manifest["textures"], "cardboard_p": 1.0 if k % 2 == 0 else 0.0}
+            textures = dataclasses.replace(recipe.textures, cardboard_p=1.0 if k % 2 == 0 else 0.0)
             # the look's art comes from any split: the lookbook is for the eye, not for training
             pools = pools_from_registry(_all_splits(registry), pool[0].split, textures, FORCED_DECALS)
-            spec = sample_scene(index=LOOK_INDEX + 2 * k + m, seed=int(manifest["seed"]), split=pool[0].split,
-                                targets=pool, distractors=[], envmaps=[env], preset=preset, render=render,
+            spec = sample_scene(index=LOOK_INDEX + 2 * k + m, seed=recipe.seed, split=pool[0].split,
+                                targets=pool, distractors=[], envmaps=[env], preset=preset, render=render, settings=recipe.scenes,
                                 hashes=hashes, damaged=pool if kind == "damaged" else [],
                                 damaged_fraction=1.0 if kind == "damaged" else 0.0, pools=pools)
             specs.append(spec)
@@ -73,16 +75,16 @@ class _all_splits:
         return self._r.get(asset_id)
 
 
-def run_lookbook(release: Path, out: Path, manifest: dict, workers: int, size=(384, 288), samples: int = 32) -> Path:
+def run_lookbook(release: Path, out: Path, recipe: Recipe, workers: int, size=(384, 288), samples: int = 32) -> Path:
     from PIL import Image
 
-    from parcel3d.core.preview import contact_sheet
+    from parcel3d.core.release.preview import contact_sheet
 
     from ..render.pool import run_local
 
     if not (release / layout.TEXTURES / "textures.json").is_file():
         raise ConfigError(release, "has no baked boards in assets/textures; run 'python -m farm plan' first")
-    specs = lookbook_specs(release, manifest, *size, samples)
+    specs = lookbook_specs(release, recipe, *size, samples)
     (out / "specs").mkdir(parents=True, exist_ok=True)
     lines = [spec_line(s) for s in specs]
     (out / "specs" / "lookbook.jsonl").write_text("".join(lines), encoding="utf-8")

@@ -11,7 +11,7 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from ..core.cardboard import node_inputs
+from ..core.look.cardboard import node_inputs
 from .cardboard import cardboard_material
 from .mesh import new_mesh
 
@@ -91,7 +91,7 @@ def bake_texture(params: dict, size: int, path: str | Path, samples: int = 4) ->
     """Bake and write an 8-bit RGB PNG at ``path`` (atomically)."""
     from PIL import Image
 
-    from ..core.atomic import write_bytes_atomic
+    from ..core.io.atomic import write_bytes_atomic
 
     pixels = bake_pixels(params, size, samples)
     rgb8 = np.rint(pixels[..., :3] * 255).astype(np.uint8)

@@ -2,7 +2,7 @@
 
 The group works in metres: its ``Vector`` input is a surface position on the board (object
 coordinates for a live material, ``UV * tile`` for a bake), so flute spacing and tape width
-are physical sizes. Inputs are set from :func:`parcel3d.core.cardboard.node_inputs`.
+are physical sizes. Inputs are set from :func:`parcel3d.core.look.cardboard.node_inputs`.
 """
 
 from __future__ import annotations
@@ -189,7 +189,7 @@ def node_group() -> bpy.types.ShaderNodeTree:
 
 
 def set_inputs(group_node: bpy.types.Node, values: dict) -> None:
-    """Set the group node's inputs from ``{input name: value}`` (see core.cardboard.node_inputs)."""
+    """Set the group node's inputs from ``{input name: value}`` (see core.look.cardboard.node_inputs)."""
     for name, value in values.items():
         sock = group_node.inputs[name]
         sock.default_value = tuple(value) if isinstance(value, (list, tuple)) else float(value)

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import bpy
 
-from ..core.cuboid import CuboidParams, classify, score_cuboid
-from ..core.mesh import checked_trimesh
-from ..core.hashing import stable_int
+from ..core.geometry.cuboid import CuboidSettings, classify, score_cuboid
+from ..core.geometry.mesh import checked_trimesh
+from ..core.io.hashing import stable_int
 from .mesh import object_triangles
 
 
@@ -15,7 +15,7 @@ def model_name(ob: bpy.types.Object) -> str:
     return str(ob.get("parcel3d_model", ob.name))
 
 
-def classify_object(ob: bpy.types.Object, params: CuboidParams = CuboidParams(), seed: int = 0) -> dict:
+def classify_object(ob: bpy.types.Object, params: CuboidSettings, seed: int = 0) -> dict:
     """Score ``ob`` in world space, store the result as custom properties and return it."""
     verts, tris = object_triangles(ob, world=True)
     mesh = checked_trimesh(verts, tris, ob.name)

@@ -19,7 +19,7 @@ from .mesh import new_mesh
 
 
 #: Stated, not inherited: the cloth's time step follows the scene's frame rate and gravity.
-SIM_FPS, SIM_GRAVITY = 24, (0.0, 0.0, -9.81)
+SIM_GRAVITY = (0.0, 0.0, -9.81)
 
 
 def _ground(scene: bpy.types.Scene, friction: float) -> bpy.types.Object:
@@ -69,7 +69,7 @@ def _vertices_at(scene: bpy.types.Scene, ob: bpy.types.Object, frame: int) -> np
     return co.reshape(-1, 3) @ m[:3, :3].T + m[:3, 3]
 
 
-def drop_frames(template: np.ndarray, faces: np.ndarray, params: dict, rest_volume: float):
+def drop_frames(template: np.ndarray, faces: np.ndarray, params: dict, rest_volume: float, fps: int):
     """Drop the template (box frame, (n, 3)) and yield every frame's world vertices (n, 3), frame 1 first.
 
     The drop runs in a scene of its own (frame rate and gravity stated), removed afterwards, so
@@ -78,7 +78,7 @@ def drop_frames(template: np.ndarray, faces: np.ndarray, params: dict, rest_volu
     scene = bpy.data.scenes.new("Parcel3D drop")
     objects = []
     try:
-        scene.render.fps, scene.render.fps_base = SIM_FPS, 1.0
+        scene.render.fps, scene.render.fps_base = int(fps), 1.0
         scene.use_gravity, scene.gravity = True, SIM_GRAVITY
         scene.frame_start, scene.frame_end = 1, params["frames"]
         objects.append(_ground(scene, params["ground_friction"]))
@@ -97,14 +97,30 @@ def drop_frames(template: np.ndarray, faces: np.ndarray, params: dict, rest_volu
         bpy.data.scenes.remove(scene)
 
 
-def simulate_drop(template: np.ndarray, faces: np.ndarray, params: dict, rest_volume: float) -> list[np.ndarray]:
+def simulate_drop(template: np.ndarray, faces: np.ndarray, params: dict, rest_volume: float,
+                  fps: int) -> list[np.ndarray]:
     """Every frame of :func:`drop_frames`."""
-    return list(drop_frames(template, faces, params, rest_volume))
+    return list(drop_frames(template, faces, params, rest_volume, fps))
+
+
+def damage_steps(item: dict, *, out, preset: dict, settings, seed: int, preview: bool = False):
+    """The damage pipeline (:func:`parcel3d.core.damage.steps.damage_steps`) with Blender's drop."""
+    from ..core.damage import steps
+
+    return steps.damage_steps(item, out=out, preset=preset, settings=settings, seed=seed, simulate=drop_frames,
+                              render_preview=render_preview if preview else None)
+
+
+def make_damaged(item: dict, **kw) -> dict:
+    """:func:`damage_steps` to the end; the record written to ``damage.json``."""
+    from ..core.damage.steps import run_to_end
+
+    return run_to_end(damage_steps(item, **kw))
 
 
 def render_preview(vertices: np.ndarray, faces: np.ndarray, path: str, size=(256, 192)) -> None:
     """A small Cycles picture of a damaged mesh (brown board, sun, three-quarter view)."""
-    from ..core.camera import look_at
+    from ..core.geometry.camera import look_at
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.context.scene

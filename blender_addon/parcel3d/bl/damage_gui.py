@@ -1,4 +1,4 @@
-"""Damage in the GUI: the farm's damage pipeline (bl/damage_stage.py) on the active box.
+"""Damage in the GUI: the farm's damage pipeline (core/damage/steps.py) on the active box.
 
 The box's input is what the farm would use: an imported GSO model is catalogued and its scaled
 variants written with the farm's own functions into the output (release) folder, so a variant
@@ -15,9 +15,10 @@ import numpy as np
 from mathutils import Matrix
 
 from ..core import layout
-from ..core.damage import damage_item
+from ..core.config.recipe import Recipe
+from ..core.damage.drop import damage_item
 from ..core.errors import Parcel3DError
-from ..core.objio import read_obj
+from ..core.io.objio import read_obj
 from .classify import model_name
 from .gso_import import textured_material
 from .mesh import new_mesh, object_mesh_uvs
@@ -26,24 +27,18 @@ PREVIEW_SUFFIX, DAMAGED_SUFFIX = "_drop", "_damaged"
 ROLE = "parcel3d_damage"  # "preview" (the simulated result, not yet applied) or "applied"
 
 
-def _cuboid(manifest: dict):
-    from ..core.cuboid import CuboidParams
+def _variants_record(entry: dict, files: dict, release: Path, recipe: Recipe) -> dict:
+    from ..core.catalog.variants import build_model_variants
 
-    return CuboidParams.from_dict(manifest["catalog"]["cuboid"])
-
-
-def _variants_record(entry: dict, files: dict, release: Path, manifest: dict) -> dict:
-    from ..core.variants import VariantParams, build_model_variants
-
-    record, _ = build_model_variants(entry, files, Path(release) / layout.SCALED, int(manifest["seed"]),
-                                     VariantParams.from_dict(manifest["variants"]))
+    record, _ = build_model_variants(entry, files, Path(release) / layout.SCALED, recipe.seed,
+                                     recipe.variants)
     return record
 
 
-def _own_box(ob: bpy.types.Object, release: Path, manifest: dict) -> tuple[dict, dict]:
+def _own_box(ob: bpy.types.Object, release: Path, recipe: Recipe) -> tuple[dict, dict]:
     """An artist's mesh, catalogued: its mesh (object frame) written as an OBJ under ``gui/sources``."""
-    from ..core.catalog import catalog_model
-    from ..core.objio import write_obj
+    from ..core.catalog.entry import catalog_model
+    from ..core.io.objio import write_obj
 
     name = model_name(ob)
     folder = Path(release) / "gui" / "sources" / name
@@ -51,14 +46,14 @@ def _own_box(ob: bpy.types.Object, release: Path, manifest: dict) -> tuple[dict,
     write_obj(folder / "meshes" / "model.obj", verts, tris, uvs=uvs, face_uvs=face_uvs,
               header=f"{name}: exported by the Parcel3D add-on for damage")
     (folder / "metadata.pbtxt").write_text(f'name: "{name}"\n', encoding="utf-8")
-    entry = catalog_model(folder, extract_root=Path(release) / layout.EXTRACTED, params=_cuboid(manifest),
-                          seed=int(manifest["seed"]))
+    entry = catalog_model(folder, extract_root=Path(release) / layout.EXTRACTED, params=recipe.catalog.cuboid,
+                          seed=recipe.seed)
     return entry, _unscaled_record(entry)
 
 
 def _unscaled_record(entry: dict) -> dict:
     """A variants record holding one variant: the model's own mesh file, unscaled."""
-    from ..core.hashing import sha256_file
+    from ..core.io.hashing import sha256_file
 
     mesh = Path(entry["files"]["mesh"]["path"])
     return {"variants": [{"index": 0, "file": mesh.name, "factors": [1.0, 1.0, 1.0],
@@ -66,23 +61,23 @@ def _unscaled_record(entry: dict) -> dict:
             "texture": None, "outputs": {mesh.name: sha256_file(mesh)}, "obb": entry["obb"], "folder": str(mesh.parent)}
 
 
-def damage_input(ob: bpy.types.Object, release: Path, manifest: dict, k: int = 0) -> dict:
+def damage_input(ob: bpy.types.Object, release: Path, recipe: Recipe, k: int = 0) -> dict:
     """The damage item (as ``farm damage`` builds it) for ``ob``: a variant object of an imported
     model (the farm's variant file), an imported model itself (its own file, unscaled), or any box
     (its mesh, exported)."""
-    from ..core.catalog import catalog_model
+    from ..core.catalog.entry import catalog_model
 
     source = ob.get("parcel3d_source")
     if source and Path(source).exists():
-        entry = catalog_model(source, extract_root=Path(release) / layout.EXTRACTED, params=_cuboid(manifest),
-                              seed=int(manifest["seed"]))
+        entry = catalog_model(source, extract_root=Path(release) / layout.EXTRACTED, params=recipe.catalog.cuboid,
+                              seed=recipe.seed)
         if "parcel3d_variant" in ob:
             files = {role: f["path"] for role, f in entry["files"].items()}
-            record = _variants_record(entry, files, release, manifest)
+            record = _variants_record(entry, files, release, recipe)
             folder = Path(release) / layout.SCALED / entry["name"]
             return damage_item(entry["name"], k, entry["obb"], record, folder, int(ob["parcel3d_variant"]))
     else:
-        entry = _own_box(ob, release, manifest)[0]
+        entry = _own_box(ob, release, recipe)[0]
     record = _unscaled_record(entry)
     return damage_item(entry["name"], k, entry["obb"], record, record["folder"], 0)
 

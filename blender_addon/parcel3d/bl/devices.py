@@ -1,4 +1,4 @@
-"""Cycles render devices through Blender's documented preferences API (the rules are in core/devices.py).
+"""Cycles render devices through Blender's documented preferences API (the rules are in core/config/devices.py).
 
 ``bpy.context.preferences.addons["cycles"].preferences``: ``compute_device_type`` (an enum whose items
 are the backends built into this Blender: assigning another raises TypeError), ``refresh_devices()``
@@ -14,7 +14,7 @@ import sys
 
 import bpy
 
-from ..core import devices as core
+from ..core.config import devices as core
 
 _STATE: dict = {"pin": None, "record": {"kind": "cpu"}, "noted": False}
 

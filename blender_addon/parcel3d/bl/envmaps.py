@@ -4,7 +4,7 @@ Six room kinds (warehouse aisle, office, hallway, loading dock, doorstep, living
 furnished from a seed: textured floors and walls (concrete with painted lines, carpet tiles,
 floor tiles, planks, paving, bricks, plaster), shelving with stock, pallets, desks, doors,
 windows with mullions and an outside view, pictures, lamps. A panoramic camera at parcel
-height (0.5 m) renders each recipe of :mod:`parcel3d.core.envmap_rooms` to a float EXR. All
+height (0.5 m) renders each recipe of :mod:`parcel3d.core.envmaps.rooms` to a float EXR. All
 textures are procedural shader nodes in world-space metres, so the detail does not depend on
 UVs; everything comes from the recipe and its seed.
 """
@@ -17,10 +17,9 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from ..core.envmap_rooms import ROOMS
+from ..core.envmaps.rooms import ROOMS
 from .compat import new_world, set_output_format
-from .envmap_geometry import (Room, bookshelf, desk, door, floor_lines, lamps, pallet, picture, plant,
-                              rack, shell, sofa, window)
+from .envmap_geometry import (Room, bookshelf, desk, door, floor_lines, lamps, pallet, picture, plant, rack, shell, sofa, window)
 from .envmap_materials import FLOORS_PAVING
 
 

@@ -7,9 +7,9 @@ from pathlib import Path
 import bpy
 
 from ..core.errors import Parcel3DError
-from ..core.gso import GsoModel, load_model
-from ..core.mesh import checked_trimesh
-from ..core.objio import read_obj
+from ..core.catalog.gso import GsoModel, load_model
+from ..core.geometry.mesh import checked_trimesh
+from ..core.io.objio import read_obj
 from .compat import new_material
 from .mesh import new_mesh
 

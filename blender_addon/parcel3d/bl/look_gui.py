@@ -12,11 +12,11 @@ import json
 import bpy
 import numpy as np
 
-from ..core.cuboid import fit_obb
-from ..core.decals import Placement, _inside_convex
+from ..core.geometry.cuboid import fit_obb
+from ..core.look.decals import Placement, _inside_convex
 from ..core.errors import Parcel3DError
-from ..core.mesh import checked_trimesh
-from ..core.surface_texture import Decal, face_extents, paint
+from ..core.geometry.mesh import checked_trimesh
+from ..core.look.surface_texture import Decal, face_extents, paint
 from .cardboard import cardboard_material
 from .mesh import object_triangles
 
@@ -128,8 +128,8 @@ def _current_inputs(ob: bpy.types.Object) -> dict | None:
 def repaint(ob: bpy.types.Object) -> bpy.types.Image | None:
     """Rebuild the object's material: its base (live cardboard or original texture) with the
     recorded decals painted into a UV-space RGBA layer over it. Returns the layer (None without decals)."""
-    from ..core.cardboard import node_inputs
-    from ..core.parcel_look import read_rgba
+    from ..core.look.cardboard import node_inputs
+    from ..core.look.parcel import read_rgba
     from .gso_import import textured_material
     from .scene import image_from_pixels
 

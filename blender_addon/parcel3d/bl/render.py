@@ -1,4 +1,4 @@
-"""Render a scene spec with Cycles and write every per-scene output (via core.scene_outputs)."""
+"""Render a scene spec with Cycles and write every per-scene output (via core.scenes.outputs)."""
 
 from __future__ import annotations
 
@@ -9,14 +9,14 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from ..core import exr
-from ..core.atomic import replace_dir, temp_suffix
+from ..core.io import exr
+from ..core.io.atomic import replace_dir, temp_suffix
 from ..core.errors import Parcel3DError
 from ..core.layout import scene_dir_rel
-from ..core.procs import host, pid_alive
-from ..core.registry import Registry
-from ..core.scene_outputs import finalize_rgb, finish_scene, write_complete_marker
-from ..core.spec_files import resolve
+from ..core.io.procs import host, pid_alive
+from ..core.assets.registry import Registry
+from ..core.scenes.outputs import finalize_rgb, finish_scene, write_complete_marker
+from ..core.assets.spec_files import resolve
 from . import devices
 from .compat import OBJECT_INDEX_PASS, pass_channel, set_output_format
 from .scene import FULL_LAYER, TARGET_LAYER, build_scene, new_scene, remove_scene

@@ -14,10 +14,11 @@ import bpy
 import numpy as np
 from mathutils import Matrix
 
-from ..core import procedural_sky
+from ..core.config.recipe import RenderSettings
+from ..core.envmaps import sky as procedural_sky
 from ..core.errors import Parcel3DError
-from ..core.objio import read_obj
-from ..core.spec_files import SceneFiles
+from ..core.io.objio import read_obj
+from ..core.assets.spec_files import SceneFiles
 from . import devices
 from .compat import new_world
 from .gso_import import textured_material
@@ -29,7 +30,7 @@ DISTRACTORS, FLOOR = "Distractors", "Floor"
 
 #: Environment maps stay loaded between the scenes of one worker, up to this many MiB of decoded
 #: pixels (an 8192x4096 float map is 512 MiB); 0 turns the cache off. Env: PARCEL3D_ENVMAP_CACHE_MIB.
-ENVMAP_CACHE_MIB = 1024.0
+ENVMAP_CACHE_MIB = RenderSettings().envmap_cache_mib  # the recipe's render.envmap_cache_mib default
 #: Width of the world's importance map for environment maps (Cycles' manual setting; height = width / 2).
 ENVMAP_IMPORTANCE_RES = 1024
 _PRISTINE = "Parcel3D pristine scene"  # an untouched copy of the factory scene, the template of every scene
@@ -194,7 +195,7 @@ def target_image(spec: dict, files: SceneFiles) -> bpy.types.Image | None:
     """The target's painted texture (cardboard, decals, filled islands) when the spec asks for one."""
     if not spec["texture"]["compose"]:
         return None
-    from ..core.parcel_look import compose
+    from ..core.look.parcel import compose
 
     key = spec["hash"]
     if key not in _PAINTED:

@@ -15,10 +15,10 @@ import bpy
 import numpy as np
 
 from ..core.errors import Parcel3DError
-from ..core.registry import Registry
-from ..core.rounding import rounded
-from ..core.spec import validate_spec, with_hash
-from ..core.spec_files import resolve
+from ..core.assets.registry import Registry
+from ..core.io.rounding import rounded
+from ..core.scenes.spec import validate_spec, with_hash
+from ..core.assets.spec_files import resolve
 from .scene import build_scene, new_scene
 
 SPEC_KEY = "parcel3d_spec"
@@ -138,7 +138,7 @@ def spec_from_scene(scene: bpy.types.Scene) -> dict:
     r = spec["render"]
     r["width"], r["height"] = int(scene.render.resolution_x), int(scene.render.resolution_y)
     r["samples"] = int(scene.cycles.samples)
-    from ..core.spec import referenced_assets
+    from ..core.scenes.spec import referenced_assets
 
     spec["assets"] = {i: spec["assets"][i] for i in sorted(referenced_assets(spec))}
     return validate_spec(with_hash(spec), scene.name)

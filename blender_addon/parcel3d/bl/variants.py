@@ -6,15 +6,15 @@ import bpy
 import numpy as np
 from mathutils import Matrix
 
-from ..core.cuboid import CuboidParams
-from ..core.variants import VariantParams, box_scale_matrix, scale_factors
+from ..core.geometry.cuboid import CuboidSettings
+from ..core.catalog.variants import VariantSettings, box_scale_matrix, scale_factors
 from .classify import classify_object, model_name
 
 COLLECTION = "Parcel3D variants"
 
 
-def make_variants(ob: bpy.types.Object, seed: int, params: VariantParams = VariantParams(),
-                  cuboid: CuboidParams = CuboidParams(), spacing: float = 1.5) -> list[bpy.types.Object]:
+def make_variants(ob: bpy.types.Object, seed: int, params: VariantSettings,
+                  cuboid: CuboidSettings, spacing: float = 1.5) -> list[bpy.types.Object]:
     """``params.per_model`` scaled copies of ``ob`` in a "Parcel3D variants" collection.
 
     Factor ``i`` is exactly the farm's ``scale_factors(seed, model, i)``; copies are laid out

@@ -2,7 +2,7 @@
 
 import bpy
 
-from . import operators, ops_farm, ops_material, ops_presets, ops_quantify, ops_scene, panels, preferences, props
+from . import (operators, ops_farm, ops_material, ops_presets, ops_quantify, ops_scene, panels, preferences, props)
 
 _OPERATOR_MODULES = (operators, ops_presets, ops_material, ops_scene, ops_farm, ops_quantify)
 OPERATORS = tuple(cls for module in _OPERATOR_MODULES for cls in module.CLASSES)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from ..core.damage import check_preset
+from ..core.damage.drop import check_preset
 from .presets_store import load as load_preset
 
 

@@ -32,10 +32,9 @@ def _place_beside(ob, x: float, gap: float = 0.1) -> float:
 
 
 def _cuboid_params(context):
-    from ..core.cuboid import CuboidParams
-    from .recipe import gui_manifest
+    from .recipe import gui_recipe_and_origin
 
-    return CuboidParams.from_dict(gui_manifest(context)[0]["catalog"]["cuboid"])
+    return gui_recipe_and_origin(context)[0].catalog.cuboid
 
 
 class PARCEL3D_OT_import_gso(bpy.types.Operator):
@@ -56,7 +55,7 @@ class PARCEL3D_OT_import_gso(bpy.types.Operator):
     def execute(self, context):
         from ..bl.gso_import import import_model
         from ..core.errors import Parcel3DError
-        from ..core.gso import discover
+        from ..core.catalog.gso import discover
 
         if not self.directory:
             self.report({"ERROR"}, "No folder given")
@@ -142,15 +141,12 @@ class PARCEL3D_OT_make_variants(bpy.types.Operator):
     def execute(self, context):
         from ..bl.variants import make_variants
         from ..core.errors import Parcel3DError
-        from ..core.variants import VariantParams
-
-        from .recipe import gui_manifest, gui_seed
+        from .recipe import gui_recipe
 
         settings = context.scene.parcel3d
-        manifest, _ = gui_manifest(context)
-        params = VariantParams.from_dict({**manifest["variants"], "per_model": settings.variants_per_model})
         try:
-            made = make_variants(context.active_object, gui_seed(context), params, _cuboid_params(context))
+            recipe = gui_recipe(context).with_values({"variants.per_model": settings.variants_per_model})
+            made = make_variants(context.active_object, recipe.seed, recipe.variants, recipe.catalog.cuboid)
         except Parcel3DError as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
@@ -180,26 +176,24 @@ class PARCEL3D_OT_simulate_damage(bpy.types.Operator):
 
     def _start(self, context):
         from ..bl.damage_gui import damage_input
-        from ..bl.damage_stage import damage_steps
+        from ..bl.damage import damage_steps
         from ..core import layout
         from .damage_presets import load, with_overrides
         from .preferences import output_folder
         from .recipe import gui_recipe
 
         settings = context.scene.parcel3d
-        manifest = gui_recipe(context)
-        d = manifest["damage"]
+        recipe = gui_recipe(context)
         self._release = Path(output_folder(context))
         self._source = context.active_object
         preset = with_overrides(load(settings.damage_preset), settings)
-        self._item = damage_input(self._source, self._release, manifest)
+        self._item = damage_input(self._source, self._release, recipe)
         self._out = self._release / layout.DAMAGED
-        self._steps = damage_steps(self._item, out=self._out, preset=preset, window=(d["volume_min"], d["volume_max"]),
-                                   max_retries=int(d["max_retries"]), seed=int(manifest["seed"]))
+        self._steps = damage_steps(self._item, out=self._out, preset=preset, settings=recipe.damage, seed=recipe.seed)
 
     def _finish(self, context, record) -> set:
         from ..bl.damage_gui import remove_previews, show_result
-        from ..bl.damage_stage import item_folder
+        from ..core.damage.steps import item_folder
 
         remove_previews(self._source)
         drop = show_result(self._source, item_folder(self._out, self._item), record)
@@ -313,7 +307,7 @@ class PARCEL3D_OT_save_damage_preset(bpy.types.Operator):
 
     def execute(self, context):
         from ..core.errors import Parcel3DError
-        from ..core.presets import USER_PREFIX
+        from ..core.config.presets import USER_PREFIX
         from .damage_presets import load, with_overrides
         from .presets_store import save
 

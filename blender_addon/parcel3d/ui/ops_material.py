@@ -5,7 +5,7 @@ import bpy
 
 def _label_set(seed: int = 0):
     """The project's label set, drawn at first use into the data folder."""
-    from ..core.labels import write_label_set
+    from ..core.look.labels import write_label_set
     from .preferences import data_folder
 
     folder = data_folder("labels")
@@ -25,7 +25,7 @@ class PARCEL3D_OT_apply_cardboard(bpy.types.Operator):
 
     def execute(self, context):
         from ..bl.look_gui import apply_cardboard
-        from ..core.cardboard import node_inputs, sample_parameters
+        from ..core.look.cardboard import node_inputs, sample_parameters
         from ..core.errors import Parcel3DError
         from .presets_store import load
 

@@ -11,11 +11,11 @@ def read_spec(path: str, line: int) -> tuple[dict, Path]:
     inside a scene's annotations.json. The release is the folder above holding the asset
     registry, else the add-on's output folder (for specs saved elsewhere)."""
     from ..core.errors import ConfigError
-    from ..core.jsonfile import loads_strict
+    from ..core.io.jsonfile import loads_strict
     from ..core.layout import find_release
-    from ..core.limits import MAX_SPECS_BYTES
-    from ..core.safeio import read_text
-    from ..core.spec import parse_spec_line, validate_spec
+    from ..core.tolerances import MAX_SPECS_BYTES
+    from ..core.io.safeio import read_text
+    from ..core.scenes.spec import parse_spec_line, validate_spec
     from .preferences import output_folder
 
     p = Path(bpy.path.abspath(path))
@@ -80,7 +80,7 @@ class PARCEL3D_OT_sample_scene(bpy.types.Operator):
     def execute(self, context):
         from ..bl.spec_gui import load_spec
         from ..core.errors import Parcel3DError
-        from ..core.scene_plan import planner_from_release
+        from ..core.scenes.plan import planner_from_release
         from .preferences import output_folder
         from .props import FROM_PLAN
 
@@ -90,8 +90,8 @@ class PARCEL3D_OT_sample_scene(bpy.types.Operator):
         try:
             planner = planner_from_release(release)  # the plan's own manifest, preset and assets
             if settings.scene_preset != FROM_PLAN:
-                from ..core.presets import load_preset
-                from ..core.scene_plan import ScenePlanner
+                from ..core.config.presets import load_preset
+                from ..core.scenes.plan import ScenePlanner
 
                 planner = ScenePlanner(planner.registry, planner.manifest,
                                        load_preset("scenes", settings.scene_preset))
@@ -126,8 +126,8 @@ class PARCEL3D_OT_save_scene_spec(bpy.types.Operator):
     def execute(self, context):
         from ..bl.spec_gui import spec_from_scene
         from ..core.errors import Parcel3DError
-        from ..core.atomic import write_text_atomic
-        from ..core.spec import spec_line
+        from ..core.io.atomic import write_text_atomic
+        from ..core.scenes.spec import spec_line
 
         try:
             spec = spec_from_scene(context.scene)
@@ -181,7 +181,7 @@ class PARCEL3D_OT_render_scene_spec(bpy.types.Operator):
         for area in (context.screen.areas if context.screen else []):
             if area.type == "IMAGE_EDITOR":
                 area.spaces.active.image = image
-        from ..core.devices import describe
+        from ..core.config.devices import describe
 
         self.report({"INFO"}, f"Rendered {rgb} on {describe(devices.current())}")
         return {"FINISHED"}

@@ -39,10 +39,10 @@ class PARCEL3D_PT_assets(_SidebarPanel, bpy.types.Panel):
         if settings.use_own_seed:
             sub.prop(settings, "seed")
         else:
-            from .recipe import gui_manifest
+            from .recipe import gui_recipe_and_origin
 
-            manifest, origin = gui_manifest(context)
-            sub.label(text=f"Seed {manifest['seed']} ({Path(origin).name or origin})")
+            recipe, origin = gui_recipe_and_origin(context)
+            sub.label(text=f"Seed {recipe.seed} ({Path(origin).name or origin})")
         layout.operator("parcel3d.classify_selected", icon="MESH_CUBE")
         ob = context.active_object
         if ob is not None and "parcel3d_class" in ob:

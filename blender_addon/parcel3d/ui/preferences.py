@@ -9,6 +9,8 @@ from types import SimpleNamespace
 import bpy
 from bpy.props import EnumProperty, IntProperty, StringProperty
 
+from ..core.config.recipe import RenderSettings
+
 ADDON_ID = __package__.rpartition(".")[0]  # "parcel3d", or "bl_ext.<repo>.parcel3d" as an extension
 
 
@@ -27,7 +29,7 @@ class PARCEL3D_AP_preferences(bpy.types.AddonPreferences):
                                 description="Your Parcel3D data: user presets, the default release folder, models "
                                             "extracted from zips, decal artwork. Outside the extension, so "
                                             "uninstalling it keeps them (empty: ~/Parcel3D)")
-    workers: IntProperty(name="Workers", default=max(1, (os.cpu_count() or 1) // 8), min=1, max=256,
+    workers: IntProperty(name="Workers", default=max(1, (os.cpu_count() or 1) // RenderSettings().cores_per_worker), min=1, max=256,
                          description="Render worker processes for farm jobs")
     render_device: EnumProperty(
         name="Render Device", default="cpu",

@@ -14,16 +14,16 @@ from pathlib import Path
 
 from ..core.errors import Parcel3DError
 from ..core.names import check_preset_name
-from ..core.presets import USER_PREFIX, USER_PRESETS_ENV, load_preset, shipped
+from ..core.config.presets import USER_PREFIX, USER_PRESETS_ENV, load_preset, shipped
 
 KINDS = ("damage", "cardboard", "scenes")
 
 
 def _checker(kind: str):
     if kind == "damage":
-        from ..core.damage import check_preset
+        from ..core.damage.drop import check_preset
     elif kind == "cardboard":
-        from ..core.cardboard import check_preset
+        from ..core.look.cardboard import check_preset
     else:
         return lambda preset, source=None: preset
     return check_preset
@@ -45,7 +45,7 @@ def user_folder(kind: str) -> Path:
 
 def available(kind: str) -> list[tuple[str, str]]:
     """(key, label) of every preset of ``kind``: shipped first, then the user's."""
-    from ..core.presets import BASES
+    from ..core.config.presets import BASES
 
     # the base preset (the paper's) first: it is what a new scene's panel fields show
     names = sorted(shipped(kind), key=lambda n: (n != BASES[kind], n))
@@ -79,7 +79,7 @@ def body(preset: dict) -> dict:
 
 def save(kind: str, name: str, preset: dict) -> Path:
     """Write ``user:name``; never touches the shipped presets."""
-    from ..core.atomic import write_text_atomic
+    from ..core.io.atomic import write_text_atomic
 
     check_preset_name(name, f"{kind} preset name")
     path = user_folder(kind) / f"{name}.json"
@@ -97,7 +97,7 @@ def import_file(kind: str, path: str | Path) -> str:
 
 
 def export_file(kind: str, key: str, path: str | Path) -> Path:
-    from ..core.atomic import write_text_atomic
+    from ..core.io.atomic import write_text_atomic
 
     path = Path(path)
     write_text_atomic(path, json.dumps(body(load(kind, key)), indent=1, sort_keys=True) + "\n")

@@ -4,7 +4,7 @@ import bpy
 from bpy.props import (BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty, IntProperty, PointerProperty,
                        StringProperty)
 
-from ..core.manifest import DEFAULTS
+from ..core.config.manifest import DEFAULTS
 
 # Blender keeps no reference to the strings a dynamic enum returns: hold them here.
 _ENUM_CACHE: dict[str, list] = {}
@@ -29,7 +29,7 @@ damage_preset_items = _preset_items("damage")
 
 
 def _limits(key: str) -> dict:
-    from ..core.preset_limits import bounds
+    from ..core.config.preset_limits import bounds
 
     lo, hi = bounds("damage", key)
     return {"min": lo, "max": hi}
@@ -64,7 +64,7 @@ class PARCEL3D_PG_settings(bpy.types.PropertyGroup):
                                             "extension's user folder)")
     damage_override: BoolProperty(name="Edit Parameters", default=False,
                                   description="Use the values below instead of the preset's sampled ranges")
-    # the limits are the preset loader's (core/preset_limits.py): a panel value is always a valid preset
+    # the limits are the preset loader's (core/config/preset_limits.py): a panel value is always a valid preset
     damage_height: FloatProperty(name="Drop Height", default=1.0, **_limits("drop.height_m"), unit="LENGTH")
     damage_mass: FloatProperty(name="Vertex Mass", default=0.055, **_limits("material.mass"), precision=3)
     damage_pressure: FloatProperty(name="Pressure", default=0.165, **_limits("material.pressure_factor"),

@@ -9,5 +9,4 @@ deformation    damage quantification: cuboid-surface deformation, DBSCAN regions
 voxels         parity voxelisation of closed triangle meshes
 patterns       release-level clustering of damage patterns
 rectify        fixed-scale rectified images of box faces (side views) and their comparison
-tolerances     every tolerance and protocol constant of this package, in one place
 """

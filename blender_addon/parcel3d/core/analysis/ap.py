@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import tolerances as tol
+from .. import tolerances as tol
 
 
 @dataclass

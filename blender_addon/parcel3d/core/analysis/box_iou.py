@@ -1,6 +1,6 @@
 """Exact intersection over union of oriented 3D boxes, and of axis-aligned 2D boxes.
 
-A 3D box is given by its 8 corners in Omni3D's order (``core.cuboid_frame.CORNER_SIGNS``), any
+A 3D box is given by its 8 corners in Omni3D's order (``core.geometry.cuboid_frame.CORNER_SIGNS``), any
 pose and size. The intersection of two boxes is a convex polyhedron: the intersection of their 12
 half-spaces, found with scipy's ``HalfspaceIntersection`` around a strictly interior point (the
 Chebyshev centre, a small linear programme), and measured with ``ConvexHull``. No PyTorch3D.
@@ -14,7 +14,7 @@ import numpy as np
 from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
 
-from . import tolerances as tol
+from .. import tolerances as tol
 
 #: The six faces as corner indices (Omni3D's ``_box_planes``), each a closed loop.
 BOX_FACES = np.array([[0, 1, 2, 3], [3, 2, 6, 7], [0, 1, 5, 4], [0, 3, 7, 4], [1, 2, 6, 5], [4, 5, 6, 7]])

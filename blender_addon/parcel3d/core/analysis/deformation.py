@@ -18,8 +18,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from ..damage import volume
-from . import tolerances as tol
+from ..damage.drop import volume
+from .. import tolerances as tol
 from .proximity import closest_points
 from .voxels import grid_around, normalised_difference, voxelize_box, voxelize_mesh
 

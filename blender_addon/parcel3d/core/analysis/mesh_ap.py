@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import tolerances as tol
+from .. import tolerances as tol
 
 
 def voc_ap(scores: np.ndarray, is_tp: np.ndarray, n_pos: int) -> float:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import tolerances as tol
+from .. import tolerances as tol
 
 
 def _xyxy_to_xywh(b) -> np.ndarray:
@@ -31,7 +31,7 @@ def gt_box_2d(ann: dict) -> np.ndarray | None:
 
 
 def is_ignored(ann: dict, image_height: int) -> bool:
-    """Omni3D's ``is_ignore`` with Cube R-CNN's test-time thresholds (see ``tolerances``)."""
+    """Omni3D's ``is_ignore`` with Cube R-CNN's test-time thresholds (see ``core.tolerances``)."""
     if ann.get("behind_camera", False) or not bool(ann.get("valid3D", True)):
         return True
     dims = ann["dimensions"]

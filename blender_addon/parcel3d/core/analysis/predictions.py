@@ -25,10 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..camera import project
-from ..cuboid_frame import corners_object
+from ..geometry.camera import project
+from ..geometry.cuboid_frame import corners_object
 from ..errors import Parcel3DError
-from . import tolerances as tol
+from .. import tolerances as tol
 
 
 class PredictionError(Parcel3DError):
@@ -67,7 +67,7 @@ def _finite_array(value, shape, what: str, where: str, path) -> np.ndarray:
 
 
 def _is_rotation(R: np.ndarray) -> bool:
-    return (np.abs(R.T @ R - np.eye(3)).max() < tol.ROTATION_TOL and abs(np.linalg.det(R) - 1) < tol.ROTATION_TOL)
+    return (np.abs(R.T @ R - np.eye(3)).max() < tol.PREDICTION_ROTATION_TOL and abs(np.linalg.det(R) - 1) < tol.PREDICTION_ROTATION_TOL)
 
 
 def _instances(doc, path) -> list[dict]:

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import tolerances as tol
+from .. import tolerances as tol
 
 FACES = ("+x", "-x", "+y", "-y", "+z", "-z")
 _AXIS = {"x": 0, "y": 1, "z": 2}

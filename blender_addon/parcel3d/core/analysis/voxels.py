@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import tolerances as tol
+from .. import tolerances as tol
 
 #: (triangle, column) pairs evaluated per vectorised batch (bounds memory).
 BATCH_PAIRS = 500_000

@@ -1,0 +1,130 @@
+"""Value types of recipe keys and preset values: each checks one value and says what is wrong in words.
+
+``check(value)`` returns ``(value, None)`` (normalised: ints stay ints, numbers become floats) or
+``(None, problem)``, where the problem reads after the key's name: ``'seed' must be an integer, got "x"``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+
+from ..errors import ConfigError
+from ..names import check_component, check_preset_name
+
+@dataclass(frozen=True)
+class Int:
+    lo: int
+    hi: int
+
+    def check(self, v):
+        if isinstance(v, bool) or not isinstance(v, int):
+            return None, f"must be an integer, got {show_value(v)}"
+        if not self.lo <= v <= self.hi:
+            return None, f"must be within [{self.lo}, {self.hi}], got {v}"
+        return v, None
+
+
+@dataclass(frozen=True)
+class Num:
+    lo: float
+    hi: float
+    lo_open: bool = False
+
+    def check(self, v):
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            return None, f"must be a number, got {show_value(v)}"
+        if not math.isfinite(v):
+            return None, f"must be a finite number, got {v}"
+        if v < self.lo or v > self.hi or (self.lo_open and v == self.lo):
+            bracket = "(" if self.lo_open else "["
+            return None, f"must be within {bracket}{self.lo:g}, {self.hi:g}], got {v:g}"
+        return float(v), None
+
+
+PROB = Num(0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class Bool:
+    def check(self, v):
+        return (v, None) if isinstance(v, bool) else (None, f"must be true or false, got {show_value(v)}")
+
+
+@dataclass(frozen=True)
+class Str:
+    kind: str = "text"  # text | component | preset | choice
+    choices: tuple = ()
+
+    def check(self, v):
+        if not isinstance(v, str):
+            return None, f"must be a string, got {show_value(v)}"
+        try:
+            if self.kind == "component":
+                check_component(v, "value")
+            elif self.kind == "preset":
+                check_preset_ref(v)
+        except ConfigError as exc:
+            return None, exc.problem
+        if self.choices and v not in self.choices:
+            return None, f"must be one of {', '.join(self.choices)}, got {v!r}"
+        return v, None
+
+
+@dataclass(frozen=True)
+class Range:
+    """``[low, high]`` with ``lo <= low <= high <= hi``."""
+
+    item: Int | Num
+
+    def check(self, v):
+        if not isinstance(v, list) or len(v) != 2:
+            return None, f"must be [low, high], got {show_value(v)}"
+        out = []
+        for x in v:
+            x, err = self.item.check(x)
+            if err:
+                return None, err
+            out.append(x)
+        if out[0] > out[1]:
+            return None, f"must have low <= high, got {show_value(v)}"
+        return out, None
+
+
+@dataclass(frozen=True)
+class StrList:
+    kind: str = "text"  # text | path | preset
+    choices: tuple = ()
+
+    def check(self, v):
+        if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+            return None, f"must be a list of strings, got {show_value(v)}"
+        for x in v:
+            if self.choices and x not in self.choices:
+                return None, f"may only name {', '.join(self.choices)}, got {x!r}"
+            if self.kind == "preset":
+                try:
+                    check_preset_ref(x)
+                except ConfigError as exc:
+                    return None, exc.problem
+            if self.kind == "path" and not x.strip():
+                return None, "must not contain empty paths"
+        if len(set(v)) != len(v):
+            return None, f"names an entry twice: {show_value(v)}"
+        return list(v), None
+
+
+def show_value(v) -> str:
+    try:
+        text = json.dumps(v)
+    except (TypeError, ValueError):
+        text = repr(v)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def check_preset_ref(value: str) -> str:
+    """A preset as a manifest names it: a shipped name or ``user:NAME`` (never a path)."""
+    name = value[len("user:"):] if value.startswith("user:") else value
+    check_preset_name(name, "preset")
+    return value

@@ -1,0 +1,150 @@
+"""Damage stage, pure part: drop parameters from a preset and a seed, and everything after the
+simulation (frame selection by volume, RANSAC pose tracking, impact side, smoothing, records).
+
+The Blender part (:mod:`parcel3d.bl.damage`) only runs the drop and returns the frames.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..errors import Parcel3DError
+from ..geometry.rigid import ransac_rigid, rotation_angle_deg
+from .sim_mesh import impact_side, laplacian_smooth
+from ..geometry.volume import manifold_volume, signed_volume
+
+ORIENTATIONS = ("corner", "edge", "face", "any")
+_FIRST = {"corner": np.array([1.0, 1.0, 1.0]), "edge": np.array([1.0, 1.0, 0.0]), "face": np.array([0.0, 0.0, 1.0])}
+
+
+def _u(rng, lo_hi) -> float:
+    lo, hi = lo_hi
+    return float(rng.uniform(lo, hi)) if hi > lo else float(lo)
+
+
+class DamageError(Parcel3DError):
+    """No simulated frame passed the volume window and the quality gates.
+
+    Defined here (no bpy): a worker's failure unpickled in the farm's parent must not import Blender.
+    """
+
+
+#: Bump when a damaged model's files change for the same inputs.
+DAMAGE_STAGE = 3
+
+
+def damage_key(item: dict, preset: dict, settings, seed: int) -> str:
+    """What a damaged model depends on: its variant's content, the preset, the recipe's damage
+    settings that shape a drop (window, gate, frame rate), the seed."""
+    from ..io.hashing import content_key
+
+    body = {k: v for k, v in preset.items() if not k.startswith("_")}
+    return content_key({"stage": DAMAGE_STAGE, "model": item["model"], "k": item["k"], "seed": int(seed),
+                        "variant": item["variant"]["file"], "variant_sha256": item["variant_sha256"],
+                        "texture_sha256": item["texture_sha256"], "obb": item["obb"], "preset": body,
+                        "window": [float(w) for w in settings.window], "max_bulge": settings.max_bulge,
+                        "sim_fps": settings.sim_fps})
+
+
+def damage_item(model: str, k: int, obb: dict, record: dict, folder, variant_index: int) -> dict:
+    """The input of one damaged model: variant ``variant_index`` of a variants record (``variants.json``)
+    in ``folder``, and the model's box ``obb`` (the catalog's)."""
+    variant = next(v for v in record["variants"] if v["index"] == variant_index)
+    texture = record.get("texture")
+    return {"k": int(k), "model": model, "obb": obb, "variant": variant, "folder": str(folder), "texture": texture,
+            "variant_sha256": record["outputs"][variant["file"]],
+            "texture_sha256": record["outputs"].get(texture) if texture else None}
+
+
+def check_preset(preset: dict, source=None) -> dict:
+    """Every value within its limits (:data:`preset_limits.DAMAGE`, the panel's limits too)."""
+    from ..config.preset_limits import check
+
+    return check("damage", preset, source or preset.get("_name"))
+
+
+def drop_parameters(preset: dict, seed: int, attempt: int = 0) -> dict:
+    """The sampled drop: start rotation (box frame -> world), height, cloth parameters."""
+    rng = np.random.default_rng([int(seed), int(attempt)])
+    drop = preset["drop"]
+    orientation = drop["orientation"]
+    if orientation == "any":
+        orientation = ORIENTATIONS[int(rng.integers(3))]
+    first = _FIRST[orientation] * rng.choice([-1.0, 1.0], size=3)
+    first = first / np.linalg.norm(first)
+    # turn the chosen corner / edge / face normal to point down, then tilt and spin at random
+    align, _ = Rotation.align_vectors([[0.0, 0.0, -1.0]], [first])
+    tilt = Rotation.from_rotvec(np.radians(drop["tilt_jitter_deg"]) * rng.uniform(-1, 1, 3) / np.sqrt(3))
+    spin = Rotation.from_euler("z", rng.uniform(0, 2 * np.pi))
+    rotation = (spin * tilt * align).as_matrix()
+    m = preset["material"]
+    return {
+        "orientation": orientation,
+        "rotation": (np.round(rotation, 12) + 0.0).tolist(),
+        "height_m": _u(rng, drop["height_m"]),
+        "frames": int(drop["frames"]),
+        "mass": _u(rng, m["mass"]),
+        "pressure_factor": _u(rng, m["pressure_factor"]),
+        "bending_stiffness": _u(rng, m["bending_stiffness"]),
+        "stiffness": _u(rng, m["stiffness"]),
+        "quality": int(m["quality"]),
+        "ground_friction": float(m["ground_friction"]),
+        "attempt": int(attempt),
+    }
+
+
+def volume(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """Watertight volume (manifold3d); the signed-volume formula if the shell self-intersects."""
+    try:
+        return manifold_volume(vertices, faces)
+    except ValueError:
+        return abs(signed_volume(vertices, faces))
+
+
+@dataclass
+class Selection:
+    frame: int
+    ratio: float
+    ratios: list[float]
+
+
+def select_frame(frames: list[np.ndarray], faces: np.ndarray, rest_volume: float, lo: float, hi: float
+                 ) -> Selection | None:
+    """Among frames with volume ratio in [lo, hi], the calmest one (least vertex motion): a settled
+    dent rather than a mid-bounce shape. None when no frame is in the window."""
+    ratios = [abs(signed_volume(f, faces)) / rest_volume for f in frames]
+    window = [i for i in range(1, len(frames)) if lo <= ratios[i] <= hi]
+    if not window:
+        return None
+    speed = {i: float(np.linalg.norm(frames[i] - frames[i - 1], axis=1).mean()) for i in window}
+    best = min(window, key=lambda i: (speed[i], i))
+    return Selection(frame=best, ratio=float(volume(frames[best], faces) / rest_volume), ratios=ratios)
+
+
+def analyse(template: np.ndarray, faces: np.ndarray, deformed_world: np.ndarray, extents, tracking: dict,
+            smoothing: dict, seed: int) -> dict:
+    """Pose tracking (template in box frame -> deformed in world), the deformed mesh back in the
+    original box's frame, impact side, smoothing and volumes."""
+    size = float(np.max(extents))
+    fit = ransac_rigid(template, deformed_world, threshold=tracking["inlier_threshold_rel"] * size,
+                       iterations=int(tracking["iterations"]), seed=seed)
+    in_box = (deformed_world - fit.t) @ fit.R  # R^T (p - t)
+    side = impact_side(template, in_box)
+    smooth = laplacian_smooth(in_box, faces, int(smoothing["iterations"]), float(smoothing["lam"]))
+    rest = volume(template, faces)
+    half = np.asarray(extents, float) / 2
+    return {
+        "max_bulge": round(float((np.abs(smooth) / half).max()), 6),  # 1.0 = stays inside its original box
+        "vertices": smooth,
+        "pose": {"R": (np.round(fit.R, 9) + 0.0).tolist(), "t": (np.round(fit.t, 9) + 0.0).tolist(),
+                 "rotation_deg": round(rotation_angle_deg(fit.R), 6)},
+        "inlier_ratio": round(fit.inlier_ratio, 6),
+        "residual_m": round(fit.residual, 9),
+        "impact": {"direction": [round(x, 6) for x in side["direction"]], "face": side["face"],
+                   "max_displacement_m": round(side["max_residual_m"], 6)},
+        "volume_ratio_raw": round(volume(in_box, faces) / rest, 6),
+        "volume_ratio": round(volume(smooth, faces) / rest, 6),
+    }
