@@ -56,7 +56,8 @@ def test_console_script_runs_the_farm_commands(tmp_path):
     assert proc.returncode == 0, proc.stdout + proc.stderr
     _lists_commands(proc.stdout)
     same = _run([sys.executable, "-m", "farm", "--help"], tmp_path)
-    assert proc.stdout == same.stdout  # one command line, two names
+    assert proc.stdout.replace("usage: parcel3d", "usage: python -m farm") == same.stdout  # one command line, two names
+    assert proc.stdout.startswith("usage: parcel3d")  # named as it was called
     plan = _run([SCRIPT, "plan", "--help"], tmp_path)
     assert plan.returncode == 0, plan.stdout + plan.stderr
     assert "--manifest" in plan.stdout and "--out" in plan.stdout

@@ -35,10 +35,9 @@ def dispatch(args) -> int:
         made = run_envmaps(args.out, args.workers, size=tuple(args.size), samples=args.samples, sheet=args.sheet)
         return 0 if len(made) == len(ROOMS) else 1
     if args.command == "labels":
-        from parcel3d.core.look.labels import write_label_set
+        from ..stages.labels import run_labels
 
-        index = write_label_set(args.out, args.seed, args.shipping, args.fragile, args.logos)
-        print(f"labels: {len(index['items'])} images in {args.out} (index: {args.out / 'labels.json'})")
+        run_labels(args.out, args.seed, args.shipping, args.fragile, args.logos)
         return 0
     if args.command == "addon":
         from ..tools.addon import build_addon

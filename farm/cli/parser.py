@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from parcel3d.core.config.recipe import RenderSettings
+from parcel3d.core.look.labels import SET_COUNTS
 
 from ..analysis import commands as analysis_commands
 from ..paths import DEFAULT_MANIFEST
@@ -79,8 +80,16 @@ def _workers_arg(p: argparse.ArgumentParser) -> None:
                    help="parallel worker processes (default: all %(default)s cores)")
 
 
+def _prog() -> str:
+    """``parcel3d`` when run as the console script, else ``python -m farm``."""
+    import os
+    import sys
+
+    return "parcel3d" if os.path.basename(sys.argv[0]) == "parcel3d" else "python -m farm"
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m farm", description="Parcel3D dataset factory.",
+    parser = argparse.ArgumentParser(prog=_prog(), description="Parcel3D dataset factory.",
                                      epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", metavar="command")
 
@@ -159,10 +168,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("labels", help="shipping labels (Code 128 / GS1-128), handling labels and logos (RGBA PNG)")
     p.add_argument("--out", type=Path, default=Path("out/labels"), help="folder (default: %(default)s)")
-    p.add_argument("--seed", type=SEED, default=0)
-    p.add_argument("--shipping", type=_int_in(0, 1000), default=30)
-    p.add_argument("--fragile", type=_int_in(0, 1000), default=16)
-    p.add_argument("--logos", type=_int_in(0, 1000), default=50)
+    p.add_argument("--seed", type=SEED, default=0, help="seed of the set (default: %(default)s)")
+    p.add_argument("--shipping", type=_int_in(0, 1000), default=SET_COUNTS["shipping"],
+                   help="shipping labels (default: %(default)s)")
+    p.add_argument("--fragile", type=_int_in(0, 1000), default=SET_COUNTS["fragile"],
+                   help="fragile labels (default: %(default)s)")
+    p.add_argument("--logos", type=_int_in(0, 1000), default=SET_COUNTS["logos"], help="logos (default: %(default)s)")
 
     p = sub.add_parser("envmaps", help="authored HDR environment maps: procedural rooms rendered as panoramas",
                        description="Render the recipes of core/envmaps/rooms.py as equirectangular EXRs. A map is "

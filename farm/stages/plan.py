@@ -117,12 +117,10 @@ def _look_assets(recipe: Recipe, out: Path, workers: int, stats: dict) -> tuple[
         boards = summary["items"]
         stats["textures"] = {"built": summary["baked"], "reused": summary["done"] - summary["baked"],
                              "failed": len(summary["failed"])}
-    if d.logos[1] > 0 or d.shipping_p > 0 or (d.fragile[1] > 0 and d.fragile_p > 0):
-        from parcel3d.core.look.labels import label_set_is_current, write_label_set
+    from .labels import run_labels, wanted
 
-        same = label_set_is_current(out / layout.LABELS, recipe.seed)
-        labels = write_label_set(out / layout.LABELS, recipe.seed)
-        print(f"labels: {len(labels['items'])} images ({'unchanged' if same else 'drawn'}) in {out / layout.LABELS}")
+    if wanted(d):
+        labels = run_labels(out / layout.LABELS, recipe.seed)
     return boards, labels
 
 

@@ -163,12 +163,18 @@ def label_set_key(seed: int, counts: dict) -> str:
     return content_key({"stage": LABELS_STAGE, "seed": seed, "counts": counts})
 
 
-def label_set_is_current(out: Path, seed: int, shipping: int = 30, fragile: int = 16, logos: int = 50) -> bool:
+#: Artwork per label set: shipping labels, fragile labels, logos.
+SET_COUNTS = {"shipping": 30, "fragile": 16, "logos": 50}
+
+
+def label_set_is_current(out: Path, seed: int, shipping: int = SET_COUNTS["shipping"],
+                         fragile: int = SET_COUNTS["fragile"], logos: int = SET_COUNTS["logos"]) -> bool:
     key = label_set_key(seed, {"shipping": shipping, "fragile": fragile, "logos": logos})
     return current_record(Path(out) / "labels.json", key) is not None
 
 
-def write_label_set(out: Path, seed: int, shipping: int = 30, fragile: int = 16, logos: int = 50) -> dict:
+def write_label_set(out: Path, seed: int, shipping: int = SET_COUNTS["shipping"], fragile: int = SET_COUNTS["fragile"],
+                    logos: int = SET_COUNTS["logos"]) -> dict:
     """``out/{shipping,fragile,logos}/NNN.png`` plus ``out/labels.json`` (the stage record, written
     last); a set whose record has this key and intact files is kept as it is."""
     out = Path(out)
