@@ -69,7 +69,7 @@ def write_release(out: Path, split: str = "test", scenes=SCENES) -> dict:
         rel = f"scenes/{split}/{split}_{i:06d}/model"
         (out / rel).mkdir(parents=True, exist_ok=True)
         write_obj(out / rel / "model.obj", v, f)
-        (out / rel / "model.binvox").write_bytes(binvox_bytes(v, f, ext))
+        (out / rel / "model.binvox").write_bytes(binvox_bytes(v, f, ext, 32))
         box = projected_xyxy(corners)
         images.append({"id": image_id, "dataset_id": 20, "width": WIDTH, "height": HEIGHT, "K": K.tolist(),
                        "file_path": f"scenes/{split}/{split}_{i:06d}/rgb.png", "src_90_rotate": 0, "src_flagged": False})

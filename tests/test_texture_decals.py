@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from parcel3d.core.look.decals import _inside_convex, decal_counts, place
-from parcel3d.core.look.texture_fill import extrapolate, island_mask
+from parcel3d.core.look.surface_texture import rasterize_uv
+from parcel3d.core.look.texture_fill import extrapolate
 
 
 def test_decals_stay_inside_the_face_for_1000_draws():
@@ -41,7 +42,7 @@ def test_extrapolation_fills_everything_and_is_continuous_at_island_borders():
     size = 64
     uvs = np.array([[0.2, 0.2], [0.7, 0.25], [0.45, 0.8], [0.8, 0.8], [0.95, 0.5]])
     faces = np.array([[0, 1, 2], [1, 4, 3]])
-    known = island_mask(uvs, faces, (size, size))
+    known = rasterize_uv(uvs, faces, (size, size))[0] >= 0
     assert 0.1 < known.mean() < 0.6
     yy, xx = np.mgrid[0:size, 0:size]
     image = np.stack([xx * 4, yy * 4, (xx + yy) * 2], axis=-1).astype(np.uint8)  # a smooth gradient

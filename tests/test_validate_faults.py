@@ -193,7 +193,7 @@ def test_a_thin_box_passes_where_voxelisers_differ_only_at_the_surface(tmp_path)
     from parcel3d.core.release.validate import _check_voxels
 
     box = trimesh.creation.box((0.626, 0.118, 0.394))  # Polar Fizz's variant, x = L, y = H, z = W
-    (tmp_path / "model.binvox").write_bytes(binvox_bytes(box.vertices, box.faces, [0.394, 0.118, 0.626]))
+    (tmp_path / "model.binvox").write_bytes(binvox_bytes(box.vertices, box.faces, [0.394, 0.118, 0.626], 32))
     assert _check_voxels(tmp_path, {"voxel": "model.binvox"}, box.vertices, box.faces) == []
     vox = binvox.read(tmp_path / "model.binvox")
     (tmp_path / "model.binvox").write_bytes(binvox.encode(vox.grid.transpose(0, 2, 1), vox.translate, vox.scale))

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from parcel3d.core import layout
 from parcel3d.core.analysis import ap, mesh_ap, omni3d_gt
 from parcel3d.core import tolerances as tol
 from parcel3d.core.analysis.box_iou import BOX_FACES, iou_2d_matrix, iou_3d_matrix
@@ -204,7 +205,7 @@ def run_evaluate(release: Path, split: str, predictions: Path, meshes: Path | No
     t0 = time.perf_counter()
     release = Path(release)
     doc = load_split(release, split)
-    split_path = release / f"Parcel3D_{split}.json"
+    split_path = release / layout.dataset_name(split)
     images, gts, categories = ground_truth(doc, split_path)
     if meshes is not None and not Path(meshes).is_dir():
         raise AnalysisError(meshes, "meshes folder does not exist")

@@ -6,12 +6,12 @@ stage's bookkeeping is a one-place fix here.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from parcel3d.core import layout
 from parcel3d.core.errors import Parcel3DError
 from parcel3d.core.io.objio import read_obj
 from parcel3d.core.analysis.rectify import extents_xyz
@@ -22,23 +22,24 @@ class AnalysisError(Parcel3DError):
 
 
 def read_json(path: Path, what: str):
+    """The strict JSON reader (:func:`parcel3d.core.io.jsonfile.read_json`: regular files only, size
+    limit, UTF-8, depth), its one-line error raised as an :class:`AnalysisError`."""
+    from parcel3d.core.errors import ConfigError
+    from parcel3d.core.io.jsonfile import read_json as read_json_strict
+
     try:
-        return json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise AnalysisError(path, f"no such {what}") from None
-    except OSError as exc:
-        raise AnalysisError(path, f"cannot read {what}: {exc.strerror or exc}") from None
-    except json.JSONDecodeError as exc:
-        raise AnalysisError(path, f"{what} is not valid JSON: {exc.msg} at line {exc.lineno}") from None
+        return read_json_strict(path, what)
+    except ConfigError as exc:
+        raise AnalysisError(exc.path, exc.problem) from None
 
 
 def release_splits(release: Path) -> list[str]:
-    return sorted(p.stem.split("_", 1)[1] for p in Path(release).glob("Parcel3D_*.json"))
+    return sorted(p.stem.split("_", 1)[1] for p in Path(release).glob(layout.DATASET_GLOB))
 
 
 def load_split(release: Path, split: str) -> dict:
     """The merged Omni3D dataset ``Parcel3D_<split>.json`` of a release, checked for its keys."""
-    path = Path(release) / f"Parcel3D_{split}.json"
+    path = Path(release) / layout.dataset_name(split)
     if not path.is_file():
         have = release_splits(release)
         raise AnalysisError(path, f"no such split file (release has: {', '.join(have) or 'none; run release'})")
@@ -84,14 +85,14 @@ def load_damaged_model(folder: Path) -> DamagedModel:
     gives its edges (the damage stage's bookkeeping; keep this the only place that reads it).
     """
     folder = Path(folder)
-    record = read_json(folder / "damage.json", "damage record")
+    record = read_json(folder / layout.DAMAGE_RECORD, "damage record")
     try:
         extents = np.asarray(record["extents_m"], float).reshape(3)
         transform = np.asarray(record["obb"]["transform"], float).reshape(4, 4)
     except (KeyError, TypeError, ValueError):
-        raise AnalysisError(folder / "damage.json", "needs 'extents_m' (3 numbers) and 'obb.transform' (4x4)") from None
+        raise AnalysisError(folder / layout.DAMAGE_RECORD, "needs 'extents_m' (3 numbers) and 'obb.transform' (4x4)") from None
     if not np.isfinite(extents).all() or (extents <= 0).any() or not np.isfinite(transform).all():
-        raise AnalysisError(folder / "damage.json", "'extents_m' / 'obb.transform' are not finite and positive")
+        raise AnalysisError(folder / layout.DAMAGE_RECORD, "'extents_m' / 'obb.transform' are not finite and positive")
     v_file, faces = mesh_arrays(folder / "model.obj")
     R, t = transform[:3, :3], transform[:3, 3]
     R = R / np.linalg.norm(R, axis=0)
@@ -103,7 +104,7 @@ def load_damaged_model(folder: Path) -> DamagedModel:
 
 def damage_folders(root: Path) -> list[Path]:
     """Every ``<model>/<k>/`` with a ``damage.json`` under a damage stage folder."""
-    found = sorted(p.parent for p in Path(root).glob("*/*/damage.json"))
+    found = sorted(p.parent for p in Path(root).glob(f"*/*/{layout.DAMAGE_RECORD}"))
     if not found:
         raise AnalysisError(root, "no damaged models here (expected <model>/<k>/damage.json)")
     return found

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from parcel3d.core import layout
 from parcel3d.core.layout import ANNOTATIONS
 from parcel3d.core import tolerances as tol
 from parcel3d.core.analysis.rectify import (HALF_TURN, RectifiedFace, compare_faces, half_turn_image, rectify_face, visible_faces)
@@ -63,12 +64,12 @@ def load_observation(folder: Path, index: int = 0) -> Observation:
                                                          "dimensions") from None
     target = int(record.get("spec", {}).get("target", {}).get("instance_id", 1))
     try:
-        rgb = np.asarray(Image.open(folder / "rgb.png").convert("RGB"))
-        mask = np.asarray(Image.open(folder / "mask.png")) == target
+        rgb = np.asarray(Image.open(folder / layout.RGB).convert("RGB"))
+        mask = np.asarray(Image.open(folder / layout.MASK)) == target
     except OSError as exc:
         raise AnalysisError(folder, f"cannot read rgb.png / mask.png: {exc}") from None
     if rgb.shape[:2] != mask.shape:
-        raise AnalysisError(folder / "mask.png", f"size {mask.shape[::-1]} differs from rgb.png {rgb.shape[1::-1]}")
+        raise AnalysisError(folder / layout.MASK, f"size {mask.shape[::-1]} differs from rgb.png {rgb.shape[1::-1]}")
     return Observation(name=ann.get("scene_id", folder.name), folder=folder, rgb=rgb, mask=mask, K=K, R_cam=R,
                        center_cam=c, dimensions=dims, ann=ann)
 

@@ -110,7 +110,7 @@ def check_exposure(release: Path, plan: Plan) -> list[str]:
     limit = max_clipped_fraction(release)
     problems = []
     for spec in plan.finished:
-        path = Path(release) / layout.scene_dir_rel(spec) / "rgb.png"
+        path = Path(release) / layout.scene_dir_rel(spec) / layout.RGB
         with Image.open(path) as im:
             share = clipped_fraction(np.asarray(im.convert("RGB")))
         if share > limit:

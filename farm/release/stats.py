@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from parcel3d.core import layout
 from parcel3d.core.config.manifest import load_resolved
 from parcel3d.core.config.recipe import Recipe
 from parcel3d.core.io.atomic import write_bytes_atomic
@@ -14,7 +15,6 @@ from parcel3d.core.io.atomic import write_bytes_atomic
 
 def _recipe(release: Path) -> tuple[dict, dict]:
     """(resolved recipe, scene preset) of the release: the target ranges, never hard-coded."""
-    from parcel3d.core import layout
     from parcel3d.core.io.jsonfile import read_json_object
 
     recipe = load_resolved(Path(release) / layout.RESOLVED_MANIFEST)
@@ -129,11 +129,11 @@ def write_stats(release: Path, records: list[dict], into: Path | None = None) ->
         kind = r["spec"]["texture"]["kind"]
         texture_kinds[kind] = texture_kinds.get(kind, 0) + 1
     for name, (values, target, label) in distributions(records, recipe, preset).items():
-        path = Path(into or release) / "stats" / f"{name}.png"
+        path = Path(into or release) / layout.STATS / f"{name}.png"
         write_bytes_atomic(path, _plot(np.asarray(values, float), target, label, name))
         out.append(path)
     codes = np.array([sorted(texture_kinds).index(r["spec"]["texture"]["kind"]) for r in records], float)
-    path = Path(into or release) / "stats" / "texture_kind.png"
+    path = Path(into or release) / layout.STATS / "texture_kind.png"
     write_bytes_atomic(path, _plot(codes, None, "texture: " + ", ".join(f"{i}={k}" for i, k in
                                                                         enumerate(sorted(texture_kinds))), "texture"))
     out.append(path)

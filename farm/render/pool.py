@@ -22,6 +22,7 @@ import threading
 import time
 from pathlib import Path
 
+from parcel3d.core import layout
 from parcel3d.core.config import devices
 from parcel3d.core.config.recipe import RenderSettings
 from parcel3d.core.errors import Parcel3DError
@@ -94,7 +95,7 @@ class WorkerProcess:
         self.start()
 
     def start(self) -> None:
-        logs = self.release / "logs"
+        logs = self.release / layout.LOGS
         logs.mkdir(parents=True, exist_ok=True)
         read_fd, write_fd = os.pipe()
         env = {**os.environ, "PARCEL3D_THREADS": str(self.threads), "PARCEL3D_NO_PROGRESS": "1", **self.env}

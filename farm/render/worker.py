@@ -19,7 +19,7 @@ from parcel3d.core.io.atomic import write_json_atomic
 from parcel3d.core.errors import ConfigError, Parcel3DError
 from parcel3d.core.io.hashing import sha256_file
 from parcel3d.core.io.jsonfile import read_json_object
-from parcel3d.core.layout import ANNOTATIONS, COMPLETE, LOGS, SCENES_JSONL, scene_dir_rel
+from parcel3d.core.layout import ANNOTATIONS, COMPLETE, SCENES_JSONL, TIMINGS, scene_dir_rel
 from parcel3d.core.tolerances import MAX_SPECS_BYTES
 from parcel3d.core.io.safeio import read_bytes
 from parcel3d.core.scenes.spec import parse_spec_line
@@ -129,7 +129,7 @@ def render_line(release: Path, where: str, line: str, scenes: Path | None = None
             _, result["timings"] = render_spec(spec, Path(release), source=where,
                                                folder=root / scene_dir_rel(spec) if scenes else None)
             result["status"] = "rendered"
-            write_json_atomic(Path(release) / LOGS / "timings" / f"{spec['scene_id']}.json", result["timings"])
+            write_json_atomic(Path(release) / TIMINGS / f"{spec['scene_id']}.json", result["timings"])
     except Parcel3DError as exc:
         result["error"] = str(exc) if str(exc).startswith(where) else f"{where}: {exc}"
         log_failure(release, "render", where, exc)

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import functools
-import json
 import time
 from pathlib import Path
 
+from parcel3d.core import layout
 from parcel3d.core.catalog.entry import picked
 from parcel3d.core.config.recipe import DamageSettings, Recipe
 from parcel3d.core.damage.drop import check_preset, damage_item
@@ -34,7 +34,7 @@ def plan_items(catalog: dict, variants_dir: Path, count: int, seed: int) -> list
     for k in range(count):
         m = models[k % len(models)]
         if m["name"] not in records:
-            record_path = Path(variants_dir) / m["name"] / "variants.json"
+            record_path = Path(variants_dir) / m["name"] / layout.VARIANTS_RECORD
             if not record_path.is_file():
                 raise ConfigError(record_path, "missing: run 'python -m farm variants' first (or plan)")
             records[m["name"]] = read_json_object(record_path, "variants record")
@@ -93,8 +93,8 @@ def run_damage(catalog_path: Path, variants_dir: Path, out: Path, preset_name: s
 
         shots = sorted(Path(out).glob("*/*/preview.png"))
         if shots:
-            labels = [f"{p.parent.parent.name[:22]} {json.loads((p.parent / 'damage.json').read_text())['volume_ratio']:.2f}"
-                      for p in shots]
+            ratios = [read_json_object(p.parent / layout.DAMAGE_RECORD, "damage record")["volume_ratio"] for p in shots]
+            labels = [f"{p.parent.parent.name[:22]} {r:.2f}" for p, r in zip(shots, ratios)]
             sheet = contact_sheet([Image.open(p) for p in shots], columns=4, cell_width=256, labels=labels)
             sheet.save(Path(out) / "preview.png")
             print(f"preview: {Path(out) / 'preview.png'}")

@@ -16,6 +16,10 @@ import time
 from importlib import metadata
 from pathlib import Path
 
+from parcel3d.core.io.hashing import sha256_file
+from parcel3d.core.errors import Parcel3DError
+from parcel3d.core.io.jsonfile import read_json
+
 from ..progress import parallel_map
 from ..report import error_line
 
@@ -57,24 +61,16 @@ def recipe_key(name: str, size, samples: int, code: str | None = None) -> tuple[
     return hashlib.sha256(json.dumps(recipe, sort_keys=True).encode()).hexdigest(), recipe
 
 
-def sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def is_current(out: Path, name: str, key: str) -> bool:
     """The map exists, its sidecar has ``key`` and the EXR's bytes are those the sidecar recorded."""
     exr, sidecar = out / f"{name}.exr", out / f"{name}.json"
     if not exr.is_file() or not sidecar.is_file():
         return False
     try:
-        record = json.loads(sidecar.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        record = read_json(sidecar, "env map sidecar")
+    except Parcel3DError:
         return False
-    return record.get("key") == key and record.get("exr_sha256") == sha256_file(exr)
+    return isinstance(record, dict) and record.get("key") == key and record.get("exr_sha256") == sha256_file(exr)
 
 
 def _one(name: str, *, out: str, size: tuple[int, int], samples: int, code: str) -> dict:
@@ -98,8 +94,8 @@ def remove_stale(out: Path) -> list[str]:
     removed = []
     for sidecar in sorted(Path(out).glob("*.json")):
         try:
-            record = json.loads(sidecar.read_text(encoding="utf-8"))
-        except (OSError, ValueError):
+            record = read_json(sidecar, "env map sidecar")
+        except Parcel3DError:
             continue
         if not isinstance(record, dict) or "key" not in record or "exr_sha256" not in record:
             continue  # not ours

@@ -10,6 +10,7 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+from parcel3d.core import layout
 from parcel3d.core.io.atomic import link_or_copy, write_text_atomic
 from parcel3d.core.catalog.entry import resolved_files
 from parcel3d.core.envmaps.files import measure_envmap
@@ -36,7 +37,7 @@ def import_models(catalog: dict, roots: Roots, out: Path, classes=("distractor",
         folder = out / entry["name"]
         key = content_key({"stage": IMPORT_STAGE, "files": {r: f["sha256"] for r, f in sorted(entry["files"].items())
                                                             if r in ("mesh", "texture", "mtl")}})
-        done = current_record(folder / "model.json", key)
+        done = current_record(folder / layout.MODEL_RECORD, key)
         if done is not None:
             records[entry["name"]] = done
             continue
@@ -51,11 +52,11 @@ def import_models(catalog: dict, roots: Roots, out: Path, classes=("distractor",
                 outputs["texture"] = texture
             write_text_atomic(folder / "model.mtl", rewrite_mtl("newmtl material_0\nKd 1 1 1\n", texture))
             record = {"key": key, "name": entry["name"], "files": outputs}
-            records[entry["name"]] = write_record(folder / "model.json", record, list(outputs.values()))
+            records[entry["name"]] = write_record(folder / layout.MODEL_RECORD, record, list(outputs.values()))
             copied += 1
         except Parcel3DError as exc:
             failed.append(str(exc))
-    _prune(out, set(records), "model.json")
+    _prune(out, set(records), layout.MODEL_RECORD)
     print(f"imports: {len(records)} distractor models ({copied} linked in, {len(records) - copied} unchanged, "
           f"{len(failed)} failed) in {out}")
     return records, failed
@@ -77,7 +78,7 @@ def import_envmaps(paths: list[str], out: Path) -> tuple[list[dict], list[str]]:
     """
     out = Path(out)
     items, failed, names, copied = [], [], {}, 0
-    index = out / "envmaps.json"
+    index = out / layout.ENVMAPS_INDEX
     known = {}  # sha256 -> (size, luminance, background), from the previous import (an 8k map decodes in seconds)
     if index.is_file():
         try:
@@ -111,7 +112,7 @@ def import_envmaps(paths: list[str], out: Path) -> tuple[list[dict], list[str]]:
     if items or failed:
         print(f"imports: {len(items)} environment maps ({copied} linked in, {len(items) - copied} unchanged, "
               f"{len(failed)} failed) in {out}")
-    keep = {i["file"] for i in items} | {"envmaps.json"}
+    keep = {i["file"] for i in items} | {layout.ENVMAPS_INDEX}
     for f in out.glob("*") if out.is_dir() else []:
         if f.is_file() and f.name not in keep and not f.name.startswith("."):
             f.unlink()

@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from parcel3d.core.config.recipe import DecalSettings
+from parcel3d.core.layout import LABELS_INDEX
 from parcel3d.core.look.labels import label_set_is_current, write_label_set
 
 
@@ -25,5 +26,5 @@ def run_labels(out: Path, seed: int, *counts: int) -> dict:
     same = label_set_is_current(out, seed, *counts)
     index = write_label_set(out, seed, *counts)
     print(f"labels: {len(index['items'])} images ({'unchanged' if same else 'drawn'}) in {out} "
-          f"(index: {out / 'labels.json'})")
+          f"(index: {out / LABELS_INDEX})")
     return index

@@ -8,13 +8,13 @@ from it alone; they are rewritten only when the registry, the recipe or the pres
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from parcel3d.core import layout
 from parcel3d.core.assets import registry as reg
 from parcel3d.core.io.atomic import write_json_atomic, write_text_atomic
-from parcel3d.core.errors import ConfigError
+from parcel3d.core.errors import ConfigError, Parcel3DError
+from parcel3d.core.io.jsonfile import read_json
 from parcel3d.core.io.hashing import content_key, sha256_file
 from parcel3d.core.config.manifest import release_manifest
 from parcel3d.core.config.recipe import Recipe
@@ -183,8 +183,10 @@ def sampling_code() -> str:
 
 
 def _read_stamp(path: Path) -> dict:
+    """The plan stamp, or {} when there is none or it is unreadable (the plan is then redone)."""
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        stamp = read_json(path, "plan stamp")
+    except Parcel3DError:
         return {}
+    return stamp if isinstance(stamp, dict) else {}
 

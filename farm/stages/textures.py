@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import functools
-import json
 import time
 from pathlib import Path
 
+from parcel3d.core import layout
 from parcel3d.core.io.atomic import write_json_atomic
 from parcel3d.core.look.cardboard import check_preset, sample_parameters
 from parcel3d.core.io.hashing import content_key
+from parcel3d.core.io.jsonfile import read_json_object
 from parcel3d.core.config.presets import load_preset
 from parcel3d.core.assets.records import current_record, write_record
 
@@ -61,7 +62,7 @@ def run_textures(out: Path, count: int, seed: int, size: int, samples: int, pres
     done.sort(key=lambda r: r["index"])
     items = [{k: v for k, v in r.items() if k not in ("skipped", "seconds")} for r in done]
     index_doc = {"seed": seed, "size": size, "samples": samples, "presets": preset_names, "items": items}
-    write_json_atomic(out / "textures.json", index_doc)
+    write_json_atomic(out / layout.TEXTURES_INDEX, index_doc)
     by_preset = {}
     for r in done:
         by_preset[r["params"]["preset"]] = by_preset.get(r["params"]["preset"], 0) + 1
@@ -80,7 +81,7 @@ def write_sheet(out: Path, limit: int = 24) -> Path:
 
     from parcel3d.core.release.preview import contact_sheet
 
-    index = json.loads((out / "textures.json").read_text(encoding="utf-8"))
+    index = read_json_object(out / layout.TEXTURES_INDEX, "textures index")
     items = index["items"][:limit]
     images = [Image.open(out / r["file"]).convert("RGB") for r in items]
     labels = [f"{r['index']:04d} {r['params']['preset']}" for r in items]

@@ -13,6 +13,7 @@ import numpy as np
 
 from parcel3d.core import layout
 from parcel3d.core.config.manifest import load_recipe
+from parcel3d.core.analysis.image_metrics import psnr_8bit
 
 from ..paths import DEFAULT_MANIFEST
 from .samplepack import build_sample_pack
@@ -77,10 +78,6 @@ def bench_catalog(models: int, out: Path, workers: int) -> None:
     print(f"per model          {1000 * wall * workers / max(1, len(doc['models'])):.1f} ms of worker time")
     print(f"peak RSS           {rss_self:.0f} MiB main process, {rss_child:.0f} MiB largest worker")
 
-
-def _psnr(a: np.ndarray, b: np.ndarray) -> float:
-    mse = np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2)
-    return float("inf") if mse == 0 else 10 * np.log10(255.0 ** 2 / mse)
 
 
 def _bench_plan(out: Path) -> list[dict]:
@@ -192,7 +189,7 @@ def bench_render(out: Path, samples: int = 128, fast_samples: int = 32, fast_thr
             folder = out / key / base["scene_id"]
             rec, timings = render_spec(spec, out / "plan", folder=folder)
             wall = time.perf_counter() - t0
-            images[key] = np.asarray(Image.open(folder / "rgb.png").convert("RGB"))
+            images[key] = np.asarray(Image.open(folder / layout.RGB).convert("RGB"))
             row["settings"][key] = {"label": label, "wall": wall, "timings": timings}
             print(f"  {base['scene_id']} {label}: {wall:.1f} s", flush=True)
             if key == "paper":
@@ -208,7 +205,7 @@ def bench_render(out: Path, samples: int = 128, fast_samples: int = 32, fast_thr
         row["region"] = region
         crop = lambda img: img[region[1]:region[3], region[0]:region[2]]  # noqa: E731
         for key in images:
-            row["settings"][key]["psnr"] = _psnr(crop(images[key]), ref)
+            row["settings"][key]["psnr"] = psnr_8bit(crop(images[key]), ref)
         # the reference's own noise: paper and reference are independent unbiased estimates, so
         # MSE(paper, ref) = v/samples + v/ref_samples and the reference alone holds v/ref_samples of it
         share = (1 / ref_samples) / (1 / samples + 1 / ref_samples)

@@ -31,8 +31,10 @@ from pathlib import Path
 
 import numpy as np
 
+from parcel3d.core import layout
 from parcel3d.core.io.atomic import link_or_copy
 from parcel3d.core.errors import Parcel3DError
+from parcel3d.core.analysis.image_metrics import psnr_8bit
 
 from ..paths import REPO_ROOT
 
@@ -193,7 +195,7 @@ def tiny_release(py: Path, engine: str, root: Path, pack: Path) -> tuple[bool, s
         if proc.returncode:
             return False, f"{name}: {_fail_line(proc)}", out
     checked = re.search(r"validate: (\d+) records checked, (\d+) problems", proc.stdout)
-    scenes = len(list(out.glob("scenes/*/*/_complete.json")))
+    scenes = len(list(out.glob(f"{layout.SCENES}/*/*/{layout.COMPLETE}")))
     return True, f"ok: {scenes} scenes, validate {checked.group(1)} records, {checked.group(2)} problems", out
 
 
@@ -212,7 +214,7 @@ def same_plan(ref: Path, other: Path) -> bool:
     spec hash covers the paths, so it is left out)."""
     plans = []
     for release in (ref, other):
-        path = release / "specs" / "scenes.jsonl"
+        path = release / layout.SCENES_JSONL
         if not path.is_file():
             return False
         specs = [json.loads(line.replace(str(release), "<OUT>")) for line in path.read_text().splitlines()]
@@ -220,7 +222,7 @@ def same_plan(ref: Path, other: Path) -> bool:
     return plans[0] == plans[1]
 
 
-def _digest(folder: Path, skip=("timing.json",)) -> str:
+def _digest(folder: Path, skip=(layout.TIMING_RECORD,)) -> str:
     h = hashlib.sha256()
     for p in sorted(folder.rglob("*")):
         if p.is_file() and p.name not in skip:
@@ -235,24 +237,20 @@ def same_assets(ref: Path, other: Path) -> str:
     kinds = {"scaled": "variants", "damaged": "damage", "textures": "boards", "labels": "labels"}
     same, differ = [], []
     for folder, name in kinds.items():
-        a, b = ref / "assets" / folder, other / "assets" / folder
+        a, b = ref / layout.ASSETS / folder, other / layout.ASSETS / folder
         if not a.is_dir() and not b.is_dir():
             continue
         if a.is_dir() and b.is_dir() and _digest(a) == _digest(b):
             same.append(name)
             continue
         if folder == "textures" and a.is_dir() and b.is_dir():
-            psnrs = [_psnr(np.asarray(Image.open(p)), np.asarray(Image.open(b / p.name)))
+            psnrs = [psnr_8bit(np.asarray(Image.open(p)), np.asarray(Image.open(b / p.name)))
                      for p in sorted(a.glob("board_*.png")) if (b / p.name).is_file()]
             finite = [v for v in psnrs if np.isfinite(v)]
             name += f" (pixels, PSNR >= {min(finite):.0f} dB)" if finite else ""
         differ.append(name)
     return (" ".join(same) + " identical" if same else "") + ("; differ: " + ", ".join(differ) if differ else "")
 
-
-def _psnr(a: np.ndarray, b: np.ndarray) -> float:
-    mse = float(np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2))
-    return float("inf") if mse == 0 else 10 * np.log10(255.0 ** 2 / mse)
 
 
 def compare(ref: Path, other: Path) -> dict:
@@ -263,13 +261,13 @@ def compare(ref: Path, other: Path) -> dict:
 
     result = {"scenes": 0, "geometric_differs": [], "mask_box_px": 0.0, "mask_iou_min": 1.0, "psnr": [],
               "missing": []}
-    for marker in sorted(ref.glob("scenes/*/*/_complete.json")):
+    for marker in sorted(ref.glob(f"{layout.SCENES}/*/*/{layout.COMPLETE}")):
         rel = marker.parent.relative_to(ref)
-        if not (other / rel / "_complete.json").is_file():
+        if not (other / rel / layout.COMPLETE).is_file():
             result["missing"].append(str(rel))
             continue
-        a = json.loads((ref / rel / "annotations.json").read_text())
-        b = json.loads((other / rel / "annotations.json").read_text())
+        a = json.loads((ref / rel / layout.ANNOTATIONS).read_text())
+        b = json.loads((other / rel / layout.ANNOTATIONS).read_text())
         result["scenes"] += 1
         for x, y in zip(a["annotations"], b["annotations"]):
             for key in GEOMETRIC:
@@ -281,9 +279,9 @@ def compare(ref: Path, other: Path) -> dict:
             ma, mb = rle.decode(x["segmentation"]), rle.decode(y["segmentation"])
             union = (ma | mb).sum()
             result["mask_iou_min"] = min(result["mask_iou_min"], float((ma & mb).sum() / union) if union else 1.0)
-        ia = np.asarray(Image.open(ref / rel / "rgb.png"))
-        ib = np.asarray(Image.open(other / rel / "rgb.png"))
-        result["psnr"].append(_psnr(ia, ib))
+        ia = np.asarray(Image.open(ref / rel / layout.RGB))
+        ib = np.asarray(Image.open(other / rel / layout.RGB))
+        result["psnr"].append(psnr_8bit(ia, ib))
     return result
 
 
@@ -313,11 +311,11 @@ def bench_engines(pythons: dict[str, Path], root: Path, width: int, height: int,
             proc = _farm(py, ["render", "--out", str(out), "--specs", str(spec_file), "--workers", "1"],
                          bench / engine / f"round{k}.log")
             after = resource.getrusage(resource.RUSAGE_CHILDREN)
-            marker = next(out.glob("scenes/*/*/_complete.json"), None)
+            marker = next(out.glob(f"{layout.SCENES}/*/*/{layout.COMPLETE}"), None)
             if proc.returncode or marker is None:
                 raise Parcel3DError(out, f"bench render on {engine}: {_fail_line(proc)}")
             cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)  # farm + its worker
-            timing = out / "logs" / "timings" / f"{marker.parent.name}.json"  # the worker's, beside the release
+            timing = out / layout.TIMINGS / f"{marker.parent.name}.json"  # the worker's, beside the release
             times[engine].append((json.loads(timing.read_text())["render"], cpu))
     return times
 
@@ -327,7 +325,7 @@ def _planned_copy(release: Path, out: Path) -> Path:
     so they render only in (a copy of) the release they were planned in."""
     shutil.rmtree(out, ignore_errors=True)
     shutil.copytree(release, out, copy_function=link_or_copy,
-                    ignore=shutil.ignore_patterns("scenes", "logs", ".*", "Parcel3D_*.json", "SHA256SUMS"))
+                    ignore=shutil.ignore_patterns(layout.SCENES, layout.LOGS, ".*", layout.DATASET_GLOB, layout.SHA256SUMS))
     return out
 
 
@@ -371,12 +369,12 @@ def run_compat(root: Path, engines: list[str] | None = None, bench: bool = False
                                        capture_output=True, text=True).stdout.strip()
         rel_ok, rel_msg, rel = tiny_release(py, engine, root, pack)
         # the Scene panel loads spec lines from a planned release (its assets live there)
-        add_ok, add_msg = check_addon(py, engine, root, zip_path, model, rel / "specs" / "scenes.jsonl")
+        add_ok, add_msg = check_addon(py, engine, root, zip_path, model, rel / layout.SCENES_JSONL)
         results[engine] = {"python": python, "numpy": numpy_version, "venv": venv_state, "addon": (add_ok, add_msg),
                            "release": (rel_ok, rel_msg), "release_dir": rel, "seconds": time.perf_counter() - t0}
         print(f"  addon: {add_msg}\n  release: {rel_msg}", flush=True)
     reference = results[PINNED]["release_dir"]
-    ref_plan = reference / "specs" / "scenes.jsonl"
+    ref_plan = reference / layout.SCENES_JSONL
     for engine, r in results.items():
         if engine == PINNED:
             r["same_plan"], r["compare"] = "reference", None

@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import dataclasses
 import copy
-import json
 from pathlib import Path
 
 from parcel3d.core import layout
 from parcel3d.core.errors import ConfigError
+from parcel3d.core.io.jsonfile import read_json_object
 from parcel3d.core.look.parcel import pools_from_registry
 from parcel3d.core.config.presets import load_preset
 from parcel3d.core.config.recipe import DecalSettings, Recipe
@@ -82,22 +82,22 @@ def run_lookbook(release: Path, out: Path, recipe: Recipe, workers: int, size=(3
 
     from ..render.pool import run_local
 
-    if not (release / layout.TEXTURES / "textures.json").is_file():
+    if not (release / layout.TEXTURES / layout.TEXTURES_INDEX).is_file():
         raise ConfigError(release, "has no baked boards in assets/textures; run 'python -m farm plan' first")
     specs = lookbook_specs(release, recipe, *size, samples)
-    (out / "specs").mkdir(parents=True, exist_ok=True)
+    (out / layout.SPECS).mkdir(parents=True, exist_ok=True)
     lines = [spec_line(s) for s in specs]
-    (out / "specs" / "lookbook.jsonl").write_text("".join(lines), encoding="utf-8")
+    (out / layout.SPECS / "lookbook.jsonl").write_text("".join(lines), encoding="utf-8")
     run_local([(f"lookbook:{i}", line) for i, line in enumerate(lines)], release, workers, desc="lookbook",
               scenes=out)
-    boards = json.loads((release / layout.TEXTURES / "textures.json").read_text())["items"][:12]
+    boards = read_json_object(release / layout.TEXTURES / layout.TEXTURES_INDEX, "textures index")["items"][:12]
     cells = []
     for b in boards:  # a 4:3 crop of each board, at the renders' scale
         board = Image.open(release / layout.TEXTURES / b["file"]).convert("RGB")
         cells.append(board.crop((0, 0, board.width, board.width * size[1] // size[0])))
     labels = [f"board {b['index']} {b['params']['preset']}" for b in boards]
     for s in specs:
-        cells.append(Image.open(out / layout.scene_dir_rel(s) / "rgb.png"))
+        cells.append(Image.open(out / layout.scene_dir_rel(s) / layout.RGB))
         labels.append(f"{s['category'].split()[0]} {s['texture']['kind']} {len(s['decals'])} decals, "
                       f"{s['environment']['asset'].removeprefix('env:')}")
     path = out / "lookbook.png"

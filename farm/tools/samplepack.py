@@ -152,7 +152,9 @@ def product_files(p: dict) -> dict[str, bytes]:
 
 
 def load_products(path: Path = PRODUCTS) -> list[dict]:
-    return json.loads(path.read_text(encoding="utf-8"))["products"]
+    from parcel3d.core.io.jsonfile import read_json_object
+
+    return read_json_object(path, "sample pack products")["products"]
 
 
 def _stamp(products_path: Path) -> dict:
@@ -163,12 +165,22 @@ def _stamp(products_path: Path) -> dict:
     return {"generator": GENERATOR_VERSION, "inputs_sha256": h.hexdigest()}
 
 
+def _read_marker(path: Path) -> dict | None:
+    from parcel3d.core.errors import Parcel3DError
+    from parcel3d.core.io.jsonfile import read_json
+
+    try:
+        return read_json(path, "sample pack marker")
+    except Parcel3DError:
+        return None  # rebuilt
+
+
 def build_sample_pack(out: Path, products_path: Path = PRODUCTS, force: bool = False, quiet: bool = False) -> Path:
     """Write the pack to ``out`` unless an identical one is already there."""
     out = Path(out)
     stamp = _stamp(products_path)
     marker = out / ".sample_pack.json"
-    if not force and marker.is_file() and json.loads(marker.read_text())== stamp:
+    if not force and marker.is_file() and _read_marker(marker) == stamp:
         if not quiet:
             print(f"sample pack up to date: {out}", file=sys.stderr)
         return out

@@ -15,7 +15,7 @@ import numpy as np
 from mathutils import Matrix
 
 from .compat import new_material, new_world
-from .mesh import new_mesh
+from .mesh import evaluated_arrays, new_mesh, to_world
 
 
 #: Stated, not inherited: the cloth's time step follows the scene's frame rate and gravity.
@@ -60,13 +60,7 @@ def _vertices_at(scene: bpy.types.Scene, ob: bpy.types.Object, frame: int) -> np
     with bpy.context.temp_override(scene=scene, view_layer=scene.view_layers[0]):
         scene.frame_set(frame)
         depsgraph = bpy.context.evaluated_depsgraph_get()
-    evaluated = ob.evaluated_get(depsgraph)
-    me = evaluated.to_mesh()
-    co = np.empty(len(me.vertices) * 3)
-    me.vertices.foreach_get("co", co)
-    evaluated.to_mesh_clear()
-    m = np.array(ob.matrix_world)
-    return co.reshape(-1, 3) @ m[:3, :3].T + m[:3, 3]
+    return to_world(ob, evaluated_arrays(ob, depsgraph, triangles=False)["vertices"])
 
 
 def drop_frames(template: np.ndarray, faces: np.ndarray, params: dict, rest_volume: float, fps: int):

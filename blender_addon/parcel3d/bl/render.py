@@ -12,7 +12,7 @@ import numpy as np
 from ..core.io import exr
 from ..core.io.atomic import replace_dir, temp_suffix
 from ..core.errors import Parcel3DError
-from ..core.layout import scene_dir_rel
+from ..core.layout import RGB, scene_dir_rel
 from ..core.io.procs import host, pid_alive
 from ..core.assets.registry import Registry
 from ..core.scenes.outputs import finalize_rgb, finish_scene, write_complete_marker
@@ -30,7 +30,7 @@ def _save_passes(folder: Path, scene: bpy.types.Scene) -> tuple[np.ndarray, np.n
     settings.color_mode = "RGB"
     settings.color_depth = "8"
     settings.compression = 15
-    result.save_render(str(folder / "rgb.png"), scene=scene)
+    result.save_render(str(folder / RGB), scene=scene)
     set_output_format(settings, "OPEN_EXR_MULTILAYER", "MULTI_LAYER_IMAGE")
     settings.color_depth = "32"
     settings.exr_codec = "ZIP"
@@ -108,7 +108,7 @@ def render_spec(spec: dict, release_root: Path, in_file: bool = False, source=No
             excluded.append(worst)
             resamples.append({"visibility": round(float(visibility), 6), "removed_instance": worst})
         t4 = time.perf_counter()
-        clipped = finalize_rgb(tmp / "rgb.png", spec["effects"]["noise_sigma"], spec["seed"])
+        clipped = finalize_rgb(tmp / RGB, spec["effects"]["noise_sigma"], spec["seed"])
         record = finish_scene(spec, files, tmp, full, alone, depth, resamples, device=devices.current(),
                               clipped=clipped)
         timings["annotate"] = time.perf_counter() - t4

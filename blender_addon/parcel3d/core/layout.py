@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+# --- release files and folders (relative to the release root) ---
 CATALOG = "catalog.json"
 EXTRACTED = "extracted"          # zipped GSO models, extracted beside the catalog
 ASSETS = "assets"
@@ -26,13 +27,31 @@ PLAN_STAMP = "specs/plan_stamp.json"
 SCENES = "scenes"
 LOGS = "logs"
 LOCKS = "logs/locks"
+TIMINGS = "logs/timings"         # one ``<scene_id>.json`` per rendered scene (the worker's timings)
 SHA256SUMS = "SHA256SUMS"
 DATASHEET = "DATASHEET.md"
 PREVIEW = "preview.jpg"
-STATS = "stats"
-#: Per-scene files; ``_complete.json`` is written last and marks a finished scene.
+STATS = "stats"                  # distribution plots (``stats/<name>.png``)
+#: The merged Omni3D datasets, one per split: see :func:`dataset_name`.
+DATASET_PREFIX = "Parcel3D_"
+DATASET_GLOB = "Parcel3D_*.json"
+
+# --- stage records: written beside a stage's outputs, keyed so a re-run can reuse them ---
+MODEL_RECORD = "model.json"          # assets/models/<name>/model.json (one imported model)
+VARIANTS_RECORD = "variants.json"    # assets/scaled/<name>/variants.json
+DAMAGE_RECORD = "damage.json"        # assets/damaged/<model>/<k>/damage.json
+TIMING_RECORD = "timing.json"        # assets/damaged/<model>/<k>/timing.json (left out of compat digests)
+TEXTURES_INDEX = "textures.json"     # assets/textures/textures.json
+LABELS_INDEX = "labels.json"         # assets/labels/labels.json
+ENVMAPS_INDEX = "envmaps.json"       # assets/envmaps/envmaps.json
+
+# --- per-scene files (in scenes/<split>/<scene_id>/) ---
+#: ``_complete.json`` is written last and marks a finished scene.
 COMPLETE = "_complete.json"
 ANNOTATIONS = "annotations.json"
+RGB = "rgb.png"
+DEPTH = "depth.exr"
+MASK = "mask.png"
 
 
 def scene_dir_rel(spec: dict) -> str:
@@ -41,7 +60,7 @@ def scene_dir_rel(spec: dict) -> str:
 
 
 def dataset_name(split: str) -> str:
-    return f"Parcel3D_{split}.json"
+    return f"{DATASET_PREFIX}{split}.json"
 
 
 def shard_name(k: int, n: int) -> str:

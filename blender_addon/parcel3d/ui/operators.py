@@ -5,6 +5,8 @@ from pathlib import Path
 import bpy
 from bpy.props import StringProperty
 
+from .reports import reports_errors
+
 
 def _select_only(context, objects) -> None:
     """Select ``objects`` (the first becomes active) and nothing else."""
@@ -138,18 +140,14 @@ class PARCEL3D_OT_make_variants(bpy.types.Operator):
         ob = context.active_object
         return ob is not None and ob.type == "MESH"
 
+    @reports_errors
     def execute(self, context):
         from ..bl.variants import make_variants
-        from ..core.errors import Parcel3DError
         from .recipe import gui_recipe
 
         settings = context.scene.parcel3d
-        try:
-            recipe = gui_recipe(context).with_values({"variants.per_model": settings.variants_per_model})
-            made = make_variants(context.active_object, recipe.seed, recipe.variants, recipe.catalog.cuboid)
-        except Parcel3DError as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
+        recipe = gui_recipe(context).with_values({"variants.per_model": settings.variants_per_model})
+        made = make_variants(context.active_object, recipe.seed, recipe.variants, recipe.catalog.cuboid)
         self.report({"INFO"}, f"Made {len(made)} variants of {context.active_object.name}")
         return {"FINISHED"}
 
@@ -202,29 +200,19 @@ class PARCEL3D_OT_simulate_damage(bpy.types.Operator):
                               f"{record['impact']['face']} ({len(record['attempts'])} tries)")
         return {"FINISHED"}
 
+    @reports_errors
     def execute(self, context):
         """Without a window (scripts, tests): run to the end, blocking."""
-        from ..core.errors import Parcel3DError
+        self._start(context)
+        while True:
+            try:
+                next(self._steps)
+            except StopIteration as done:
+                return self._finish(context, done.value)
 
-        try:
-            self._start(context)
-            while True:
-                try:
-                    next(self._steps)
-                except StopIteration as done:
-                    return self._finish(context, done.value)
-        except Parcel3DError as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
-
+    @reports_errors
     def invoke(self, context, event):
-        from ..core.errors import Parcel3DError
-
-        try:
-            self._start(context)
-        except Parcel3DError as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
+        self._start(context)
         wm = context.window_manager
         self._timer = wm.event_timer_add(0.05, window=context.window)
         wm.modal_handler_add(self)
@@ -279,15 +267,11 @@ class PARCEL3D_OT_apply_damage(bpy.types.Operator):
         ob = context.active_object
         return ob is not None and ob.get("parcel3d_damage") == "preview"
 
+    @reports_errors
     def execute(self, context):
         from ..bl.damage_gui import apply_damage
-        from ..core.errors import Parcel3DError
 
-        try:
-            damaged = apply_damage(context.active_object)
-        except Parcel3DError as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
+        damaged = apply_damage(context.active_object)
         _select_only(context, [damaged])
         self.report({"INFO"}, f"{damaged.name}: volume ratio {damaged['parcel3d_volume_ratio']:.3f}, "
                               f"impact on {damaged['parcel3d_impact_face']}")
@@ -305,18 +289,14 @@ class PARCEL3D_OT_save_damage_preset(bpy.types.Operator):
     def invoke(self, context, event):
         return context.window_manager.invoke_props_dialog(self)
 
+    @reports_errors
     def execute(self, context):
-        from ..core.errors import Parcel3DError
         from ..core.config.presets import USER_PREFIX
         from .damage_presets import load, with_overrides
         from .presets_store import save
 
         settings = context.scene.parcel3d
-        try:
-            path = save("damage", self.name, with_overrides(load(settings.damage_preset), settings))
-        except Parcel3DError as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
+        path = save("damage", self.name, with_overrides(load(settings.damage_preset), settings))
         settings.damage_preset = USER_PREFIX + self.name
         self.report({"INFO"}, f"Saved {path}")
         return {"FINISHED"}

@@ -2,6 +2,8 @@
 
 import bpy
 
+from .reports import reports_errors
+
 
 def _label_set(seed: int = 0):
     """The project's label set, drawn at first use into the data folder."""
@@ -102,15 +104,11 @@ class PARCEL3D_OT_clear_decals(bpy.types.Operator):
         ob = context.active_object
         return ob is not None and ob.get("parcel3d_decals", "[]") != "[]"
 
+    @reports_errors
     def execute(self, context):
         from ..bl.look_gui import clear_decals
-        from ..core.errors import Parcel3DError
 
-        try:
-            clear_decals(context.active_object)
-        except Parcel3DError as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
+        clear_decals(context.active_object)
         return {"FINISHED"}
 
 

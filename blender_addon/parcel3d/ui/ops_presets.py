@@ -3,6 +3,8 @@
 import bpy
 from bpy.props import EnumProperty, StringProperty
 
+from .reports import reports_errors
+
 _KINDS = [("damage", "Damage", ""), ("cardboard", "Cardboard", ""), ("scenes", "Scenes", "")]
 _SETTING = {"damage": "damage_preset", "cardboard": "cardboard_preset", "scenes": "scene_preset"}
 
@@ -21,15 +23,11 @@ class PARCEL3D_OT_import_preset(bpy.types.Operator):
         context.window_manager.fileselect_add(self)
         return {"RUNNING_MODAL"}
 
+    @reports_errors
     def execute(self, context):
-        from ..core.errors import Parcel3DError
         from .presets_store import import_file
 
-        try:
-            key = import_file(self.kind, bpy.path.abspath(self.filepath))
-        except Parcel3DError as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
+        key = import_file(self.kind, bpy.path.abspath(self.filepath))
         setattr(context.scene.parcel3d, _SETTING[self.kind], key)
         self.report({"INFO"}, f"Imported {self.kind} preset {key}")
         return {"FINISHED"}
@@ -51,8 +49,8 @@ class PARCEL3D_OT_export_preset(bpy.types.Operator):
         context.window_manager.fileselect_add(self)
         return {"RUNNING_MODAL"}
 
+    @reports_errors(OSError, message=lambda self, exc: f"{self.filepath}: {exc}")
     def execute(self, context):
-        from ..core.errors import Parcel3DError
         from .presets_store import export_file
 
         key = getattr(context.scene.parcel3d, _SETTING[self.kind])
@@ -61,11 +59,7 @@ class PARCEL3D_OT_export_preset(bpy.types.Operator):
         if key == FROM_PLAN:
             self.report({"ERROR"}, "Choose a scene preset to export (not 'From Plan')")
             return {"CANCELLED"}
-        try:
-            path = export_file(self.kind, key, bpy.path.abspath(self.filepath))
-        except (Parcel3DError, OSError) as exc:
-            self.report({"ERROR"}, f"{self.filepath}: {exc}")
-            return {"CANCELLED"}
+        path = export_file(self.kind, key, bpy.path.abspath(self.filepath))
         self.report({"INFO"}, f"Wrote {path}")
         return {"FINISHED"}
 

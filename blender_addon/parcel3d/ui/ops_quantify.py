@@ -2,6 +2,8 @@
 
 import bpy
 
+from .reports import reports_errors
+
 
 class PARCEL3D_OT_quantify_damage(bpy.types.Operator):
     """Compare the active damaged mesh with its original cuboid: colour its vertices by deformation (red = dent,
@@ -16,16 +18,12 @@ class PARCEL3D_OT_quantify_damage(bpy.types.Operator):
         ob = context.active_object
         return ob is not None and ob.type == "MESH" and "parcel3d_frame" not in ob  # not a drop in progress
 
+    @reports_errors
     def execute(self, context):
-        from ..core.errors import Parcel3DError
-
         try:
             from ..bl.quantify import quantify_object
 
             summary = quantify_object(context.active_object)
-        except Parcel3DError as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
         except ImportError as exc:
             self.report({"ERROR"}, f"Quantify needs {exc.name or 'scikit-learn'} in Blender's Python: install the "
                                    "Parcel3D extension built with its wheels (make addon)")

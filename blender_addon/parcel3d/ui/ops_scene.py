@@ -5,6 +5,8 @@ from pathlib import Path
 import bpy
 from bpy.props import StringProperty
 
+from .reports import reports_errors
+
 
 def read_spec(path: str, line: int) -> tuple[dict, Path]:
     """(spec, its release folder): spec number ``line`` (1-based) of a .jsonl file, or the spec
@@ -54,17 +56,13 @@ class PARCEL3D_OT_load_scene_spec(bpy.types.Operator):
     def poll(cls, context):
         return bool(context.scene.parcel3d.spec_path)
 
+    @reports_errors
     def execute(self, context):
         from ..bl.spec_gui import load_spec
-        from ..core.errors import Parcel3DError
 
         source = context.scene
         settings = source.parcel3d
-        try:
-            scene = load_spec(*read_spec(settings.spec_path, settings.spec_line), context)
-        except Parcel3DError as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
+        scene = load_spec(*read_spec(settings.spec_path, settings.spec_line), context)
         carry_settings(source, scene)
         self.report({"INFO"}, f"Loaded {scene.name}")
         return {"FINISHED"}
@@ -123,19 +121,15 @@ class PARCEL3D_OT_save_scene_spec(bpy.types.Operator):
         context.window_manager.fileselect_add(self)
         return {"RUNNING_MODAL"}
 
+    @reports_errors(OSError)
     def execute(self, context):
         from ..bl.spec_gui import spec_from_scene
-        from ..core.errors import Parcel3DError
         from ..core.io.atomic import write_text_atomic
         from ..core.scenes.spec import spec_line
 
-        try:
-            spec = spec_from_scene(context.scene)
-            path = Path(bpy.path.abspath(self.filepath))
-            write_text_atomic(path, spec_line(spec))
-        except (Parcel3DError, OSError) as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
+        spec = spec_from_scene(context.scene)
+        path = Path(bpy.path.abspath(self.filepath))
+        write_text_atomic(path, spec_line(spec))
         self.report({"INFO"}, f"Wrote {path} (render it with: python -m farm render --specs {path} --out DIR)")
         return {"FINISHED"}
 
@@ -175,7 +169,9 @@ class PARCEL3D_OT_render_scene_spec(bpy.types.Operator):
             wm.progress_end()
         if note:
             self.report({"WARNING"}, note)
-        rgb = folder / "rgb.png"
+        from ..core.layout import RGB
+
+        rgb = folder / RGB
         image = bpy.data.images.load(str(rgb), check_existing=False)
         image.name = f"Parcel3D {spec['scene_id']}"
         for area in (context.screen.areas if context.screen else []):

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import layout
 from ..config.recipe import VariantSettings
 from ..io.atomic import link_or_copy, write_text_atomic
 from ..errors import MeshError, Parcel3DError
@@ -91,7 +92,7 @@ def build_model_variants(entry: dict, files: dict[str, str], out_dir: os.PathLik
     (record, was_skipped).
     """
     folder = Path(out_dir) / entry["name"]
-    record_path = folder / "variants.json"
+    record_path = folder / layout.VARIANTS_RECORD
     key = content_key({"stage": VARIANTS_STAGE, "model": entry["name"], "seed": int(seed), "params": asdict(params),
                        "sources": {role: f["sha256"] for role, f in sorted(entry["files"].items())
                                    if role in ("mesh", "mtl", "texture")}, "obb": entry["obb"]})

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import layout
 from ..assets.records import current_record, write_record
 from ..config.recipe import DamageSettings
 from ..geometry.mesh import checked_trimesh
@@ -45,7 +46,7 @@ def damage_steps(item: dict, *, out, preset: dict, settings: DamageSettings, see
     window, preview = settings.window, render_preview is not None
     folder = item_folder(out, item)
     key = damage_key(item, preset, settings, seed)
-    record_path = folder / "damage.json"
+    record_path = folder / layout.DAMAGE_RECORD
     old = current_record(record_path, key)
     if old is not None and (not preview or (folder / "preview.png").is_file()):
         return {**old, "skipped": True}
@@ -128,4 +129,4 @@ def run_to_end(steps) -> dict:
 
 def write_timing(folder: Path, seconds: float) -> None:
     """Seconds go to a sidecar, so model.obj and damage.json are byte-identical for the same input."""
-    write_json_atomic(Path(folder) / "timing.json", {"seconds": round(seconds, 3)})
+    write_json_atomic(Path(folder) / layout.TIMING_RECORD, {"seconds": round(seconds, 3)})

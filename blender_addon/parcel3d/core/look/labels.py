@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
+from .. import layout
 from . import code128
 from ..io.atomic import write_bytes_atomic
 from ..io.hashing import content_key
@@ -170,7 +171,7 @@ SET_COUNTS = {"shipping": 30, "fragile": 16, "logos": 50}
 def label_set_is_current(out: Path, seed: int, shipping: int = SET_COUNTS["shipping"],
                          fragile: int = SET_COUNTS["fragile"], logos: int = SET_COUNTS["logos"]) -> bool:
     key = label_set_key(seed, {"shipping": shipping, "fragile": fragile, "logos": logos})
-    return current_record(Path(out) / "labels.json", key) is not None
+    return current_record(Path(out) / layout.LABELS_INDEX, key) is not None
 
 
 def write_label_set(out: Path, seed: int, shipping: int = SET_COUNTS["shipping"], fragile: int = SET_COUNTS["fragile"],
@@ -178,7 +179,7 @@ def write_label_set(out: Path, seed: int, shipping: int = SET_COUNTS["shipping"]
     """``out/{shipping,fragile,logos}/NNN.png`` plus ``out/labels.json`` (the stage record, written
     last); a set whose record has this key and intact files is kept as it is."""
     out = Path(out)
-    index_path = out / "labels.json"
+    index_path = out / layout.LABELS_INDEX
     counts = {"shipping": shipping, "fragile": fragile, "logos": logos}
     key = label_set_key(seed, counts)
     done = current_record(index_path, key)

@@ -1,4 +1,4 @@
-"""UV-space texture tools: island masks and extrapolation beyond the islands.
+"""UV-space texture tools: extrapolation beyond the UV islands (their mask: ``surface_texture.rasterize_uv``).
 
 A damaged parcel keeps its original texture through transferred UVs; texels outside the original
 UV islands would show as black seams once mip-mapping or the new triangles sample them, so they
@@ -9,19 +9,7 @@ are filled outward, ring by ring, with the average of their already-filled neigh
 from __future__ import annotations
 
 import numpy as np
-from PIL import Image, ImageDraw
 from scipy import ndimage
-
-
-def island_mask(uvs: np.ndarray, face_uvs: np.ndarray, size: tuple[int, int]) -> np.ndarray:
-    """(h, w) bool: texels covered by the UV triangles (v up, as in OBJ/Blender)."""
-    w, h = size
-    img = Image.new("L", (w, h))
-    draw = ImageDraw.Draw(img)
-    px = np.stack([np.asarray(uvs)[:, 0] * w - 0.5, (1.0 - np.asarray(uvs)[:, 1]) * h - 0.5], axis=1)
-    for tri in np.asarray(face_uvs):
-        draw.polygon([tuple(px[i]) for i in tri], fill=1)
-    return np.asarray(img).astype(bool)
 
 
 def extrapolate(image: np.ndarray, known: np.ndarray, max_rings: int | None = None) -> np.ndarray:

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw
 
+from .. import layout
 from ..geometry.cuboid_frame import CUBOID_EDGES
 
 # front face (x = +L/2 side: corners 1, 2, 5, 6) drawn in a second colour so orientation shows
@@ -27,7 +28,7 @@ def draw_box(image: Image.Image, keypoints: list[float], tight=None, width: int 
 
 
 def annotated_scene(scene_folder: Path, record: dict) -> Image.Image:
-    img = Image.open(Path(scene_folder) / "rgb.png")
+    img = Image.open(Path(scene_folder) / layout.RGB)
     for ann in record["annotations"]:
         img = draw_box(img, ann["keypoints"], ann["bbox2D_tight"])
     return img

@@ -9,7 +9,6 @@ the faulty value (the merged JSON's annotation, or a scene file) and the field.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -17,11 +16,13 @@ import trimesh
 from PIL import Image
 from scipy import ndimage
 
+from .. import layout
 from ..errors import Parcel3DError
 from ..geometry import raster
 from ..geometry.camera import OMNI_TO_PIX3D, project, world_to_omni
 from ..geometry.cuboid_frame import corners_object
 from ..io import binvox, exr
+from ..io.jsonfile import read_json_object
 from ..io.objio import read_obj
 from ..tolerances import (CORNER_BLOCK, CORNER_TOL_M, DAMAGED_INSIDE_TOL, DEPTH_ERROR_ABS_TOL, DEPTH_ERROR_REL_TOL,
                           DEPTH_REL_TOL, FRACTION_TOL, INTACT_FILL_TOL, K_TOL, OFF_AXIS_MIN_PIXELS,
@@ -64,7 +65,7 @@ def check_record(release: Path, image: dict, ann: dict, where: str | None = None
     mask = rle.decode(ann["segmentation"])
     if int(mask.sum()) != ann["area"]:
         bad(f"area {ann['area']} differs from the segmentation's pixel count {int(mask.sum())}")
-    mask_file = scene / "mask.png"
+    mask_file = scene / layout.MASK
     ids = np.asarray(Image.open(release / mask_file))
     if ids.shape != (h, w):
         bad(f"mask.png is {ids.shape[1]}x{ids.shape[0]}, the image record says {w}x{h}", mask_file.as_posix())
@@ -186,7 +187,7 @@ def _z_or_ray(ratio: np.ndarray, stretch: np.ndarray) -> tuple[float, float]:
 
 def _check_depth(release, scene, image, ann, mask, ids, ref, K, where) -> list[str]:
     out = []
-    depth_file = (scene / "depth.exr").as_posix()
+    depth_file = (scene / layout.DEPTH).as_posix()
     depth = exr.read_depth(release / depth_file)
     w, h = int(image["width"]), int(image["height"])
     if depth.shape != (h, w):
@@ -220,8 +221,8 @@ def _check_depth(release, scene, image, ann, mask, ids, ref, K, where) -> list[s
 def _check_floor_depth(release, scene, depth_file, depth, ids, K) -> list[str]:
     """With a floor (z = 0 in the world), its depth at the image corners, where ray and z differ most."""
     try:
-        spec = json.loads((release / scene / "annotations.json").read_text(encoding="utf-8"))["spec"]
-    except (OSError, ValueError, KeyError):
+        spec = read_json_object(release / scene / layout.ANNOTATIONS, "scene annotations")["spec"]
+    except (Parcel3DError, KeyError):
         return []
     if not spec.get("effects", {}).get("floor"):
         return []
@@ -371,12 +372,16 @@ def validate_release(release: Path, datasets: Path | None = None) -> tuple[int, 
     """(records checked, problems) over every ``Parcel3D_<split>.json`` of a release (found in
     ``datasets``, by default the release folder itself)."""
     release = Path(release)
-    files = sorted(Path(datasets or release).glob("Parcel3D_*.json"))
+    files = sorted(Path(datasets or release).glob(layout.DATASET_GLOB))
     if not files:
         return 0, [f"{release}: no Parcel3D_<split>.json (run merge first)"]
     checked, problems = 0, []
     for f in files:
-        data = json.loads(f.read_text(encoding="utf-8"))
+        try:
+            data = read_json_object(f, "annotations file")
+        except Parcel3DError as exc:
+            problems.append(str(exc))
+            continue
         checked += len(data["annotations"])
         problems += validate_dataset(release, data, f.name)
     return checked, problems

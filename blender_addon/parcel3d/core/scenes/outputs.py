@@ -20,11 +20,9 @@ from ..geometry import raster
 from ..geometry.camera import intrinsics, world_to_omni
 from ..io.atomic import link_or_copy, write_bytes_atomic, write_json_atomic, write_text_atomic
 from ..io.hashing import sha256_file
-from ..layout import ANNOTATIONS, COMPLETE, scene_dir_rel
+from ..layout import ANNOTATIONS, COMPLETE, DEPTH, MASK, scene_dir_rel
 from ..io.objio import read_obj, write_obj
 from ..release.omni3d import annotation_record, image_record
-
-VOXEL_RES = 32
 
 
 def camera_of(spec: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -84,7 +82,7 @@ def finalize_rgb(rgb_path: Path, noise_sigma: float, seed: int) -> float:
     return clipped_fraction(img)
 
 
-def binvox_bytes(vertices: np.ndarray, faces: np.ndarray, dims, res: int = VOXEL_RES) -> bytes:
+def binvox_bytes(vertices: np.ndarray, faces: np.ndarray, dims, res: int) -> bytes:
     """Occupancy of the GT mesh on a res^3 grid centred on its box, spanning the box's largest edge
     (binvox), or the mesh where it reaches further (a damaged parcel bulging a little out of its box).
 
@@ -93,6 +91,7 @@ def binvox_bytes(vertices: np.ndarray, faces: np.ndarray, dims, res: int = VOXEL
     vertices : (n, 3) float, the GT mesh in the object frame (metres)
     faces : (m, 3) int
     dims : [W, H, L] of its box
+    res : cells per side (the spec's ``render.voxel_res``)
 
     A voxel is occupied when the surface passes through it (dense surface samples) or it is
     enclosed: solid for closed meshes, a shell for open ones. The header follows the binvox
@@ -126,7 +125,8 @@ def write_gt_model(spec: dict, files, folder: Path) -> tuple[np.ndarray, np.ndar
               face_uvs=obj.face_uvs, mtllib="model.mtl", material="material_0",
               header="Parcel3D GT mesh in the object (box) frame: x = L, y = H (down), z = W; metres")
     write_bytes_atomic(model_dir / "model.binvox",
-                       binvox_bytes(local, obj.faces, spec["target"]["box"]["dimensions"]))
+                       binvox_bytes(local, obj.faces, spec["target"]["box"]["dimensions"],
+                                    spec["render"]["voxel_res"]))
     return local, obj.faces
 
 
@@ -152,8 +152,8 @@ def finish_scene(spec: dict, files, folder: Path, full_ids: np.ndarray, target_i
     """
     folder = Path(folder)
     depth = np.where(depth >= exr.BACKGROUND_DEPTH, np.inf, depth).astype(np.float32)
-    write_bytes_atomic(folder / "mask.png", mask_png(full_ids))
-    exr.write_depth(folder / "depth.exr", depth)
+    write_bytes_atomic(folder / MASK, mask_png(full_ids))
+    exr.write_depth(folder / DEPTH, depth)
     local, faces = write_gt_model(spec, files, folder)
     visible = full_ids == spec["target"]["instance_id"]
     unoccluded = int((target_ids == spec["target"]["instance_id"]).sum())

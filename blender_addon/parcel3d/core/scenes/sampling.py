@@ -312,7 +312,7 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
         "effects": effects,
         "render": {"width": width, "height": height, "samples": render.samples, "seed": scene_seed % 65536,
                    "adaptive_threshold": float(render.adaptive_threshold), "denoise": render.denoise,
-                   "threads": render.threads},
+                   "threads": render.threads, "voxel_res": render.voxel_res},
         "occlusion": {"max": float(occ_p["max"]), "precheck_visibility": round(vis, 6),
                       "precheck_attempts": attempts, "distractors_dropped": count - len(layout.placed),
                       "render_resamples": int(occ_p["render_resamples"]),

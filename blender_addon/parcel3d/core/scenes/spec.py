@@ -17,7 +17,7 @@ from ..io.hashing import canonical_json, content_key
 from ..io.jsonfile import loads_strict
 from ..names import SPLITS, check_scene_id
 
-SPEC_VERSION = 2
+SPEC_VERSION = 3  # 3: render.voxel_res
 
 _NUM = (int, float)
 _ID = str
@@ -38,7 +38,7 @@ CAMERA = {"elevation_deg": _NUM, "azimuth_deg": _NUM, "distance_m": _NUM, "focal
           "fill": _NUM, "roll_deg": _NUM, "truncation_target": _OPT_NUM, "look_at": list, "jitter_m": list,
           "matrix": list}
 RENDER = {"width": int, "height": int, "samples": int, "seed": int, "adaptive_threshold": _NUM, "denoise": bool,
-          "threads": int}
+          "threads": int, "voxel_res": int}
 ENV_MAP = {"kind": str, "asset": _ID, "strength": _NUM, "rotation_deg": _NUM, "normalised_from": _OPT_NUM}
 ENV_SKY = {"kind": str, "sun_elevation_deg": _NUM, "sun_azimuth_deg": _NUM, "strength": _NUM, "rotation_deg": _NUM}
 OCCLUSION = {"max": _NUM, "precheck_visibility": _NUM, "precheck_attempts": int, "distractors_dropped": int,
@@ -170,6 +170,7 @@ def validate_spec(spec: dict, source=None) -> dict:
     _range(r["samples"], 1, MAX_SAMPLES, "render.samples", source)
     _range(r["adaptive_threshold"], 0, 1, "render.adaptive_threshold", source)
     _range(r["threads"], 0, 1024, "render.threads", source)
+    _range(r["voxel_res"], 8, 256, "render.voxel_res", source)
     _range(r["seed"], 0, 2**31 - 1, "render.seed", source)  # Cycles' seed is a 32-bit int
     fx = spec["effects"]
     _check(fx, EFFECTS, "effects", source)
