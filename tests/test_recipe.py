@@ -114,3 +114,18 @@ def test_voxel_resolution_is_a_recipe_key_recorded_in_the_spec():
         inside = [np.abs(centres) < h for h in (0.2, 0.1, 0.15)]
         expected = inside[0][:, None, None] & inside[1][None, :, None] & inside[2][None, None, :]
         assert (vox.grid & expected).sum() == expected.sum()
+
+
+def test_the_documented_keys_are_the_recipes():
+    """docs/commands.md lists every key as `python -m farm keys` prints it: the doc cannot drift."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parent.parent
+    printed = subprocess.run([sys.executable, "-m", "farm", "keys"], cwd=repo, capture_output=True, text=True,
+                             timeout=120)
+    assert printed.returncode == 0, printed.stderr
+    assert printed.stdout == manifest.keys_table()
+    assert len(printed.stdout.splitlines()) == len(declared()) + 2
+    assert manifest.keys_table() in (repo / "docs" / "commands.md").read_text(encoding="utf-8")

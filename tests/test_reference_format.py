@@ -6,7 +6,7 @@ import pytest
 
 pytestmark = pytest.mark.blender
 
-# DESIGN.md replaces the reference's constants by measurements, which changes these JSON types:
+# Our format replaces the reference's constants by measurements, which changes these JSON types:
 MEASURED = {
     "visibility": (bool, float),        # a fraction instead of True
     "truncation": (int, float),         # a fraction instead of 0

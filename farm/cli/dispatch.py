@@ -90,6 +90,11 @@ def dispatch(args) -> int:
         else:
             release_cmds.run_preview(args.out, args.count)
         return 0
+    if args.command == "keys":
+        from parcel3d.core.config.manifest import keys_table
+
+        print(keys_table(), end="")
+        return 0
     if args.command == "render":
         return _render(args)
     if args.command == "devices":

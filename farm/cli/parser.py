@@ -22,6 +22,7 @@ stages (each idempotent and resumable):
   lookbook    contact sheet of baked boards and decorated parcels under two env maps
   labels      decal artwork: shipping labels with scannable barcodes, fragile labels, logos
   envmaps     twelve authored environment maps (six rooms by day and by night; 2048x1024 EXR)
+  keys        every recipe key (manifest / --set): default, type and range, help
   plan        missing asset stages, then every scene spec -> OUT/specs/scenes.jsonl
   render      render a shard of the specs (one persistent Blender session)
   devices     the GPUs Blender sees and what render.device = cpu | gpu | auto would render on
@@ -185,6 +186,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--samples", type=_int_in(1, 4096), default=4, help="Cycles samples, OIDN-denoised (default: %(default)s)")
     p.add_argument("--sheet", action="store_true", help="also write OUT/contact_sheet.png (all maps, tone-mapped)")
     _workers_arg(p)
+
+    sub.add_parser("keys", help="every recipe key: default, type and range, help (a Markdown table)",
+                   description="Print every key a manifest or --set may change, with its default, type, range "
+                               "and one line of help: the table of docs/commands.md, from core/config/recipe.py.")
 
     p = sub.add_parser("plan", help="asset stages that are missing, then every scene spec",
                        description="Run catalog and variants where missing, then sample scenes.per_group scenes per "

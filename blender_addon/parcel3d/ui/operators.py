@@ -212,12 +212,10 @@ class PARCEL3D_OT_simulate_damage(bpy.types.Operator):
 
     @reports_errors
     def invoke(self, context, event):
+        from .reports import begin_modal
+
         self._start(context)
-        wm = context.window_manager
-        self._timer = wm.event_timer_add(0.05, window=context.window)
-        wm.modal_handler_add(self)
-        wm.progress_begin(0, 1000)
-        return {"RUNNING_MODAL"}
+        return begin_modal(self, context, 0.05)
 
     def modal(self, context, event):
         import time

@@ -108,12 +108,10 @@ class PARCEL3D_OT_farm_job(bpy.types.Operator):
         return self._finish(context, job)
 
     def invoke(self, context, event):
+        from .reports import begin_modal
+
         self._start(context)
-        wm = context.window_manager
-        self._timer = wm.event_timer_add(0.5, window=context.window)
-        wm.modal_handler_add(self)
-        wm.progress_begin(0, 1000)
-        return {"RUNNING_MODAL"}
+        return begin_modal(self, context, 0.5)
 
     def modal(self, context, event):
         job = _JOBS.get("job")

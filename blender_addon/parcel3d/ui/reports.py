@@ -1,5 +1,5 @@
-"""One error report for every operator: a Parcel3DError (one line naming the file and the problem) becomes an
-ERROR report and {"CANCELLED"} instead of a traceback."""
+"""Operators' shared behaviour: one error report (a Parcel3DError, one line naming the file and the
+problem, becomes an ERROR report and {"CANCELLED"} instead of a traceback) and one way to start a modal run."""
 
 import functools
 
@@ -40,3 +40,13 @@ def _decorate(fn, extra: tuple, message):
         def wrapper(self, *args):
             return run(self, *args)
     return functools.wraps(fn)(wrapper)
+
+
+def begin_modal(operator, context, interval_s: float) -> set:
+    """Run ``operator`` modally: a timer every ``interval_s`` seconds, the window manager's progress
+    bar (0..1000) until the operator ends it. Returns what ``invoke`` returns."""
+    wm = context.window_manager
+    operator._timer = wm.event_timer_add(interval_s, window=context.window)
+    wm.modal_handler_add(operator)
+    wm.progress_begin(0, 1000)
+    return {"RUNNING_MODAL"}

@@ -1,4 +1,4 @@
-"""Groups of near-duplicate picked models (by brand and category); splits live in :mod:`splits`."""
+"""Groups of near-duplicate picked models (by brand and category); splits live in :mod:`parcel3d.core.assets.splits`."""
 
 from __future__ import annotations
 

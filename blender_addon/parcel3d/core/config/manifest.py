@@ -9,6 +9,7 @@ runs. :func:`load_recipe` returns the frozen :class:`~.recipe.Recipe` every stag
 from __future__ import annotations
 
 import copy
+import json
 import math
 import os
 from pathlib import Path
@@ -185,3 +186,14 @@ def release_manifest(recipe: Recipe) -> dict:
         section, leaf = key.split(".")
         out[section][leaf] = []
     return out
+
+
+def keys_table() -> str:
+    """Every recipe key as a Markdown table (key, default, type and range, help): the reference in
+    docs/commands.md is this table (a test keeps them equal)."""
+    rows = ["| key | default | type and range | what it does |", "| --- | --- | --- | --- |"]
+    for key, f in declared().items():
+        default = Recipe().get(key)
+        shown = "`" + json.dumps(default) + "`"
+        rows.append(f"| `{key}` | {shown} | {f.metadata['check'].describe()} | {f.metadata['help']} |")
+    return "\n".join(rows) + "\n"

@@ -165,9 +165,9 @@ class RenderSettings:
     denoise: bool = setting(False, Bool(), "OpenImageDenoise on the render")
     threads: int = setting(0, Int(0, 1024), "Cycles threads per worker (0: the worker's share of the cores)")
     device: str = setting("cpu", Str("text", DEVICES),
-                          "cpu | gpu | auto (cpu by default, so a release is reproducible on any node)")
+                          "render device (cpu by default, so a release is reproducible on any node)")
     voxel_res: int = setting(32, Int(8, 256), "binvox occupancy grid of each GT mesh: cells per side")
-    envmap_cache_mib: float = setting(1024.0, Num(0.0, 1 << 20),
+    envmap_cache_mib: float = setting(1024.0, Num(0.0, 1_000_000.0),
                                       "decoded env maps a worker keeps between scenes (MiB; 0: none)")
     cores_per_worker: int = setting(8, Int(1, 1024),
                                     "render workers by default: one per this many cores (Cycles uses the threads)")

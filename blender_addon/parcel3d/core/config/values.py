@@ -25,6 +25,9 @@ class Int:
             return None, f"must be within [{self.lo}, {self.hi}], got {v}"
         return v, None
 
+    def describe(self) -> str:
+        return f"integer in [{self.lo}, {self.hi}]"
+
 
 @dataclass(frozen=True)
 class Num:
@@ -42,6 +45,9 @@ class Num:
             return None, f"must be within {bracket}{self.lo:g}, {self.hi:g}], got {v:g}"
         return float(v), None
 
+    def describe(self) -> str:
+        return f"number in {'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}]"
+
 
 PROB = Num(0.0, 1.0)
 
@@ -50,6 +56,9 @@ PROB = Num(0.0, 1.0)
 class Bool:
     def check(self, v):
         return (v, None) if isinstance(v, bool) else (None, f"must be true or false, got {show_value(v)}")
+
+    def describe(self) -> str:
+        return "true or false"
 
 
 @dataclass(frozen=True)
@@ -71,6 +80,12 @@ class Str:
             return None, f"must be one of {', '.join(self.choices)}, got {v!r}"
         return v, None
 
+    def describe(self) -> str:
+        if self.choices:
+            return "one of " + ", ".join(f"`{c}`" for c in self.choices)
+        return {"component": "a name (`[A-Za-z0-9._-]`)", "preset": "a preset name or `user:NAME` (never a path)"
+                }.get(self.kind, "text")
+
 
 @dataclass(frozen=True)
 class Range:
@@ -90,6 +105,9 @@ class Range:
         if out[0] > out[1]:
             return None, f"must have low <= high, got {show_value(v)}"
         return out, None
+
+    def describe(self) -> str:
+        return f"[low, high], low <= high, each an {self.item.describe()}".replace("an number", "a number")
 
 
 @dataclass(frozen=True)
@@ -113,6 +131,11 @@ class StrList:
         if len(set(v)) != len(v):
             return None, f"names an entry twice: {show_value(v)}"
         return list(v), None
+
+    def describe(self) -> str:
+        if self.choices:
+            return "a list of " + ", ".join(f"`{c}`" for c in self.choices)
+        return {"path": "a list of paths", "preset": "a list of preset names"}.get(self.kind, "a list of names")
 
 
 def show_value(v) -> str:
