@@ -135,7 +135,7 @@ def test_farm_render_auto_says_so_once_and_gpu_is_a_one_line_error(planned, spec
     out = copy_release(planned, tmp_path / "rel")
     write_specs([specs[0]], out / "specs" / "scenes.jsonl")
     manifest = json.loads((out / "specs" / "manifest.json").read_text())
-    manifest = manifest.with_values({"render.device": "gpu"})  # the plan's choice
+    manifest["render"]["device"] = "gpu"  # the plan's choice
     (out / "specs" / "manifest.json").write_text(json.dumps(manifest))
     env_cmd = [sys.executable, "-m", "farm", "render", "--out", str(out)]
     failed = subprocess.run(env_cmd, cwd=REPO, capture_output=True, text=True, timeout=300)

@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import resource
 import signal
 import subprocess
@@ -158,7 +159,11 @@ def test_crashed_worker_is_restarted_and_its_scene_retried(reference, spec_file,
     os.kill(workers[0], signal.SIGKILL)
     stdout, _ = proc.communicate(timeout=600)
     assert proc.returncode == 0, stdout
-    assert "render: 6 rendered, 0 already done, 0 failed" in stdout
+    # the killed worker may have finished its scene before its answer reached the pool: the retry then
+    # finds it done (a scene is done by its marker, never by the message)
+    counts = re.search(r"render: (\d+) rendered, (\d+) already done, (\d+) failed", stdout)
+    assert counts and int(counts[1]) + int(counts[2]) == 6 and int(counts[3]) == 0, stdout
+    assert int(counts[2]) <= 1
     assert outputs(tmp_path) == reference
 
 

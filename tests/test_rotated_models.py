@@ -53,7 +53,7 @@ def test_the_pack_has_rotated_boxes_and_the_catalog_finds_their_axes(sample_cata
         assert sorted(j) == [0, 1, 2]
         assert np.allclose(np.asarray(m["obb"]["extents"]), extents[j], atol=1e-4)
         # and the mesh really is rotated in its file: its axis-aligned box is much larger than its OBB
-        v = read_obj(sample_pack / m["files"]["mesh"]["path"]["removeprefix"]("gso:")).vertices
+        v = read_obj(sample_pack / m["files"]["mesh"]["path"].removeprefix("gso:")).vertices
         assert np.prod(np.ptp(v, axis=0)) > 1.2 * np.prod(extents)
 
 

@@ -18,6 +18,7 @@ import bpy
 import numpy as np
 
 from ..core.envmaps.rooms import ROOMS
+from ..core.io.exr import strip_volatile_metadata
 from .compat import new_world, set_output_format
 from .envmap_geometry import (Room, bookshelf, desk, door, floor_lines, lamps, pallet, picture, plant, rack, shell, sofa, window)
 from .envmap_materials import FLOORS_PAVING
@@ -280,5 +281,6 @@ def render_envmap(name: str, path: Path, size=(2048, 1024), samples: int = 4) ->
     tmp = path.with_name(f".{path.stem}.partial.exr")
     scene.render.filepath = str(tmp)
     bpy.ops.render.render(write_still=True)
+    strip_volatile_metadata(tmp)  # Cycles' render times: the same map must give the same bytes
     tmp.replace(path)
     return path

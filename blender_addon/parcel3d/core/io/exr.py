@@ -31,6 +31,30 @@ def write_depth(path: os.PathLike | str, depth: np.ndarray) -> None:
             tmp.unlink()
 
 
+#: Header attributes a renderer adds that vary from run to run (Cycles' render and sync times):
+#: dropped so the same render gives the same bytes, and so the same content hash.
+VOLATILE_PREFIXES = ("cycles.",)
+
+
+def strip_volatile_metadata(path: os.PathLike | str) -> None:
+    """Rewrite a single-part EXR without the attributes of :data:`VOLATILE_PREFIXES`, pixels,
+    channels and compression unchanged (in place, atomically)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}.exr")
+    try:
+        with OpenEXR.File(str(path)) as f:
+            header = {k: v for k, v in f.header().items() if not k.startswith(VOLATILE_PREFIXES)}
+            channels = {name: np.array(c.pixels) for name, c in f.channels().items()}
+        with OpenEXR.File(header, channels) as out:
+            out.write(str(tmp))
+        os.replace(tmp, path)
+    except Exception as exc:  # OpenEXR raises RuntimeError/OSError with varying text
+        raise WriteError(path, f"cannot rewrite EXR: {' '.join(str(exc).split()) or type(exc).__name__}") from None
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
 def read_channels(path: os.PathLike | str) -> dict[str, np.ndarray]:
     """Every channel of every part of an EXR, by full name (``Layer.Pass.Channel``)."""
     try:
