@@ -50,3 +50,43 @@ def test_no_blender_import_statements_in_core():
     pattern = re.compile(r"^\s*(import|from)\s+(bpy|mathutils|bmesh)\b", re.M)
     offenders = [p.name for p in CORE.rglob("*.py") if pattern.search(p.read_text())]
     assert offenders == []
+
+
+def _imports(path, package: str) -> set[str]:
+    """Absolute names of every module ``path`` imports (relative imports resolved from ``package``)."""
+    import ast
+
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                name = ".".join(base + ([node.module] if node.module else []))
+            else:
+                name = node.module or ""
+            out.add(name)
+            out |= {f"{name}.{a.name}" for a in node.names}
+    return out
+
+
+def test_import_layers_point_down_only():
+    """ui -> bl -> core; farm -> bl, core: core imports neither bl, ui nor farm; bl neither ui nor farm;
+    the farm never the ui."""
+    addon = REPO / "blender_addon"
+    forbidden = {"core": ("parcel3d.bl", "parcel3d.ui", "farm"), "bl": ("parcel3d.ui", "farm"),
+                 "farm": ("parcel3d.ui",)}
+    offenders, checked = [], 0
+    for layer, banned in forbidden.items():
+        root = REPO / "farm" if layer == "farm" else addon / "parcel3d" / layer
+        for path in root.rglob("*.py"):
+            rel = path.relative_to(REPO if layer == "farm" else addon).with_suffix("")
+            parts = list(rel.parts)
+            package = ".".join(parts if parts[-1] == "__init__" else parts[:-1]).removesuffix(".__init__")
+            for name in _imports(path, package):
+                if any(name == b or name.startswith(b + ".") for b in banned):
+                    offenders.append(f"{path.relative_to(REPO)}: imports {name}")
+            checked += 1
+    assert checked > 150
+    assert offenders == []
