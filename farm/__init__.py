@@ -21,8 +21,28 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 # one per scene) synchronises the extensions folder's installed wheels with the extensions enabled
 # after the reset -- none -- and so deletes the wheels of the user's extensions, this add-on's
 # included, from under a running Blender. (The bpy wheel shares Blender's user folders.)
-os.environ.setdefault("BLENDER_USER_EXTENSIONS", os.path.join(
-    __import__("tempfile").gettempdir(), f"parcel3d-{getattr(os, 'getuid', lambda: 'user')()}", "blender-extensions"))
+def _private_temp_folder() -> str:
+    """``$TMPDIR/parcel3d-<uid>``, made by us and ours alone (0700): a folder someone else planted there
+    (or a symlink to elsewhere) is never written through; a fresh private folder is used instead."""
+    import stat
+    import tempfile
+
+    uid = getattr(os, "getuid", lambda: None)()
+    path = os.path.join(tempfile.gettempdir(), f"parcel3d-{uid if uid is not None else 'user'}")
+    try:
+        os.mkdir(path, 0o700)
+    except FileExistsError:
+        pass
+    except OSError:
+        return tempfile.mkdtemp(prefix="parcel3d-")
+    info = os.lstat(path)
+    if not stat.S_ISDIR(info.st_mode) or (uid is not None and (info.st_uid != uid or info.st_mode & 0o022)):
+        return tempfile.mkdtemp(prefix="parcel3d-")
+    return path
+
+
+if "BLENDER_USER_EXTENSIONS" not in os.environ:
+    os.environ["BLENDER_USER_EXTENSIONS"] = os.path.join(_private_temp_folder(), "blender-extensions")
 
 from .paths import ADDON_DIR, BUNDLED_IN  # noqa: E402
 

@@ -73,3 +73,18 @@ def test_the_plan_stamp_follows_the_sampling_code(tmp_path, monkeypatch):
     assert "OCCLUDER_TOL = 0.02" in placement.read_text()
     placement.write_text(placement.read_text().replace("OCCLUDER_TOL = 0.02", "OCCLUDER_TOL = 0.03"))
     assert sampling_code() != here
+
+
+def test_a_bad_preset_stops_the_plan_before_any_stage(sample_pack, tmp_path):
+    """A user preset that does not exist, or a shipped one with a bad value, is reported before the catalog runs."""
+    base = [sys.executable, "-m", "farm", "plan", "--out", str(tmp_path / "rel"), "--workers", "1",
+            "--set", f'assets.gso=["{sample_pack}"]']
+    for extra, says in ((["--set", "damage.preset=user:no_such_preset"], "no_such_preset"),
+                        (["--set", "textures.presets=[\"user:nor_this_one\"]"], "nor_this_one")):
+        proc = subprocess.run(base + extra, cwd=REPO, capture_output=True, text=True, timeout=120,
+                              env={**__import__("os").environ, "PARCEL3D_DATA": str(tmp_path / "data")})
+        assert proc.returncode == 1, proc.stdout + proc.stderr
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error: ") and says in lines[0], proc.stderr
+        assert not (tmp_path / "rel" / "catalog.json").exists()  # nothing ran
+        assert "catalog:" not in proc.stdout

@@ -124,6 +124,21 @@ def _look_assets(recipe: Recipe, out: Path, workers: int, stats: dict) -> tuple[
     return boards, labels
 
 
+def check_presets(recipe: Recipe) -> dict:
+    """Load and check every preset the recipe names (scene, damage, cardboard; shipped or ``user:``)
+    before any stage runs; returns the scene preset."""
+    from parcel3d.core.damage.drop import check_preset as check_damage_preset
+
+    from .textures import load_presets
+
+    preset = load_preset("scenes", recipe.scenes.preset)
+    if recipe.scenes.damaged_fraction > 0 and recipe.damage.per_model > 0:
+        check_damage_preset(load_preset("damage", recipe.damage.preset), recipe.damage.preset)
+    if recipe.textures.count > 0 and recipe.textures.cardboard_p > 0:
+        load_presets(list(recipe.textures.presets))
+    return preset
+
+
 def run_plan(recipe: Recipe, out: Path, workers: int, num_shards: int = 1) -> dict:
     """Asset stages, the registry, then ``OUT/specs/scenes.jsonl`` (and shard files).
 
@@ -140,9 +155,9 @@ def run_plan(recipe: Recipe, out: Path, workers: int, num_shards: int = 1) -> di
             name, holder = renders[0]
             raise ConfigError(out, f"{len(renders)} render(s) running here ({name}: pid {holder.get('pid')} on "
                                    f"{holder.get('host')}); plan after they finish")
+        preset = check_presets(recipe)  # a bad preset is an error before any stage runs
         doc, stats = _assets(recipe, out, workers)
         registry = reg.Registry(out, doc, out / layout.REGISTRY)
-        preset = load_preset("scenes", recipe.scenes.preset)
         stored = release_manifest(recipe)
         planner = ScenePlanner(registry, recipe, preset)  # checks every split's pools before anything is written
         write_json_atomic(out / layout.REGISTRY, doc)
