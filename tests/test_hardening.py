@@ -449,3 +449,27 @@ def test_a_release_inside_its_gso_root_does_not_catalogue_itself(sample_pack, tm
     assert proc.returncode == 0, proc.stderr
     doc = json.loads((out / "catalog.json").read_text())
     assert [m["name"] for m in doc["models"]] == ["Dr_Gruen_Mint_Tea"] and doc["skipped"] == []
+
+
+@pytest.mark.blender
+def test_a_damaged_output_is_done_for_resume_and_rendered_again_with_verify(release, tmp_path):
+    """``render`` trusts a finished scene's files (resuming 13k scenes re-hashes nothing); ``render --verify``
+    re-hashes them against the marker, so what ``validate`` flagged is rendered again, to the same bytes."""
+    import shutil
+
+    from farm.render.worker import is_complete
+
+    src, chosen = release
+    copy = tmp_path / "copy"
+    shutil.copytree(src, copy)
+    scene = copy / "scenes" / chosen[0]["split"] / chosen[0]["scene_id"]
+    good = (scene / "depth.exr").read_bytes()
+    (scene / "depth.exr").write_bytes(good[: len(good) // 2])  # truncated after the render
+    assert is_complete(copy, chosen[0]) and not is_complete(copy, chosen[0], verify=True)
+    assert is_complete(copy, chosen[1], verify=True)
+    plain = farm("render", "--out", copy, "--workers", "1")
+    assert plain.returncode == 0 and f"0 rendered, {len(chosen)} already done" in plain.stdout
+    verified = farm("render", "--out", copy, "--workers", "1", "--verify")
+    assert verified.returncode == 0, verified.stdout + verified.stderr
+    assert f"1 rendered, {len(chosen) - 1} already done, 0 failed" in verified.stdout
+    assert (scene / "depth.exr").read_bytes() == good

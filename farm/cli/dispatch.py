@@ -192,6 +192,10 @@ def _render(args) -> int:
               "after it finishes", file=sys.stderr)
         return 1
     settings = render_settings(args.out, args.overrides)
+    if args.verify:
+        from ..render.worker import VERIFY_ENV
+
+        os.environ[VERIFY_ENV] = "1"  # the workers inherit it
     device = settings.device
     # decoded env maps a worker keeps: the workers read it from their environment (bl/scene.py)
     os.environ["PARCEL3D_ENVMAP_CACHE_MIB"] = f"{settings.envmap_cache_mib:g}"

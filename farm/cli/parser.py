@@ -219,6 +219,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--retries", type=_int_in(0, 100), default=2,
                    help="retries of a scene whose worker died (default: 2)")
     p.add_argument("--blender", metavar="PATH", help="run workers in this Blender binary instead of the bpy wheel")
+    p.add_argument("--verify", action="store_true",
+                   help="re-hash every finished scene's files against its marker and render again those that "
+                        "differ (what validate flagged); default: a scene is done when its marker and files are there")
     p.add_argument("--wait", action="store_true", help="wait while another run renders this shard (default: exit)")
     p.add_argument("--force-unlock", action="store_true",
                    help="take the shard's lock even if it names a live run on another host")

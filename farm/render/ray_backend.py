@@ -34,7 +34,8 @@ def run_ray(todo: list[tuple[str, str]], release: Path, workers: int, address: s
     threads = max(1, (os.cpu_count() or 1) // max(1, workers))
     started_here = not ray.is_initialized()
     if started_here:
-        env = {"env_vars": {"PARCEL3D_THREADS": str(threads), "PARCEL3D_NO_PROGRESS": "1"},
+        passed = {k: os.environ[k] for k in ("PARCEL3D_VERIFY_OUTPUTS", "PARCEL3D_ENVMAP_CACHE_MIB") if k in os.environ}
+        env = {"env_vars": {"PARCEL3D_THREADS": str(threads), "PARCEL3D_NO_PROGRESS": "1", **passed},
                "working_dir": str(REPO_ROOT),
                "excludes": ["/out/", "/.venv/", "/.git/", "/tests/", "__pycache__/", "*.pyc"]}
         kwargs = {"address": address} if address else {"num_cpus": max(workers, 1), "include_dashboard": False}

@@ -63,12 +63,19 @@ def parse_line(where: str, line: str) -> dict:
     return parse_spec_line(line, where)
 
 
-def is_complete(release: Path, spec: dict) -> bool:
+#: Set (to 1) by ``render --verify``: every output is re-hashed against its marker (workers inherit it).
+VERIFY_ENV = "PARCEL3D_VERIFY_OUTPUTS"
+
+
+def is_complete(release: Path, spec: dict, verify: bool | None = None) -> bool:
     """Finished: the marker exists, records this spec's hash, every file it lists is there and the
-    annotations are intact (re-hashing every image of a 13k release on each resume would cost more
-    than it protects: ``validate`` checks them all against the marker).
+    annotations are intact. By default the images are not re-hashed (on each resume of a 13k release
+    that would cost more than it protects: ``validate`` checks them all against the marker); with
+    ``verify`` (``render --verify``, or :data:`VERIFY_ENV`) every file must match its recorded sha256,
+    so a scene ``validate`` flagged (a truncated depth.exr, an edited mask) is rendered again.
 
     (The spec's own hash was recomputed when it was parsed.)"""
+    verify = os.environ.get(VERIFY_ENV) == "1" if verify is None else verify
     folder = Path(release) / scene_dir_rel(spec)
     try:
         marker = read_json_object(folder / COMPLETE, "scene marker")
@@ -76,7 +83,8 @@ def is_complete(release: Path, spec: dict) -> bool:
             return False
         if not all((folder / rel).is_file() for rel in marker["sha256"]):
             return False  # an output was deleted since: render the scene again
-        return sha256_file(folder / ANNOTATIONS) == marker["sha256"][ANNOTATIONS]
+        names = marker["sha256"] if verify else [ANNOTATIONS]
+        return all(sha256_file(folder / rel) == marker["sha256"][rel] for rel in names)
     except (Parcel3DError, KeyError, TypeError, OSError):
         return False
 
