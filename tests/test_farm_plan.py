@@ -88,3 +88,23 @@ def test_a_bad_preset_stops_the_plan_before_any_stage(sample_pack, tmp_path):
         assert len(lines) == 1 and lines[0].startswith("error: ") and says in lines[0], proc.stderr
         assert not (tmp_path / "rel" / "catalog.json").exists()  # nothing ran
         assert "catalog:" not in proc.stdout
+
+
+def test_a_file_in_the_way_of_the_release_layout_is_one_line_before_any_stage(sample_pack, tmp_path):
+    cases = {"logs": "is a file where the release needs a folder", "specs": "is a file where the release needs a folder",
+             "assets": "is a file where the release needs a folder"}
+    for name, says in cases.items():
+        out = tmp_path / name / "rel"
+        out.mkdir(parents=True)
+        (out / name).write_text("in the way")
+        proc = subprocess.run([sys.executable, "-m", "farm", "plan", "--out", str(out), "--workers", "1",
+                               "--set", f'assets.gso=["{sample_pack}"]'], cwd=REPO, capture_output=True, text=True,
+                              timeout=120)
+        assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
+        assert proc.stderr.strip().splitlines() == [f"error: {out / name}: {says} (move it away)"]
+        assert sorted(p.name for p in out.iterdir()) == [name]  # nothing else was written
+    not_a_folder = tmp_path / "plain_file"
+    not_a_folder.write_text("x")
+    proc = subprocess.run([sys.executable, "-m", "farm", "plan", "--out", str(not_a_folder)], cwd=REPO,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1 and proc.stderr.strip() == f"error: {not_a_folder}: is a file, not a release folder"

@@ -124,6 +124,33 @@ def _look_assets(recipe: Recipe, out: Path, workers: int, stats: dict) -> tuple[
     return boards, labels
 
 
+#: The release's folders a plan writes into: each must be a folder (or not exist yet).
+PLAN_FOLDERS = (layout.LOGS, layout.SPECS, layout.ASSETS, layout.SCENES)
+
+
+def check_release_folder(out: Path) -> None:
+    """The release folder exists (made if need be), is writable, and nothing of its layout is in the
+    way (a file where a folder must be): one line naming the path, before any stage runs."""
+    import os
+
+    if out.exists() and not out.is_dir():
+        raise ConfigError(out, "is a file, not a release folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(out, f"cannot create the release folder: {exc.strerror or exc}") from None
+    for name in PLAN_FOLDERS:
+        path = out / name
+        if path.exists() and not path.is_dir():
+            raise ConfigError(path, "is a file where the release needs a folder (move it away)")
+    probe = out / f".write-test-{os.getpid()}"
+    try:
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise ConfigError(out, f"the release folder is not writable: {exc.strerror or exc}") from None
+
+
 def check_presets(recipe: Recipe) -> dict:
     """Load and check every preset the recipe names (scene, damage, cardboard; shipped or ``user:``)
     before any stage runs; returns the scene preset."""
@@ -145,10 +172,7 @@ def run_plan(recipe: Recipe, out: Path, workers: int, num_shards: int = 1) -> di
     Returns the per-stage counts (``built``/``reused``/``failed``) and whether specs were written.
     """
     out = Path(out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(out, f"cannot create the release folder: {exc.strerror or exc}") from None
+    check_release_folder(out)
     with exclusive(out, "plan", f"plan of {out}"):
         renders = live_holders(out, "render-shard-")
         if renders:  # replanning would rewrite the assets and specs a render is reading
