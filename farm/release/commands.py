@@ -2,15 +2,18 @@
 
 Only the scenes of the current plan count: a scene folder is taken when its spec line is in
 ``specs/scenes.jsonl`` and it finished with that spec's hash; other folders (an earlier,
-larger plan) are ignored and counted. ``release`` writes its files as a set: everything is built
-in a hidden folder first and moved into place at the end, so a full disk leaves the previous
-release files (or none), never half of a new one.
+larger plan) are ignored and counted. ``release`` verifies every file it lists first (inside the
+release, re-hashed, equal to its record) and writes its files as a set: everything is built in a
+hidden folder first and renamed into place at the end (SHA256SUMS last), so a failure at any step
+leaves the previous release files (or none), never half of a new one.
 """
 
 from __future__ import annotations
 
 import io
+import os
 import shutil
+import stat
 import sys
 from pathlib import Path
 
@@ -18,15 +21,17 @@ import numpy as np
 
 from parcel3d import __version__
 from parcel3d.core import layout
-from parcel3d.core.io.atomic import (clear_stale_temps, temp_suffix, write_bytes_atomic, write_json_atomic, write_text_atomic)
+from parcel3d.core.io.atomic import (WriteError, clear_stale_temps, temp_suffix, write_bytes_atomic, write_json_atomic,
+                                     write_text_atomic)
 from parcel3d.core.errors import ConfigError, Parcel3DError
 from parcel3d.core.io.hashing import sha256_file
 from parcel3d.core.io.jsonfile import read_json_object
-from parcel3d.core.names import SPLITS
+from parcel3d.core.names import SPLITS, inside
 from parcel3d.core.release.omni3d import merge
 from parcel3d.core.release.preview import annotated_scene, contact_sheet
 from parcel3d.core.release.validate import validate_release
 
+from .verify import verify_checksums, verify_inputs
 from ..render.worker import is_complete, parse_line, read_specs
 
 
@@ -167,24 +172,11 @@ def run_preview_occluded(release: Path, count: int = 6) -> Path:
     return path
 
 
-def verify_checksums(release: Path, plan: Plan) -> list[str]:
-    """Every file a finished scene's ``_complete.json`` lists must exist with that sha256."""
-    problems = []
-    for spec in plan.finished:
-        folder = Path(release) / layout.scene_dir_rel(spec)
-        for rel, digest in read_json_object(folder / layout.COMPLETE, "scene marker")["sha256"].items():
-            path = folder / rel
-            if not path.is_file():
-                problems.append(f"{path}: missing")
-            elif sha256_file(path) != digest:
-                problems.append(f"{path}: checksum differs from {layout.COMPLETE}")
-    return problems
-
-
 def release_files(release: Path, plan: Plan) -> list[str]:
     """Every file a release consists of (relative paths): catalog, registry and the assets it lists,
     the plan, the finished scenes of the plan, and the release's own outputs. Logs, locks, temp
-    files and folders of earlier plans are not part of it."""
+    files and folders of earlier plans are not part of it; neither is any path leading outside the
+    release. (``release`` itself verifies every file: see :func:`verify_inputs`.)"""
     from parcel3d.core.assets.registry import Registry
 
     release = Path(release)
@@ -204,7 +196,14 @@ def release_files(release: Path, plan: Plan) -> list[str]:
         names.add(layout.dataset_name(split))
     names.update({layout.DATASHEET, layout.PREVIEW})
     names.update(p.relative_to(release).as_posix() for p in (release / layout.STATS).glob("*.png"))
-    return sorted(n for n in names if (release / n).is_file())
+
+    def ok(rel: str) -> bool:
+        try:
+            return inside(release, rel, "release file").is_file()
+        except Parcel3DError:
+            return False
+
+    return sorted(n for n in names if ok(n))
 
 
 def write_sha256sums(release: Path, plan: Plan, into: Path | None = None) -> Path:
@@ -224,8 +223,53 @@ def run_stats(release: Path, plan: Plan | None = None, into: Path | None = None)
     return paths
 
 
+#: What ``release`` publishes: these files and the ``stats/`` folder (``SHA256SUMS`` last).
+def published_files() -> list[str]:
+    return [layout.dataset_name(s) for s in SPLITS] + [layout.DATASHEET, layout.PREVIEW, layout.SHA256SUMS]
+
+
+#: The folder inside a release where ``release`` builds its files (``.release/<host>-<pid>``).
+STAGING = ".release"
+
+
+def check_layout(release: Path) -> None:
+    """Everything ``release`` will replace is of the kind it writes: a folder where a published
+    file goes, or a file where ``stats/`` or the staging folder goes, is a one-line error (before
+    anything is built)."""
+    release = Path(release)
+    for rel, folder, what in ([(n, False, "file") for n in published_files()]
+                              + [(layout.STATS, True, "plots folder"), (STAGING, True, "staging folder")]):
+        path = release / rel
+        try:
+            st = os.lstat(path)
+        except FileNotFoundError:
+            continue
+        except OSError as exc:
+            raise WriteError(path, f"cannot inspect the release's {what}: {exc.strerror or exc}") from None
+        if folder and not stat.S_ISDIR(st.st_mode):
+            raise WriteError(path, f"is a file where the release's {what} must go (move it away); nothing published")
+        if not folder and stat.S_ISDIR(st.st_mode):
+            raise WriteError(path, f"is a folder where the release's file {rel} must go (move it away); "
+                                   "nothing published")
+
+
+def _refuse(problems: list[str], why: str) -> int:
+    """Print every problem (stdout), then one error line (stderr): nothing is published."""
+    for p in problems:
+        print(f"  {p}")
+    n = len(problems) - 1
+    more = f" (and {n} more problem{'s' if n > 1 else ''}, listed above)" if n else ""
+    print(f"error: {problems[0]}{more}; {why}", file=sys.stderr)
+    return 1
+
+
 def run_release(release: Path) -> int:
-    """merge -> validate (+ checksums) -> preview, stats, DATASHEET.md, SHA256SUMS, as one set."""
+    """verify -> merge -> validate -> preview, stats, DATASHEET.md, SHA256SUMS, published as one set.
+
+    Every input file is verified first (:func:`verify_inputs`); everything is built in
+    ``.release/<host>-<pid>/`` and renamed into place only when every step succeeded, SHA256SUMS
+    last (listing the digests that were verified, never hashed again). On any failure the previous
+    published files are left as they were."""
     from .datasheet import write_datasheet
 
     release = Path(release)
@@ -234,38 +278,98 @@ def run_release(release: Path) -> int:
         print(f"error: {release}: {plan.report()}; render the missing scenes first "
               f"(python -m farm render --out {release})", file=sys.stderr)
         return 1
-    clear_stale_temps(release, ".release-")  # staging folders of killed release runs
-    stage = release / f".release-{temp_suffix()}"
-    shutil.rmtree(stage, ignore_errors=True)
+    check_layout(release)
+    digests, problems = verify_inputs(release, plan)
+    if problems:
+        return _refuse(problems, "nothing published")
+    staging = release / STAGING
+    with _quietly():
+        clear_stale_temps(release, ".release-")  # staging folders of killed runs (and of older versions)
+        clear_stale_temps(staging, "")
+    stage = staging / temp_suffix()
     try:
-        stage.mkdir(parents=True)
-        if not run_merge(release, plan, into=stage):
+        _make_stage(stage)
+        new = stage / "new"
+        if not run_merge(release, plan, into=new):
             print(f"error: {release}: no finished scenes", file=sys.stderr)
             return 1
-        if run_validate(release, datasets=stage):
-            print("release: NOT written: fix the problems above (or re-render those scenes) first", file=sys.stderr)
-            return 1
-        run_preview(release, into=stage, plan=plan)
-        run_stats(release, plan, into=stage)
-        write_datasheet(release, [rec for _, rec in plan.records()], into=stage)
+        checked, problems = validate_release(release, new)
+        problems += check_exposure(release, plan)
+        print(f"validate: {checked} records checked, {len(problems)} problems")
+        if problems or not checked:
+            return _refuse(problems or [f"{release}: no records to check"],
+                           "nothing published: fix them (or re-render those scenes) first")
+        run_preview(release, into=new, plan=plan)
+        run_stats(release, plan, into=new)
+        write_datasheet(release, [rec for _, rec in plan.records()], into=new)
+        for p in sorted(new.rglob("*")):
+            if p.is_file():
+                digests[p.relative_to(new).as_posix()] = sha256_file(p)
+        digests.pop(layout.SHA256SUMS, None)
+        write_text_atomic(new / layout.SHA256SUMS, "".join(f"{d}  {rel}\n" for rel, d in sorted(digests.items())))
         _publish(stage, release)
-        sums = write_sha256sums(release, plan)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
+        with _quietly():
+            staging.rmdir()  # only if empty: another release may be staging beside this one
+    sums = release / layout.SHA256SUMS
     print(f"release: {release}\n  preview:   {release / layout.PREVIEW}\n  datasheet: {release / layout.DATASHEET}"
           f"\n  checksums: {sums}")
     return 0
 
 
-def _publish(stage: Path, release: Path) -> None:
-    """Move the staged release files into place (each rename atomic; stats/ as a folder)."""
-    import os
+class _quietly:
+    """Ignore OSError (best-effort clean-up)."""
 
-    for split in SPLITS:
-        if not (stage / layout.dataset_name(split)).is_file():
-            (release / layout.dataset_name(split)).unlink(missing_ok=True)
-    for p in sorted(stage.rglob("*")):
-        if p.is_file():
-            target = release / p.relative_to(stage)
-            target.parent.mkdir(parents=True, exist_ok=True)
-            os.replace(p, target)
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, exc, tb):
+        return kind is not None and issubclass(kind, OSError)
+
+
+def _make_stage(stage: Path) -> None:
+    try:
+        stage.mkdir(parents=True)
+        (stage / "new").mkdir()
+        (stage / "old").mkdir()
+    except OSError as exc:
+        where = Path(exc.filename) if exc.filename else stage
+        problem = "a file is in the way" if isinstance(exc, (FileExistsError, NotADirectoryError)) else \
+            exc.strerror or str(exc)
+        raise WriteError(where, f"cannot create the release's staging folder: {problem}; nothing published") \
+            from None
+
+
+def _publish(stage: Path, release: Path) -> None:
+    """Move the staged files (``stage/new``) into place, each by a rename. The previous SHA256SUMS
+    goes aside first and the new one comes last, so an interrupted publish never leaves a SHA256SUMS
+    beside files it does not describe; on any failure every rename is undone (the previous files go
+    back from ``stage/old``) and the error names the path."""
+    new, old = stage / "new", stage / "old"
+    order = [layout.SHA256SUMS] + [n for n in published_files() if n != layout.SHA256SUMS] + [layout.STATS]
+    done: list[list] = []  # [name, previous moved aside, new installed]
+    try:
+        for name in order:
+            target = release / name
+            done.append([name, False, False])
+            if os.path.lexists(target):
+                os.replace(target, old / name)
+                done[-1][1] = True
+            if name != layout.SHA256SUMS and os.path.lexists(new / name):
+                os.replace(new / name, target)
+                done[-1][2] = True
+        os.replace(new / layout.SHA256SUMS, release / layout.SHA256SUMS)
+        done[0][2] = True
+    except BaseException as exc:
+        for name, aside, installed in reversed(done):
+            with _quietly():
+                if installed:
+                    os.replace(release / name, new / name)
+                if aside:
+                    os.replace(old / name, release / name)
+        if isinstance(exc, OSError):
+            where = exc.filename if exc.filename else release
+            raise WriteError(where, f"cannot publish the release: {exc.strerror or exc}; the previous release files "
+                                    "are kept") from None
+        raise

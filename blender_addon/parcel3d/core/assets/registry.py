@@ -13,7 +13,8 @@ Every asset a scene can use has an id, a split and a content hash:
 
 An asset's ``sha256`` covers its files' content and the metadata scenes are sampled from, so a
 spec that records the hashes of the assets it uses goes stale exactly when one of them changes.
-File paths are relative to the release; :meth:`Registry.path` refuses any that leads outside it.
+File paths are relative to the release; :meth:`Registry.path` refuses any that leads outside it,
+:meth:`Registry.verify` re-hashes every file and record (what ``release`` checks before it publishes).
 """
 
 from __future__ import annotations
@@ -24,13 +25,15 @@ from pathlib import Path
 from .. import layout
 from . import splits
 from ..errors import ConfigError
-from ..io.hashing import content_key
+from ..errors import Parcel3DError
+from ..io.hashing import content_key, sha256_file
 from ..io.jsonfile import read_json_object
-from ..names import SPLITS, inside
+from ..names import SPLITS, check_relative, inside
 from .roots import cached_sha256
 
 REGISTRY_VERSION = 1
 _LOADED: dict = {}
+_INDEX: dict = {}  # file -> owners of the last registry asked (see Registry.file_splits)
 KINDS = ("model", "variant", "damaged", "board", "label", "env")
 LABEL_KINDS = {"shipping": "shipping", "fragile": "fragile", "logos": "logo"}  # folder -> kind
 
@@ -39,8 +42,14 @@ def _asset(kind: str, split: str, files: dict[str, tuple[str, str]], **meta) -> 
     """files: role -> (release-relative path, sha256)."""
     record = {"kind": kind, "split": split, "files": {r: p for r, (p, _) in sorted(files.items())},
               "file_sha256": {r: h for r, (_, h) in sorted(files.items())}, **meta}
-    record["sha256"] = content_key({k: v for k, v in record.items() if k != "split"})
+    record["sha256"] = record_sha256(record)
     return record
+
+
+def record_sha256(record: dict) -> str:
+    """An asset's ``sha256`` computed again from its record: its files' hashes and its metadata
+    (not its split, not the stored ``sha256``). A record edited by hand no longer matches it."""
+    return content_key({k: v for k, v in record.items() if k not in ("split", "sha256")})
 
 
 def build(*, catalog: dict, variants: dict, damaged: list[dict], models: dict, boards: list[dict],
@@ -162,6 +171,118 @@ class Registry:
         if cached_sha256(path) != self.assets[asset_id]["file_sha256"][role]:
             raise ConfigError(path, f"file of asset {asset_id!r} changed since planning (re-run plan)")
         return path
+
+    def well_formed(self, asset_id: str, source=None) -> dict:
+        """The record of ``asset_id`` if its ``files`` and ``file_sha256`` name the same roles."""
+        record = self.get(asset_id, source)
+        files, hashes = (record.get("files"), record.get("file_sha256")) if isinstance(record, dict) else (None, None)
+        if not isinstance(files, dict) or not isinstance(hashes, dict) or set(files) != set(hashes) \
+                or not all(isinstance(v, str) for v in [*files.values(), *hashes.values()]):
+            raise ConfigError(source or self.source, f"asset {asset_id!r} is not a valid record (files and "
+                                                     "file_sha256 must name the same roles; re-run plan)")
+        return record
+
+    def check_record(self, asset_id: str, source=None) -> dict:
+        """The record of ``asset_id``, after checking it is well formed and its ``sha256`` is the
+        one its files' hashes and metadata give (a hand-edited record, e.g. one pointed at the
+        files of an asset of another split, is refused)."""
+        record = self.well_formed(asset_id, source)
+        if record.get("sha256") != record_sha256(record):
+            raise ConfigError(source or self.source, f"asset {asset_id!r}: its sha256 does not match its record "
+                                                     "(files or metadata edited since planning; re-run plan)")
+        return record
+
+    def file_splits(self, rel: str) -> dict[str, str]:
+        """asset id -> split of every asset listing the release file ``rel``."""
+        index = _INDEX.get("index") if _INDEX.get("doc") is self.assets else None
+        if index is None:
+            index = {}
+            for i, a in self.assets.items():
+                for p in (a.get("files") or {}).values() if isinstance(a, dict) else ():
+                    index.setdefault(p, {})[i] = a.get("split")
+            _INDEX.update(doc=self.assets, index=index)
+        return index.get(rel, {})
+
+    def verify(self) -> tuple[dict[str, str], list[str]]:
+        """Every asset's files, re-hashed: (release-relative path -> sha256 of the files that match
+        their records, one line per problem). A problem is a file that is missing, not a regular
+        file, outside the release (links included) or not the content its record lists; a record
+        whose ``sha256`` is not the one its files and metadata give; or one file (the same path or,
+        through links, the same file) listed by assets of two different splits: a split leak."""
+        digests: dict[str, str] = {}
+        bad: dict[str, str] = {}       # path -> its problem (reported once, whichever assets list it)
+        problems: list[str] = []
+        owners: dict[tuple, list[tuple[str, str, Path]]] = {}  # (device, inode) -> who lists it
+        identity: dict[str, tuple] = {}
+        for asset_id in sorted(self.assets):
+            try:
+                record = self.well_formed(asset_id)
+            except ConfigError as exc:
+                problems.append(str(exc))
+                continue
+            before = len(problems)
+            for role, rel in sorted(record["files"].items()):
+                try:
+                    path = self.path(asset_id, role)
+                except ConfigError as exc:
+                    problems.append(self._escape(rel, asset_id, role) or str(exc))
+                    continue
+                if rel in bad:  # reported with the first asset listing it
+                    before = -1
+                    continue
+                if rel not in digests and rel not in bad:
+                    try:
+                        if not os.path.lexists(path):
+                            raise Parcel3DError(path, f"file of asset {asset_id!r} ({role}) is missing")
+                        real = path.resolve()  # hash what it resolves to: inside() checked that one
+                        digest = sha256_file(real)
+                        st = os.stat(real)
+                    except Parcel3DError as exc:
+                        bad[rel] = str(exc)
+                    except OSError as exc:
+                        bad[rel] = f"{path}: cannot read file of asset {asset_id!r}: {exc.strerror or exc}"
+                    else:
+                        if digest == record["file_sha256"][role]:
+                            digests[rel] = digest
+                            owners.setdefault((st.st_dev, st.st_ino), [])
+                            identity[rel] = (st.st_dev, st.st_ino)
+                        else:
+                            bad[rel] = f"{path}: file of asset {asset_id!r} ({role}) is not the content " \
+                                       f"{layout.REGISTRY} lists (changed since planning; re-run plan)"
+                    if rel in bad:
+                        problems.append(bad[rel])
+                if rel in digests:
+                    if digests[rel] != record["file_sha256"][role]:  # two records disagree about one file
+                        problems.append(f"{path}: file of asset {asset_id!r} ({role}) is not the content "
+                                        f"{layout.REGISTRY} lists for it (changed since planning; re-run plan)")
+                        continue
+                    owners[identity[rel]].append((asset_id, record.get("split"), path))
+            if len(problems) == before:  # its files are fine: is its record the one they give?
+                try:
+                    self.check_record(asset_id)
+                except ConfigError as exc:
+                    problems.append(str(exc))
+        for users in owners.values():
+            first: dict[str, str] = {}  # split -> the first asset of that split listing the file
+            for asset_id, split, _ in users:
+                if split != splits.SHARED:
+                    first.setdefault(split, asset_id)
+            if len(first) > 1:
+                (sa, a), (sb, b) = sorted(first.items(), key=lambda kv: SPLITS.index(kv[0])
+                                          if kv[0] in SPLITS else len(SPLITS))[:2]
+                problems.append(f"{users[0][2]}: a split leak: listed by asset {a!r} ({sa}) and by asset {b!r} "
+                                f"({sb}) (re-run plan)")
+        return digests, problems
+
+    def _escape(self, rel, asset_id: str, role: str) -> str | None:
+        """The problem of a well-formed path that a link leads out of the release, naming the file."""
+        try:
+            check_relative(rel, "file")
+        except ConfigError:
+            return None  # '..', absolute: the registry's own line says so
+        path = self.root.joinpath(*Path(rel).parts)
+        return f"{path}: file of asset {asset_id!r} ({role}) is a link leading outside the release (to " \
+               f"{path.resolve()}); assets must be files inside it"
 
     def ids(self, kind: str, split: str | None = None) -> list[str]:
         return [i for i, a in self.assets.items() if a["kind"] == kind

@@ -28,15 +28,29 @@ class SceneFiles:
     decals: tuple[Path, ...]
 
 
-def resolve(spec: dict, registry: Registry, source=None) -> SceneFiles:
-    """The files of ``spec`` (a validated spec) in ``registry``'s release."""
+def check_assets(spec: dict, registry: Registry, source=None) -> None:
+    """Every asset ``spec`` records: in the registry with the hash the spec recorded, a record
+    whose hash its files and metadata still give, of the scene's split, and no file of it listed
+    by an asset of another split (a hand-edited spec or registry must not leak across splits)."""
     for asset_id, digest in spec["assets"].items():
         asset = registry.get(asset_id, source)
         if asset["sha256"] != digest:
             raise ConfigError(source, f"asset {asset_id!r} changed since this spec was planned (re-run plan)")
-        if not splits.uses(asset["split"], spec["split"]):  # a hand-edited spec must not leak across splits
+        registry.check_record(asset_id)
+        if not splits.uses(asset["split"], spec["split"]):
             raise ConfigError(source, f"asset {asset_id!r} belongs to the {asset['split']} split, not to this "
                                       f"{spec['split']} scene")
+        for rel in asset["files"].values():
+            other = next((i for i, s in registry.file_splits(rel).items()
+                          if not splits.uses(s, spec["split"])), None)
+            if other is not None:
+                raise ConfigError(registry.source, f"asset {asset_id!r} lists {rel!r}, a file of asset {other!r} "
+                                                   f"of another split (a split leak; re-run plan)")
+
+
+def resolve(spec: dict, registry: Registry, source=None) -> SceneFiles:
+    """The files of ``spec`` (a validated spec) in ``registry``'s release."""
+    check_assets(spec, registry, source)
 
     def file(asset_id: str, role: str) -> Path:
         return registry.verified_path(asset_id, role, source)

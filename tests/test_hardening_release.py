@@ -1,0 +1,291 @@
+"""``python -m farm release`` under attack, case by case: it verifies every file before it publishes
+(inside the release, re-hashed, equal to its record) and publishes all or nothing. Each failing
+case exits 1 with exactly one stderr line naming the path and the problem, leaves the previously
+published set (and everything else in the release) byte for byte as it was, and changes nothing
+outside the release."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from conftest import REPO, _link_or_copy
+
+pytestmark = pytest.mark.blender
+
+PUBLISHED = ("Parcel3D_train.json", "Parcel3D_test.json", "DATASHEET.md", "preview.jpg", "SHA256SUMS")
+
+
+def farm(*args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "farm", *map(str, args)], cwd=REPO, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def tree(folder: Path, skip: Path | None = None) -> dict:
+    """Everything under ``folder`` by content: file -> sha256, link -> its target, folder -> mode."""
+    out = {}
+    for root, dirs, files in os.walk(folder):
+        root = Path(root)
+        if skip is not None and (root == skip or skip in root.parents):
+            dirs[:] = []
+            continue
+        for name in dirs + files:
+            p = root / name
+            rel = p.relative_to(folder).as_posix()
+            if skip is not None and p == skip:
+                continue
+            if p.is_symlink():
+                out[rel] = ("link", os.readlink(p))
+            elif p.is_dir():
+                out[rel] = ("dir", p.stat().st_mode)
+            else:
+                out[rel] = ("file", hashlib.sha256(p.read_bytes()).hexdigest())
+    return out
+
+
+def outside_state(tmp_path: Path, out: Path) -> dict:
+    """What a release run must never change: the test's folder beside OUT and the files the
+    hostile cases point at."""
+    state = {"tmp": tree(tmp_path, skip=out)}
+    for f in ("/etc/hostname", "/etc/passwd"):
+        state[f] = hashlib.sha256(Path(f).read_bytes()).hexdigest() if Path(f).is_file() else None
+    return state
+
+
+def sha256sum_check(out: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(["sha256sum", "-c", "--quiet", "SHA256SUMS"], cwd=out, capture_output=True, text=True)
+
+
+@pytest.fixture(scope="module")
+def released(release, tmp_path_factory) -> Path:
+    """The session's rendered release (conftest ``release``), copied once and released once."""
+    out = tmp_path_factory.mktemp("released") / "rel"
+    shutil.copytree(release[0], out, copy_function=_link_or_copy, symlinks=True)
+    proc = farm("release", "--out", out)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return out
+
+
+def copy_of(released: Path, dst: Path) -> Path:
+    """A released copy: big files hard-linked (a case replaces a file, never edits it in place)."""
+    shutil.copytree(released, dst, copy_function=_link_or_copy, symlinks=True)
+    return dst
+
+
+# --- the cases: each breaks one thing in OUT and returns (path the error names, problem) ---------
+
+
+def _registry(out: Path) -> dict:
+    return json.loads((out / "assets/registry.json").read_text())
+
+
+def _write_registry(out: Path, doc: dict) -> None:
+    path = out / "assets/registry.json"
+    path.unlink()  # a copy's registry may be a hard link: replace, never edit in place
+    path.write_text(json.dumps(doc))
+
+
+def _used_asset_file(out: Path) -> Path:
+    """The mesh of the first finished scene's target (a file a rendered scene was made from)."""
+    spec = json.loads((out / "specs/scenes.jsonl").read_text().splitlines()[0])
+    return out / _registry(out)["assets"][spec["target"]["asset"]]["files"]["mesh"]
+
+
+def registry_path_outside(out: Path, tmp_path: Path):
+    from parcel3d.core.assets.registry import record_sha256
+
+    doc = _registry(out)
+    board = next(k for k in doc["assets"] if k.startswith("board:"))
+    rec = doc["assets"][board]
+    rec["files"]["image"] = "../../../etc/hostname"
+    if Path("/etc/hostname").is_file():  # hashes that match what the path names: only confinement stops it
+        rec["file_sha256"]["image"] = hashlib.sha256(Path("/etc/hostname").read_bytes()).hexdigest()
+    rec["sha256"] = record_sha256(rec)
+    _write_registry(out, doc)
+    return out / "assets/registry.json", "'../../../etc/hostname' must be a relative path inside its root"
+
+
+def asset_symlink_to_passwd(out: Path, tmp_path: Path):
+    path = _used_asset_file(out)
+    path.unlink()
+    path.symlink_to("/etc/passwd")
+    return path, "is a link leading outside the release (to /etc/passwd)"
+
+
+def asset_deleted(out: Path, tmp_path: Path):
+    path = _used_asset_file(out)
+    path.unlink()
+    return path, "is missing"
+
+
+def asset_bytes_changed(out: Path, tmp_path: Path):
+    path = _used_asset_file(out)
+    data = path.read_bytes()
+    path.unlink()
+    path.write_bytes(data + b"\n# changed after rendering\n")
+    return path, "is not the content assets/registry.json lists"
+
+
+def _leak_pair(doc: dict) -> tuple[str, str]:
+    """(a validation asset, a train asset of the same kind) with files: distractors if there are."""
+    def with_files(split, cls=None):
+        return [k for k, a in doc["assets"].items() if a["split"] == split and a["files"]
+                and (cls is None or a.get("model_class") == cls)]
+
+    for cls in ("distractor", None):
+        val, train = with_files("validation", cls), with_files("train", cls)
+        pairs = [(v, t) for v in val for t in train if doc["assets"][v]["kind"] == doc["assets"][t]["kind"]
+                 and set(doc["assets"][v]["files"]) == set(doc["assets"][t]["files"])]
+        if pairs:
+            return pairs[0]
+    pytest.skip("no validation and train assets of one kind with files in this release")
+
+
+def split_leak_stale_hash(out: Path, tmp_path: Path):
+    """A validation asset pointed at a train asset's files and their hashes (its own sha256 kept, so
+    every spec that records it still matches)."""
+    doc = _registry(out)
+    val, train = _leak_pair(doc)
+    doc["assets"][val]["files"] = dict(doc["assets"][train]["files"])
+    doc["assets"][val]["file_sha256"] = dict(doc["assets"][train]["file_sha256"])
+    _write_registry(out, doc)
+    return out / "assets/registry.json", f"asset {val!r}: its sha256 does not match its record"
+
+
+def split_leak_rehashed(out: Path, tmp_path: Path):
+    """The same, with the record's sha256 recomputed: caught as a file listed by two splits (or as
+    an asset that changed since its spec was planned)."""
+    from parcel3d.core.assets.registry import record_sha256
+
+    doc = _registry(out)
+    val, train = _leak_pair(doc)
+    rec = doc["assets"][val]
+    rec["files"] = dict(doc["assets"][train]["files"])
+    rec["file_sha256"] = dict(doc["assets"][train]["file_sha256"])
+    rec["sha256"] = record_sha256(rec)
+    _write_registry(out, doc)
+    used = any(val in json.loads(line)["assets"] for line in (out / "specs/scenes.jsonl").read_text().splitlines())
+    return ("scenes.jsonl", f"asset {val!r} changed since this spec was planned") if used else \
+        (out / doc["assets"][train]["files"][sorted(rec["files"])[0]], f"a split leak: listed by asset")
+
+
+def stats_is_a_file(out: Path, tmp_path: Path):
+    shutil.rmtree(out / "stats")
+    (out / "stats").write_text("not a folder\n")
+    return out / "stats", "is a file where the release's plots folder must go"
+
+
+def preview_is_a_folder(out: Path, tmp_path: Path):
+    (out / "preview.jpg").unlink()
+    (out / "preview.jpg").mkdir()
+    (out / "preview.jpg" / "keep.txt").write_text("mine\n")
+    return out / "preview.jpg", "is a folder where the release's file preview.jpg must go"
+
+
+def out_read_only(out: Path, tmp_path: Path):
+    """A read-only OUT. As root chmod does not stop writes (and no read-only bind mount is at
+    hand), so there a file takes the place of the staging folder (``OUT/.release``) instead: the
+    same failure at the same step, creating the first folder release writes."""
+    if os.geteuid() != 0:
+        os.chmod(out, 0o555)
+        return out / ".release", "cannot create the release's staging folder: Permission denied"
+    (out / ".release").write_text("in the way\n")
+    return out / ".release", "is a file where the release's staging folder must go"
+
+
+CASES = [registry_path_outside, asset_symlink_to_passwd, asset_deleted, asset_bytes_changed, split_leak_stale_hash,
+         split_leak_rehashed, stats_is_a_file, preview_is_a_folder, out_read_only]
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.__name__ for c in CASES])
+def test_release_refuses_and_publishes_nothing(case, released, tmp_path):
+    out = copy_of(released, tmp_path / "rel")
+    (tmp_path / "beside.txt").write_text("outside OUT\n")
+    assert sha256sum_check(out).returncode == 0  # a published release to keep
+    named, problem = case(out, tmp_path)
+    before, outside = tree(out), outside_state(tmp_path, out)
+    published = {n: (out / n).read_bytes() for n in PUBLISHED if (out / n).is_file()}
+    try:
+        proc = farm("release", "--out", out)
+    finally:
+        os.chmod(out, 0o755)
+    assert proc.returncode == 1, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert "Traceback" not in proc.stdout + proc.stderr, proc.stderr[-3000:]
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("error: ") and str(named) in lines[0] and problem in lines[0], (lines[0], named, problem)
+    assert {n: (out / n).read_bytes() for n in PUBLISHED if (out / n).is_file()} == published
+    assert tree(out) == before  # the published set and everything else in OUT: as they were
+    assert outside_state(tmp_path, out) == outside
+
+
+def test_the_untouched_copy_releases_and_its_checksums_pass(released, tmp_path):
+    out = copy_of(released, tmp_path / "rel")
+    outside = outside_state(tmp_path, out)
+    proc = farm("release", "--out", out)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    check = sha256sum_check(out)
+    assert check.returncode == 0, check.stdout + check.stderr
+    listed = (out / "SHA256SUMS").read_text()
+    assert "assets/registry.json" in listed and "stats/elevation.png" in listed and "Parcel3D_train.json" in listed
+    assert (out / "SHA256SUMS").read_bytes() == (released / "SHA256SUMS").read_bytes()  # the same set again
+    assert not (out / ".release").exists() and not list(out.glob(".release-*"))
+    assert outside_state(tmp_path, out) == outside
+
+
+def test_assets_linked_inside_the_release_are_fine(released, tmp_path):
+    """Imports hard-link files in, and a symlink that stays inside the release is no escape."""
+    out = copy_of(released, tmp_path / "rel")
+    path = _used_asset_file(out)
+    twin = out / "extracted" / "twin.bin"
+    twin.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(path, twin)
+    path.unlink()
+    path.symlink_to(os.path.relpath(twin, path.parent))
+    proc = farm("release", "--out", out)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert sha256sum_check(out).returncode == 0
+
+
+# --- publishing itself: a failure half-way through puts every previous file back ---------------
+
+
+def test_a_failed_rename_while_publishing_restores_the_previous_set(tmp_path, monkeypatch):
+    from parcel3d.core.io.atomic import WriteError
+
+    from farm.release import commands
+
+    release, stage = tmp_path / "rel", tmp_path / "rel" / ".release" / "me"
+    (release / "stats").mkdir(parents=True)
+    for name in ("Parcel3D_train.json", "Parcel3D_validation.json", "DATASHEET.md", "preview.jpg", "SHA256SUMS"):
+        (release / name).write_text(f"old {name}\n")
+    (release / "stats" / "a.png").write_text("old plot\n")
+    (stage / "new" / "stats").mkdir(parents=True)
+    (stage / "old").mkdir()
+    for name in ("Parcel3D_train.json", "Parcel3D_test.json", "DATASHEET.md", "preview.jpg", "SHA256SUMS"):
+        (stage / "new" / name).write_text(f"new {name}\n")
+    (stage / "new" / "stats" / "b.png").write_text("new plot\n")
+    before = tree(release, skip=release / ".release")
+    real, calls = os.replace, []
+
+    def failing(src, dst):
+        calls.append(dst)
+        if len(calls) == 7:  # half-way: some previous files aside, some new ones in place
+            raise OSError(28, "No space left on device", str(dst))
+        return real(src, dst)
+
+    monkeypatch.setattr(commands.os, "replace", failing)
+    with pytest.raises(WriteError, match="cannot publish the release: No space left on device; the previous"):
+        commands._publish(stage, release)
+    monkeypatch.setattr(commands.os, "replace", real)
+    assert tree(release, skip=release / ".release") == before
+    commands._publish(stage, release)  # and a publish that works installs the whole new set
+    assert (release / "SHA256SUMS").read_text() == "new SHA256SUMS\n"
+    assert not (release / "Parcel3D_validation.json").exists() and (release / "Parcel3D_test.json").is_file()
+    assert sorted(p.name for p in (release / "stats").iterdir()) == ["b.png"]
