@@ -73,6 +73,7 @@ bench: sample-pack
 	$(PY) -m farm bench damage
 	$(PY) -m farm bench look
 	$(PY) -m farm bench envmap
+	$(PY) -m farm bench evaluate
 
 # The Blender extension, one zip per platform, with the wheels of the packages Blender does not ship
 # (pip downloads them for every platform and Python).

@@ -172,7 +172,7 @@ def split_leak_rehashed(out: Path, tmp_path: Path):
     _write_registry(out, doc)
     used = any(val in json.loads(line)["assets"] for line in (out / "specs/scenes.jsonl").read_text().splitlines())
     return ("scenes.jsonl", f"asset {val!r} changed since this spec was planned") if used else \
-        (out / doc["assets"][train]["files"][sorted(rec["files"])[0]], f"a split leak: listed by asset")
+        (out / doc["assets"][train]["files"][sorted(rec["files"])[0]], "a split leak: listed by asset")
 
 
 def stats_is_a_file(out: Path, tmp_path: Path):

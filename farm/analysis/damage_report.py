@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import re
+import sys
 import time
 from pathlib import Path
 
@@ -74,6 +75,8 @@ def run_damage_report(release: Path | None, damage: Path | None, splits: list[st
           f"{clusters['k']} damage pattern(s) -> {out}")
     for line in failed:
         print(f"  {line}")
+    for line in failed:  # and each on stderr as the one-line error of its input
+        print(f"error: {line}", file=sys.stderr)
     return report, failed
 
 
@@ -93,14 +96,14 @@ def _summary(records: list[dict]) -> dict:
 
 
 def _summary_sheet(records, clusters, pictures: Path, out: Path) -> None:
-    from PIL import Image
-
     from parcel3d.core.release.preview import contact_sheet
 
     from .pictures import save_png
 
     names = {c["id"]: c["name"] for c in clusters["clusters"]}
-    images = [Image.open(pictures / r["picture"]) for r in records]
+    from .release_io import read_image
+
+    images = [read_image(pictures / r["picture"], "parcel picture") for r in records]
     labels = [f"{r['name'][:30]}  vol {r['volume_ratio']:.2f}  {len(r['regions'])} reg  [{names.get(r['cluster'], '')}]"
               for r in records]
     save_png(contact_sheet(images, columns=3, cell_width=480, labels=labels), out / "summary.png")

@@ -13,7 +13,7 @@ import numpy as np
 from parcel3d.core import layout
 from parcel3d.core.analysis import ap, mesh_ap, omni3d_gt
 from parcel3d.core import tolerances as tol
-from parcel3d.core.analysis.box_iou import BOX_FACES, iou_2d_matrix, iou_3d_matrix
+from parcel3d.core.analysis.box_iou import BOX_FACES, iou_2d_matrix, iou_3d_matrices, iou_3d_matrix
 from parcel3d.core.analysis.mesh_metrics import compare_meshes
 from parcel3d.core.analysis.predictions import Detection, load_predictions
 from parcel3d.core.geometry.camera import OMNI_TO_PIX3D
@@ -131,30 +131,55 @@ def _det_mesh(det: Detection, meshes: Path | None, frame: str) -> tuple[np.ndarr
     elif frame == "object":
         c = det.corners
         axes = np.stack([c[1] - c[0], c[3] - c[0], c[4] - c[0]], axis=1)
-        R = axes / np.linalg.norm(axes, axis=0)
+        norms = np.linalg.norm(axes, axis=0)
+        R = axes / norms if (norms > 0).all() else np.eye(3)  # a degenerate box has no frame of its own
         v = v @ R.T + c.mean(axis=0)
     return v, f
 
 
 def mesh_evaluation(release: Path, gts: list[GroundTruth], dets: list[Detection], categories: dict[str, int],
                     meshes: Path | None, frame: str, samples: int) -> dict:
-    """Mesh R-CNN metrics of every (detection, ground truth) pair of one image and category whose 2D
-    boxes overlap with IoU > 0.5, the per-category means over each ground truth's best-scoring such
-    detection, and Mesh AP."""
+    """Mesh R-CNN metrics of (detection, ground truth) pairs of one image and category whose 2D
+    boxes overlap with IoU > 0.5: the per-category means over each ground truth's best-scoring such
+    detection, and Mesh AP.
+
+    Only the pairs whose metrics decide a number are compared (each comparison samples two surfaces):
+    each ground truth's best-scoring pair (the means) and the pairs Mesh AP asks for (those whose
+    ground truth is still uncovered when their detection's turn comes); a pair never compared would
+    not have changed any number. ``per_detection`` lists the compared pairs."""
     by_image: dict[tuple, list[int]] = {}
     for k, g in enumerate(gts):
-        by_image.setdefault((g.ann["image_id"], g.ann["category_id"]), []).append(k)
-    pairs = []
+        if g.box2d is not None:
+            by_image.setdefault((g.ann["image_id"], g.ann["category_id"]), []).append(k)
+    det_groups: dict[tuple, list[Detection]] = {}
     for d in dets:
-        ks = [k for k in by_image.get((d.image_id, d.category_id), []) if gts[k].box2d is not None]
-        if not ks:
-            continue
-        ious = iou_2d_matrix(d.bbox[None], np.array([gts[k].box2d for k in ks]))[0]
-        pairs += [(d, ks[i], float(ious[i])) for i in range(len(ks)) if ious[i] > tol.MESH_AP_BOX_IOU]
+        if (d.image_id, d.category_id) in by_image:
+            det_groups.setdefault((d.image_id, d.category_id), []).append(d)
+    dets = mesh_detections(dets)
+    top = {d.index for d in dets}
+    det_groups = {key: [d for d in group if d.index in top] for key, group in det_groups.items()}
+    pairs = []
+    for key, group in det_groups.items():
+        ks = by_image[key]
+        ious = iou_2d_matrix(np.array([d.bbox for d in group]), np.array([gts[k].box2d for k in ks]))
+        for di, gi in zip(*np.nonzero(ious > tol.MESH_AP_BOX_IOU)):
+            pairs.append((group[di], ks[gi], float(ious[di, gi])))
+    pairs.sort(key=lambda p: (p[0].index, p[1]))  # file order, as before
+    by_index = {d.index: d for d in dets}
     gt_cache: dict[int, tuple] = {}
-    results = {}
-    with bar(len(pairs), "mesh metrics", unit="pair") as progress:
-        for d, k, iou in pairs:
+    results: dict[tuple[int, int], dict] = {}
+    score = {d.index: d.score for d in dets}
+    best: dict[int, int] = {}  # each ground truth's best-scoring overlapping detection (first in file order)
+    iou_of = {}
+    for d, k, iou in pairs:
+        iou_of[(d.index, k)] = iou
+        if k not in best or score[d.index] > score[best[k]]:
+            best[k] = d.index
+    progress = bar(len(best), "mesh metrics", unit="pair")
+
+    def metrics(det_index: int, k: int) -> dict:
+        if (det_index, k) not in results:
+            d = by_index[det_index]
             if k not in gt_cache:
                 ann = gts[k].ann
                 v, f = mesh_arrays(release / ann["model"])
@@ -163,21 +188,24 @@ def mesh_evaluation(release: Path, gts: list[GroundTruth], dets: list[Detection]
             gv, gf, ref = gt_cache[k]
             pv, pf = _det_mesh(d, meshes, frame)
             seed = zlib.crc32(f"{d.image_id}:{d.index}:{k}".encode())
-            results[(d.index, k)] = {**compare_meshes(pv, pf, gv, gf, ref, samples=samples, seed=seed), "box_iou": iou}
+            results[(det_index, k)] = {**compare_meshes(pv, pf, gv, gf, ref, samples=samples, seed=seed),
+                                       "box_iou": iou_of[(det_index, k)]}
+            if progress.n >= progress.total:
+                progress.total += 1
             progress.update(1)
-    cands = [mesh_ap.MeshCandidate(det=d.index, gt=k, box_iou=iou, f1=results[(d.index, k)][
-        f"f1@{tol.MESH_AP_F1_THRESHOLD:g}"]) for d, k, iou in pairs]
-    aps = mesh_ap.mesh_ap([(d.index, d.image_id, d.category_id, d.score) for d in dets],
-                          [(k, g.ann["image_id"], g.ann["category_id"], g.ignore) for k, g in enumerate(gts)],
-                          cands, list(categories.values()))
-    # each ground truth's best-scoring overlapping detection
-    score = {d.index: d.score for d in dets}
-    best: dict[int, int] = {}
-    for d, k, _ in pairs:
-        if k not in best or score[d.index] > score[best[k]]:
-            best[k] = d.index
+        return results[(det_index, k)]
+
+    f1_key = f"f1@{tol.MESH_AP_F1_THRESHOLD:g}"
+    with progress:
+        for k, di in best.items():
+            metrics(di, k)
+        cands = [mesh_ap.MeshCandidate(det=d.index, gt=k, box_iou=iou, f1=None) for d, k, iou in pairs]
+        aps = mesh_ap.mesh_ap([(d.index, d.image_id, d.category_id, d.score) for d in dets],
+                              [(k, g.ann["image_id"], g.ann["category_id"], g.ignore) for k, g in enumerate(gts)],
+                              cands, list(categories.values()), f1_of=lambda c: metrics(c.det, c.gt)[f1_key])
     out = {"source": "predicted meshes" if meshes else "predicted 3D boxes (cuboid meshes)",
-           "frame": frame if meshes else None, "samples": samples, "pairs": len(pairs), "per_category": {}}
+           "frame": frame if meshes else None, "samples": samples, "pairs": len(pairs),
+           "compared_pairs": len(results), "per_category": {}}
     names = {cid: name for name, cid in categories.items()}
     for cid, name in names.items():
         rows = [results[(best[k], k)] for k in best if gts[k].ann["category_id"] == cid and not gts[k].ignore]
@@ -190,12 +218,52 @@ def mesh_evaluation(release: Path, gts: list[GroundTruth], dets: list[Detection]
         out["per_category"][name] = entry
     out["per_detection"] = [{"detection": d.index, "image_id": d.image_id, "ground_truth_annotation":
                              gts[k].ann.get("id"), **{kk: round(vv, 6) for kk, vv in results[(d.index, k)].items()}}
-                            for d, k, _ in pairs]
+                            for d, k, _ in pairs if (d.index, k) in results]
     return out
+
+
+def mesh_detections(dets: list[Detection]) -> list[Detection]:
+    """The detections the mesh evaluation takes, in file order: per (image, category) the top
+    ``maxDets`` (100) by score, ties in file order, as the box AP matches them (and as Mesh R-CNN /
+    Cube R-CNN models output at most 100 per image)."""
+    groups: dict[tuple, list[Detection]] = {}
+    for d in dets:
+        groups.setdefault((d.image_id, d.category_id), []).append(d)
+    keep = set()
+    for group in groups.values():
+        order = np.argsort([-d.score for d in group], kind="mergesort")[:max(tol.MAX_DETS)]
+        keep.update(group[i].index for i in order)
+    return [d for d in dets if d.index in keep]
 
 
 def _pct(x: float) -> float:
     return float(100.0 * x) if np.isfinite(x) else float("nan")
+
+
+def box_metrics(gts: list[GroundTruth], dets: list[Detection], categories: dict[str, int]) -> dict:
+    """``{"AP2D": ..., "AP3D": ...}``: the Omni3D box evaluation of :func:`run_evaluate` (a progress bar
+    per mode over the (image, category) groups; only each group's top ``maxDets`` detections by score
+    are matched, so only their IoUs are computed)."""
+    out = {}
+    cat_ids = tuple(categories.values())
+    for mode, params, iou_fn in (("2D", ap.params_2d(cat_ids), iou_2d_matrix), ("3D", ap.params_3d(cat_ids), iou_3d_matrix)):
+        g_items, d_items = _items(gts, dets, mode)
+        keys = {(i.image_id, i.category_id) for i in g_items + d_items}
+        with bar(len(keys), f"AP{mode}", unit="image") as progress:
+            def counted(d, g, fn=iou_fn):
+                progress.update(1)
+                return fn(d, g)
+
+            def batched(blocks, step=2048):  # 3D: vectorised over many (image, category) groups at once
+                out = []
+                for s in range(0, len(blocks), step):
+                    out += iou_3d_matrices(blocks[s:s + step])
+                    progress.update(min(step, len(blocks) - s))
+                return out
+            result = ap.evaluate(g_items, d_items, counted, params, iou_batch=batched if mode == "3D" else None)
+            progress.update(len(keys) - progress.n)
+        out[f"AP{mode}"] = summarise(result, mode, categories)
+    return out
 
 
 def run_evaluate(release: Path, split: str, predictions: Path, meshes: Path | None, frame: str, out: Path | None,
@@ -215,17 +283,7 @@ def run_evaluate(release: Path, split: str, predictions: Path, meshes: Path | No
                           "ignored_ground_truths": sum(g.ignore for g in gts), "detections": len(dets),
                           "per_category": {name: sum(1 for g in gts if g.ann["category_id"] == cid)
                                            for name, cid in categories.items()}}}
-    cat_ids = tuple(categories.values())
-    for mode, params, iou_fn in (("2D", ap.params_2d(cat_ids), iou_2d_matrix), ("3D", ap.params_3d(cat_ids), iou_3d_matrix)):
-        g_items, d_items = _items(gts, dets, mode)
-        keys = {(i.image_id, i.category_id) for i in g_items + d_items}
-        with bar(len(keys), f"AP{mode}", unit="image") as progress:
-            def counted(d, g, fn=iou_fn):
-                progress.update(1)
-                return fn(d, g)
-            result = ap.evaluate(g_items, d_items, counted, params)
-            progress.update(len(keys) - progress.n)
-        metrics[f"AP{mode}"] = summarise(result, mode, categories)
+    metrics.update(box_metrics(gts, dets, categories))
     metrics["mesh"] = mesh_evaluation(release, gts, dets, categories, Path(meshes) if meshes else None, frame, samples)
     metrics["protocol"] = protocol_notes()
     metrics["seconds"] = round(time.perf_counter() - t0, 3)
@@ -245,7 +303,9 @@ def protocol_notes() -> dict:
                   "behind camera / invalid 3D / depth_error > 0.5",
         "mesh": "Mesh R-CNN: 10,000 samples per surface, both meshes scaled so the GT box's longest edge is 10 "
                 "(gt-10), Chamfer-L2, normal consistency, precision/recall/F1 at 0.1..0.5 (percent); Mesh AP: "
-                "TP when 2D box IoU > 0.5 with an uncovered GT of the same category and F1@0.3 > 0.5, VOC AP",
+                "TP when 2D box IoU > 0.5 with an uncovered GT of the same category and F1@0.3 > 0.5, VOC AP; "
+                "per image and category the top 100 detections by score (maxDets); a predicted mesh without "
+                "area (degenerate box) is sampled at its vertices with zero normals",
     }
 
 

@@ -33,6 +33,26 @@ def read_json(path: Path, what: str):
         raise AnalysisError(exc.path, exc.problem) from None
 
 
+def read_image(path: Path, what: str = "image"):
+    """A decoded PIL image of a regular file within the size and pixel limits (a FIFO, a device or a
+    decompression bomb is refused before decoding); AnalysisError naming the file otherwise."""
+    from PIL import Image
+
+    from parcel3d.core.io.safeio import open_regular
+    from parcel3d.core.tolerances import MAX_IMAGE_PIXELS
+
+    Image.MAX_IMAGE_PIXELS = MAX_IMAGE_PIXELS
+    try:
+        with open_regular(path, what=what) as fh, Image.open(fh) as im:
+            im.load()
+            return im.copy()
+    except Parcel3DError as exc:
+        raise AnalysisError(exc.path, exc.problem) from None
+    except (OSError, ValueError, SyntaxError, Image.DecompressionBombError) as exc:
+        raise AnalysisError(path, f"{what} does not decode: {' '.join(str(exc).split()) or type(exc).__name__}") \
+            from None
+
+
 def release_splits(release: Path) -> list[str]:
     return sorted(p.stem.split("_", 1)[1] for p in Path(release).glob(layout.DATASET_GLOB))
 

@@ -18,7 +18,7 @@ from parcel3d.core.release.preview import draw_box
 
 from ..progress import bar
 from .pictures import change_tile, face_tile, labelled_row, save_png, stack
-from .release_io import AnalysisError, read_json
+from .release_io import AnalysisError, read_image, read_json
 
 
 @dataclass
@@ -63,11 +63,8 @@ def load_observation(folder: Path, index: int = 0) -> Observation:
         raise AnalysisError(folder / ANNOTATIONS, "needs image.K and an annotation with R_cam, center_cam, "
                                                          "dimensions") from None
     target = int(record.get("spec", {}).get("target", {}).get("instance_id", 1))
-    try:
-        rgb = np.asarray(Image.open(folder / layout.RGB).convert("RGB"))
-        mask = np.asarray(Image.open(folder / layout.MASK)) == target
-    except OSError as exc:
-        raise AnalysisError(folder, f"cannot read rgb.png / mask.png: {exc}") from None
+    rgb = np.asarray(read_image(folder / layout.RGB, "scene image").convert("RGB"))
+    mask = np.asarray(read_image(folder / layout.MASK, "scene mask")) == target
     if rgb.shape[:2] != mask.shape:
         raise AnalysisError(folder / layout.MASK, f"size {mask.shape[::-1]} differs from rgb.png {rgb.shape[1::-1]}")
     return Observation(name=ann.get("scene_id", folder.name), folder=folder, rgb=rgb, mask=mask, K=K, R_cam=R,

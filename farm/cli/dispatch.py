@@ -70,6 +70,8 @@ def dispatch(args) -> int:
             bench.bench_look(args.out)
         elif args.what == "envmap":
             bench.bench_envmap(args.out)
+        elif args.what == "evaluate":
+            bench.bench_evaluate(args.out)
         else:
             bench.bench_render(args.out)
         return 0

@@ -279,7 +279,7 @@ def build_parser() -> argparse.ArgumentParser:
     analysis_commands.add_parsers(sub)
 
     p = sub.add_parser("bench", help="benchmarks (figures, not pass/fail)")
-    p.add_argument("what", choices=["catalog", "render", "farm", "damage", "look", "envmap"], help="which benchmark")
+    p.add_argument("what", choices=["catalog", "render", "farm", "damage", "look", "envmap", "evaluate"], help="which benchmark")
     p.add_argument("--models", type=_int_in(1, 1_000_000), default=1030,
                    help="synthetic catalog size (default: %(default)s)")
     p.add_argument("--out", type=Path, default=Path("out/bench"), help="scratch folder (default: %(default)s)")

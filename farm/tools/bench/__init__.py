@@ -12,8 +12,9 @@ from .catalog import bench_catalog
 from .common import _bench_spec
 from .damage import bench_damage
 from .envmap import bench_envmap
+from .evaluate import bench_evaluate
 from .look import bench_look
 from .render import bench_render
 from .workers import bench_farm
 
-__all__ = ["bench_catalog", "bench_damage", "bench_envmap", "bench_farm", "bench_look", "bench_render", "_bench_spec"]
+__all__ = ["bench_catalog", "bench_damage", "bench_envmap", "bench_evaluate", "bench_farm", "bench_look", "bench_render", "_bench_spec"]

@@ -115,13 +115,18 @@ def _evaluate_image(gts: list[Item], dts: list[Item], ious: np.ndarray, lo: floa
             "dt_match_gt": [[gts[m].id if m >= 0 else None for m in row] for row in dt_match]}
 
 
-def evaluate(gts: list[Item], dts: list[Item], iou_fn, params: Params) -> Result:
+def evaluate(gts: list[Item], dts: list[Item], iou_fn, params: Params, iou_batch=None) -> Result:
     """Match and accumulate.
 
     Parameters
     ----------
     gts, dts : every ground truth / detection of the evaluated images
     iou_fn : callable ``(det_boxes, gt_boxes) -> (d, g) float`` IoU matrix
+    iou_batch : optional callable ``[(det_boxes, gt_boxes), ...] -> [(d, g) float, ...]``, the same
+        matrices for every (image, category) at once (used instead of ``iou_fn`` when given)
+
+    Only each (image, category)'s top ``max(max_dets)`` detections by score are matched (COCO), so
+    only their IoUs are computed.
     """
     by_key: dict[tuple, tuple[list, list]] = {}
     for g in gts:
@@ -133,9 +138,15 @@ def evaluate(gts: list[Item], dts: list[Item], iou_fn, params: Params) -> Result
     for key, (g_list, d_list) in by_key.items():
         order = np.argsort([-d.score for d in d_list], kind="mergesort")
         d_sorted = [d_list[i] for i in order][:max_det]
-        ious = iou_fn(np.array([d.box for d in d_sorted]), np.array([g.box for g in g_list])) \
-            if d_sorted and g_list else np.zeros((len(d_sorted), len(g_list)))
-        per_key[key] = (g_list, d_sorted, np.asarray(ious, float))
+        per_key[key] = (g_list, d_sorted)
+    need = [key for key, (g_list, d_sorted) in per_key.items() if d_sorted and g_list]
+    boxes = [(np.array([d.box for d in per_key[k][1]]), np.array([g.box for g in per_key[k][0]])) for k in need]
+    matrices = iou_batch(boxes) if iou_batch is not None else [iou_fn(d, g) for d, g in boxes]
+    computed = dict(zip(need, matrices))
+    for key, (g_list, d_sorted) in per_key.items():
+        ious = computed.get(key)
+        per_key[key] = (g_list, d_sorted, np.asarray(ious, float) if ious is not None else
+                        np.zeros((len(d_sorted), len(g_list))))
     T, R = len(params.iou_thresholds), len(params.recall_points)
     K, A, M = len(params.category_ids), len(params.ranges), len(params.max_dets)
     precision = -np.ones((T, R, K, A, M))

@@ -43,11 +43,11 @@ class MeshCandidate:
     det: int        # detection key
     gt: int         # ground-truth key
     box_iou: float
-    f1: float       # F1@0.3 in percent (Mesh R-CNN's units)
+    f1: float | None  # F1@0.3 in percent (Mesh R-CNN's units); None: ask ``f1_of`` when needed
 
 
 def mesh_ap(dets: list[tuple[int, int, int, float]], gts: list[tuple[int, int, int, bool]],
-            candidates: list[MeshCandidate], category_ids) -> dict:
+            candidates: list[MeshCandidate], category_ids, f1_of=None) -> dict:
     """Per-category Mesh AP.
 
     Parameters
@@ -55,6 +55,9 @@ def mesh_ap(dets: list[tuple[int, int, int, float]], gts: list[tuple[int, int, i
     dets : (det key, image id, category id, score)
     gts : (gt key, image id, category id, ignore)
     candidates : pairs with their 2D box IoU and F1@0.3 (pairs of other categories are not used)
+    f1_of : callable ``(candidate) -> F1@0.3`` for candidates whose ``f1`` is None, called only for
+        pairs whose ground truth is still uncovered when their detection's turn comes (the only ones
+        whose F1 decides anything): the mesh comparison of the others is never needed
 
     Returns
     -------
@@ -71,7 +74,7 @@ def mesh_ap(dets: list[tuple[int, int, int, float]], gts: list[tuple[int, int, i
         scores, labels = [], []
         for key, _, dcat, score in sorted((d for d in dets if d[2] == cat), key=lambda d: -d[3]):
             cands = [c for c in by_det.get(key, []) if gt_info[c.gt][2] == cat and c.box_iou > tol.MESH_AP_BOX_IOU]
-            good = [c for c in cands if c.gt not in covered and c.f1 / 100.0 > tol.MESH_AP_F1_MIN]
+            good = [c for c in cands if c.gt not in covered and _f1(c, f1_of) / 100.0 > tol.MESH_AP_F1_MIN]
             if good:
                 best = max(good, key=lambda c: c.box_iou)
                 if gt_info[best.gt][3]:
@@ -85,3 +88,9 @@ def mesh_ap(dets: list[tuple[int, int, int, float]], gts: list[tuple[int, int, i
         out[cat] = {"ap": voc_ap(np.array(scores), np.array(labels, bool), n_pos), "n_pos": n_pos,
                     "tp": int(sum(labels)), "fp": int(len(labels) - sum(labels))}
     return out
+
+
+def _f1(c: MeshCandidate, f1_of) -> float:
+    if c.f1 is None:
+        c.f1 = float(f1_of(c))
+    return c.f1

@@ -23,8 +23,8 @@ from scipy.spatial import cKDTree
 from .. import tolerances as tol
 
 
-def sample_surface(vertices: np.ndarray, faces: np.ndarray, count: int, rng: np.random.Generator
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def sample_surface(vertices: np.ndarray, faces: np.ndarray, count: int, rng: np.random.Generator,
+                   degenerate: str = "raise") -> tuple[np.ndarray, np.ndarray]:
     """Area-weighted uniform samples of a triangle mesh.
 
     Parameters
@@ -42,7 +42,12 @@ def sample_surface(vertices: np.ndarray, faces: np.ndarray, count: int, rng: np.
     area = 0.5 * np.linalg.norm(cross, axis=1)
     total = area.sum()
     if not total > 0:
-        raise ValueError("mesh has no area to sample")
+        if degenerate != "vertices":
+            raise ValueError("mesh has no area to sample")
+        # no surface (a predicted box with all corners in one point or on a line): the limit of
+        # sampling a vanishing surface, its used vertices, without normals
+        used = np.asarray(vertices, float)[np.unique(np.asarray(faces))]
+        return used[rng.integers(0, len(used), count)], np.zeros((count, 3))
     face = rng.choice(len(tri), size=count, p=area / total)
     u, v = rng.random(count), rng.random(count)
     su = np.sqrt(u)
@@ -62,7 +67,13 @@ def sampling_metrics(pred_pts: np.ndarray, pred_nrm: np.ndarray, gt_pts: np.ndar
     threshold t, ``precision@t``, ``recall@t``, ``f1@t`` in percent.
     """
     d_pg, i_pg = cKDTree(gt_pts).query(pred_pts, k=1)
-    d_gp, i_gp = cKDTree(pred_pts).query(gt_pts, k=1)
+    if not np.any(pred_nrm):  # a surface-less prediction: few distinct points, and a k-d tree of
+        # thousands of copies of one point is slow; its unique points give the same distances
+        uniq, first = np.unique(pred_pts, axis=0, return_index=True)
+        d_gp, i_u = cKDTree(uniq).query(gt_pts, k=1)
+        i_gp = first[i_u]
+    else:
+        d_gp, i_gp = cKDTree(pred_pts).query(gt_pts, k=1)
     cos_pg = np.einsum("ij,ij->i", pred_nrm, gt_nrm[i_pg])
     cos_gp = np.einsum("ij,ij->i", gt_nrm, pred_nrm[i_gp])
     out = {
@@ -96,9 +107,12 @@ def compare_meshes(pred_vertices: np.ndarray, pred_faces: np.ndarray, gt_vertice
     pred_vertices, gt_vertices : (n, 3) float, same frame and units
     pred_faces, gt_faces : (m, 3) int
     reference_length : the ground truth's longest box edge (same units): scaled to 10
+
+    A predicted mesh without surface area (a degenerate predicted box) is sampled at its vertices
+    with zero normals (normal consistency 0) instead of failing.
     """
     s = gt_scale(reference_length)
     rng = np.random.default_rng(seed)
-    pp, pn = sample_surface(np.asarray(pred_vertices, float) * s, pred_faces, samples, rng)
+    pp, pn = sample_surface(np.asarray(pred_vertices, float) * s, pred_faces, samples, rng, degenerate="vertices")
     gp, gn = sample_surface(np.asarray(gt_vertices, float) * s, gt_faces, samples, rng)
     return sampling_metrics(pp, pn, gp, gn, thresholds)

@@ -181,14 +181,29 @@ def projected_box(corners: np.ndarray, K: np.ndarray, width: int, height: int) -
 
 
 def load_predictions(path: os.PathLike | str, images: dict[int, dict], categories: dict[str, int]) -> list[Detection]:
-    """Read and validate a predictions file; :class:`PredictionError` (one line) otherwise."""
+    """Read and validate a predictions file; :class:`PredictionError` (one line) otherwise.
+
+    Read as the strict JSON reader reads (:mod:`..io.jsonfile`): a regular file only (a FIFO or a
+    device is refused before it is opened, so it cannot block or fill memory), within
+    ``MAX_JSON_BYTES``, UTF-8, not nested too deeply, no key twice. Unlike a manifest, ``NaN`` /
+    ``Infinity`` literals parse (Python's ``json.dump`` writes them): the per-field checks above refuse
+    them naming the detection and the field.
+    """
+    from ..io.jsonfile import _Duplicate, _pairs
+    from ..io.safeio import decode_utf8, read_bytes
+
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise PredictionError(path, f"cannot read predictions: {exc.strerror or exc}") from None
+        text = decode_utf8(read_bytes(path, max_bytes=tol.MAX_JSON_BYTES, what="predictions file"), path,
+                           "predictions file")
+    except Parcel3DError as exc:
+        raise PredictionError(exc.path, exc.problem) from None
     try:
-        doc = json.loads(text)  # NaN / Infinity literals parse; the checks above reject them
+        doc = json.loads(text, object_pairs_hook=_pairs)
     except json.JSONDecodeError as exc:
         raise PredictionError(path, f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
+    except _Duplicate as exc:
+        raise PredictionError(path, f"a detection has the key {exc.args[0]!r} twice") from None
+    except RecursionError:
+        raise PredictionError(path, "not valid JSON: nested too deeply") from None
     return parse_predictions(doc, images, categories, path)
