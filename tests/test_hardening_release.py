@@ -289,3 +289,125 @@ def test_a_failed_rename_while_publishing_restores_the_previous_set(tmp_path, mo
     assert (release / "SHA256SUMS").read_text() == "new SHA256SUMS\n"
     assert not (release / "Parcel3D_validation.json").exists() and (release / "Parcel3D_test.json").is_file()
     assert sorted(p.name for p in (release / "stats").iterdir()) == ["b.png"]
+
+
+# --- found by our own adversarial run after the hardening above -----------------------------------------------
+
+
+def _one_error(proc) -> str:
+    assert "Traceback" not in proc.stderr, proc.stderr[-2000:]
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), proc.stderr
+    return lines[0]
+
+
+@pytest.mark.parametrize("doc, says", [
+    ({}, "'images' must be a list of objects"),
+    ({"images": [], "annotations": 5}, "'annotations' must be a list of objects"),
+    ({"images": [{}], "annotations": [{}]}, "images[0] needs an integer 'id' and a 'file_path' string"),
+    ({"images": [{"id": 1, "file_path": "x.png"}], "annotations": [{"id": 1, "image_id": [1]}]},
+     "annotations[0] needs an integer 'image_id'"),
+])
+def test_validate_says_what_is_wrong_with_a_malformed_merged_file(released, tmp_path, doc, says):
+    out = copy_of(released, tmp_path / "rel")
+    target = out / "Parcel3D_test.json"
+    target.unlink()
+    target.write_text(json.dumps(doc))
+    proc = farm("validate", "--out", out)
+    assert proc.returncode == 1 and "Traceback" not in proc.stdout + proc.stderr
+    assert f"Parcel3D_test.json: {says}" in proc.stdout
+
+
+def test_validate_reads_no_image_outside_the_release(released, tmp_path):
+    out = copy_of(released, tmp_path / "rel")
+    target = out / "Parcel3D_test.json"
+    doc = json.loads(target.read_text())
+    doc["images"][0]["file_path"] = "../../../../../../../../etc/hostname"
+    target.unlink()
+    target.write_text(json.dumps(doc))
+    proc = farm("validate", "--out", out)
+    assert proc.returncode == 1 and "must be a relative path inside its root" in proc.stdout
+    assert "FileNotFoundError" not in proc.stdout
+
+
+@pytest.mark.parametrize("where", ["specs", "marker"])
+def test_a_control_character_in_a_file_name_is_refused_not_written_into_sha256sums(released, tmp_path, where):
+    out = copy_of(released, tmp_path / "rel")
+    if where == "specs":
+        (out / "specs" / "evil\nname.txt").write_text("x")
+    else:
+        scene = next(p.parent for p in sorted(out.glob("scenes/*/*/_complete.json")))
+        (scene / "extra\nfile.txt").write_text("x")
+        marker = json.loads((scene / "_complete.json").read_text())
+        marker["sha256"]["extra\nfile.txt"] = hashlib.sha256(b"x").hexdigest()
+        (scene / "_complete.json").unlink()
+        (scene / "_complete.json").write_text(json.dumps(marker))
+    before = tree(out)
+    proc = farm("release", "--out", out)
+    line = _one_error(proc)
+    # a plan file: refused by name; a marker listing such a file: that scene is not finished
+    says = "contains a control character" if where == "specs" else "2 of 3 planned scenes finished"
+    assert proc.returncode == 1 and says in line, line
+    assert "\\n" in line or where == "marker"  # the name, escaped: still one line
+    assert {k: v for k, v in tree(out).items() if k in before} == before  # nothing published or changed
+    assert (out / "SHA256SUMS").read_bytes() == (released / "SHA256SUMS").read_bytes()
+    if where == "specs":  # (the marker case edited a checksummed file itself)
+        assert sha256sum_check(out).returncode == 0
+
+
+def test_preview_after_release_writes_beside_the_checksummed_sheet(released, tmp_path):
+    out = copy_of(released, tmp_path / "rel")
+    (out / "preview.jpg").unlink()  # a copy of its own, not the hard link into the fixture
+    shutil.copyfile(released / "preview.jpg", out / "preview.jpg")
+    proc = farm("preview", "--out", out, "--count", "3")
+    assert proc.returncode == 0, proc.stderr
+    assert (out / "preview_3.jpg").is_file() and "preview_3.jpg" in proc.stdout
+    assert (out / "preview.jpg").read_bytes() == (released / "preview.jpg").read_bytes()
+    assert sha256sum_check(out).returncode == 0
+
+
+@pytest.mark.parametrize("field, value", [("files", [1, 2]), ("split", ["x"]), ("kind", 5)])
+def test_a_malformed_registry_record_is_one_line(released, tmp_path, field, value):
+    out = copy_of(released, tmp_path / "rel")
+    path = out / "assets" / "registry.json"
+    doc = json.loads(path.read_text())
+    asset_id = next(i for i, a in sorted(doc["assets"].items()) if a["kind"] == "variant")
+    doc["assets"][asset_id][field] = value
+    path.unlink()
+    path.write_text(json.dumps(doc))
+    proc = farm("release", "--out", out)
+    assert proc.returncode == 1 and f"asset {asset_id!r} is not a valid record" in _one_error(proc)
+    assert (out / "SHA256SUMS").read_bytes() == (released / "SHA256SUMS").read_bytes()
+
+
+def test_a_marker_naming_a_file_outside_its_scene_is_not_done(released, tmp_path):
+    from farm.render.worker import is_complete, read_specs
+    from parcel3d.core.scenes.spec import parse_spec_line
+
+    out = copy_of(released, tmp_path / "rel")
+    specs = [parse_spec_line(line, "test") for _, line in read_specs(out / "specs" / "scenes.jsonl", 0, 1)]
+    scene = out / "scenes" / specs[0]["split"] / specs[0]["scene_id"]
+    marker = json.loads((scene / "_complete.json").read_text())
+    assert is_complete(out, specs[0], verify=True)
+    marker["sha256"]["../../../../../../../../etc/hostname"] = hashlib.sha256(Path("/etc/hostname").read_bytes()).hexdigest()
+    (scene / "_complete.json").unlink()
+    (scene / "_complete.json").write_text(json.dumps(marker))
+    assert not is_complete(out, specs[0]) and not is_complete(out, specs[0], verify=True)
+
+
+@pytest.mark.parametrize("name", ["catalog.json", "specs/scenes.jsonl", "assets/registry.json", "assets/scaled"])
+def test_plan_refuses_a_folder_or_file_in_the_way_before_any_stage(released, tmp_path, name):
+    out = copy_of(released, tmp_path / "rel")
+    path = out / name
+    if path.is_dir():
+        shutil.rmtree(path)
+        path.write_text("in the way")
+        says = "is a file where the release needs a folder"
+    else:
+        path.unlink()
+        path.mkdir()
+        says = "is not a regular file where the release writes one"
+    before = tree(out)
+    proc = farm("plan", "--out", out, "--set", 'assets.gso=["/nonexistent-gso-root"]', timeout=120)
+    assert proc.returncode == 1 and _one_error(proc) == f"error: {path}: {says} (move it away)"
+    assert tree(out) == before  # no stage ran

@@ -90,7 +90,7 @@ def dispatch(args) -> int:
         if args.occluded:
             release_cmds.run_preview_occluded(args.out, args.count)
         else:
-            release_cmds.run_preview(args.out, args.count)
+            release_cmds.run_preview_command(args.out, args.count)
         return 0
     if args.command == "keys":
         from parcel3d.core.config.manifest import keys_table

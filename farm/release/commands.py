@@ -136,23 +136,30 @@ def run_validate(release: Path, datasets: Path | None = None) -> int:
     return 1 if problems or not checked else 0
 
 
-def run_preview(release: Path, count: int = 6, into: Path | None = None, plan: Plan | None = None) -> Path:
+def run_preview(release: Path, count: int = 6, into: Path | None = None, plan: Plan | None = None,
+                name: str = layout.PREVIEW) -> Path:
     records = (plan or Plan(release)).records()[:count]
     if not records:
         raise ConfigError(release, "no finished scenes to preview")
     images = [annotated_scene(folder, rec) for folder, rec in records]
     labels = [f"{rec['spec']['scene_id']}  {rec['spec']['target']['model']}" for _, rec in records]
     sheet = contact_sheet(images, columns=3, labels=labels)
-    path = Path(into or release) / layout.PREVIEW
+    path = Path(into or release) / name
     buf = io.BytesIO()
     sheet.save(buf, format="JPEG", quality=90)
     write_bytes_atomic(path, buf.getvalue())
-    print(f"preview: {Path(release) / layout.PREVIEW}")
+    print(f"preview: {Path(release) / name}")
     return path
 
 
-#: The on-demand sheet of occluded scenes (beside the release's files, never in SHA256SUMS).
-PREVIEW_OCCLUDED = "preview_occluded.jpg"
+def run_preview_command(release: Path, count: int) -> Path:
+    """``farm preview``: the release's ``preview.jpg`` until the folder is released; after that, a
+    sheet beside it (``preview_N.jpg``), so ``sha256sum -c SHA256SUMS`` keeps passing."""
+    if (Path(release) / layout.SHA256SUMS).is_file():
+        path = run_preview(release, count, name=layout.preview_name(count))
+        print(f"(released: {layout.PREVIEW} is checksummed and stays as it is)")
+        return path
+    return run_preview(release, count)
 
 
 def run_preview_occluded(release: Path, count: int = 6) -> Path:
@@ -164,7 +171,7 @@ def run_preview_occluded(release: Path, count: int = 6) -> Path:
     records = sorted(records, key=lambda r: (r[1]["annotations"][0]["visibility"], r[1]["spec"]["index"]))[:count]
     images = [annotated_scene(folder, rec) for folder, rec in records]
     labels = [f"{rec['spec']['scene_id']}  visibility {rec['annotations'][0]['visibility']:.2f}" for _, rec in records]
-    path = Path(release) / PREVIEW_OCCLUDED
+    path = Path(release) / layout.PREVIEW_OCCLUDED
     buf = io.BytesIO()
     contact_sheet(images, columns=3, labels=labels).save(buf, format="JPEG", quality=90)
     write_bytes_atomic(path, buf.getvalue())

@@ -20,6 +20,7 @@ from parcel3d.core.errors import ConfigError, Parcel3DError
 from parcel3d.core.io.hashing import sha256_file
 from parcel3d.core.io.jsonfile import read_json_object
 from parcel3d.core.layout import ANNOTATIONS, COMPLETE, SCENES_JSONL, TIMINGS, scene_dir_rel
+from parcel3d.core.names import inside
 from parcel3d.core.tolerances import MAX_SPECS_BYTES
 from parcel3d.core.io.safeio import read_bytes
 from parcel3d.core.scenes.spec import parse_spec_line
@@ -81,10 +82,11 @@ def is_complete(release: Path, spec: dict, verify: bool | None = None) -> bool:
         marker = read_json_object(folder / COMPLETE, "scene marker")
         if marker.get("spec_hash") != spec["hash"]:
             return False
-        if not all((folder / rel).is_file() for rel in marker["sha256"]):
-            return False  # an output was deleted since: render the scene again
+        files = {rel: inside(folder, rel, "scene file", folder / COMPLETE) for rel in marker["sha256"]}
+        if not all(path.is_file() for path in files.values()):
+            return False  # an output was deleted since (or the marker names a file elsewhere): render again
         names = marker["sha256"] if verify else [ANNOTATIONS]
-        return all(sha256_file(folder / rel) == marker["sha256"][rel] for rel in names)
+        return all(sha256_file(files[rel]) == marker["sha256"][rel] for rel in names)
     except (Parcel3DError, KeyError, TypeError, OSError):
         return False
 

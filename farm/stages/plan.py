@@ -124,8 +124,12 @@ def _look_assets(recipe: Recipe, out: Path, workers: int, stats: dict) -> tuple[
     return boards, labels
 
 
-#: The release's folders a plan writes into: each must be a folder (or not exist yet).
-PLAN_FOLDERS = (layout.LOGS, layout.SPECS, layout.ASSETS, layout.SCENES)
+#: The release's folders a plan writes into, and the files it writes: each must be of its kind (or
+#: not exist yet), checked before any stage so a stage never runs only for a later write to fail.
+PLAN_FOLDERS = (layout.LOGS, layout.LOCKS, layout.SPECS, layout.ASSETS, layout.SCENES, layout.EXTRACTED,
+                layout.SCALED, layout.DAMAGED, layout.TEXTURES, layout.LABELS, layout.ENVMAPS, layout.MODELS)
+PLAN_FILES = (layout.CATALOG, layout.REGISTRY, layout.SCENES_JSONL, layout.RESOLVED_MANIFEST, layout.SCENE_PRESET,
+              layout.PLAN_STAMP)
 
 
 def check_release_folder(out: Path) -> None:
@@ -143,6 +147,10 @@ def check_release_folder(out: Path) -> None:
         path = out / name
         if path.exists() and not path.is_dir():
             raise ConfigError(path, "is a file where the release needs a folder (move it away)")
+    for name in PLAN_FILES:
+        path = out / name
+        if path.is_symlink() or (path.exists() and not path.is_file()):
+            raise ConfigError(path, "is not a regular file where the release writes one (move it away)")
     probe = out / f".write-test-{os.getpid()}"
     try:
         probe.write_bytes(b"")

@@ -17,7 +17,11 @@ class Parcel3DError(Exception):
         return (type(self), (self.path, self.problem))
 
     def one_line(self) -> str:
-        return f"{self.path}: {self.problem}" if self.path else self.problem
+        if not self.path:
+            return self.problem
+        # a path with a newline (or another control character) is shown escaped: still one line
+        shown = "".join(ch if ch.isprintable() else ch.encode("unicode_escape").decode("ascii") for ch in self.path)
+        return f"{shown}: {self.problem}"
 
 
 class MeshError(Parcel3DError):

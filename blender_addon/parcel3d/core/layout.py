@@ -31,6 +31,9 @@ TIMINGS = "logs/timings"         # one ``<scene_id>.json`` per rendered scene (t
 SHA256SUMS = "SHA256SUMS"
 DATASHEET = "DATASHEET.md"
 PREVIEW = "preview.jpg"
+#: On-demand sheets beside the release's files, never in SHA256SUMS: the most occluded scenes, and
+#: ``preview --count N`` on a released folder (see :func:`preview_name`).
+PREVIEW_OCCLUDED = "preview_occluded.jpg"
 STATS = "stats"                  # distribution plots (``stats/<name>.png``)
 #: The merged Omni3D datasets, one per split: see :func:`dataset_name`.
 DATASET_PREFIX = "Parcel3D_"
@@ -75,3 +78,8 @@ def find_release(path) -> Path | None:
         if (folder / REGISTRY).is_file():
             return folder
     return None
+
+
+def preview_name(count: int) -> str:
+    """The sheet ``preview --count N`` writes beside a released folder's checksummed ``preview.jpg``."""
+    return f"preview_{int(count)}.jpg"

@@ -50,6 +50,8 @@ def check_relative(rel: str, what: str, source=None) -> PurePosixPath:
     if p is None or not rel or "\\" in rel or p.is_absolute() or ".." in p.parts or ":" in rel \
             or any(part.startswith(".") and part not in (".",) for part in p.parts):
         raise ConfigError(source, f"{what} {rel!r} must be a relative path inside its root")
+    if any(ord(ch) < 32 or ord(ch) == 127 for ch in rel):  # a newline would break SHA256SUMS' lines
+        raise ConfigError(source, f"{what} {rel!r} contains a control character")
     return p
 
 

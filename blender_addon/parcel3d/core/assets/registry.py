@@ -180,6 +180,9 @@ class Registry:
                 or not all(isinstance(v, str) for v in [*files.values(), *hashes.values()]):
             raise ConfigError(source or self.source, f"asset {asset_id!r} is not a valid record (files and "
                                                      "file_sha256 must name the same roles; re-run plan)")
+        if not isinstance(record.get("split"), str) or not isinstance(record.get("kind"), str):
+            raise ConfigError(source or self.source, f"asset {asset_id!r} is not a valid record (its split and kind "
+                                                     "must be names; re-run plan)")
         return record
 
     def check_record(self, asset_id: str, source=None) -> dict:
@@ -198,8 +201,10 @@ class Registry:
         if index is None:
             index = {}
             for i, a in self.assets.items():
-                for p in (a.get("files") or {}).values() if isinstance(a, dict) else ():
-                    index.setdefault(p, {})[i] = a.get("split")
+                files = a.get("files") if isinstance(a, dict) else None
+                for p in files.values() if isinstance(files, dict) else ():
+                    if isinstance(p, str):  # malformed records are reported by well_formed
+                        index.setdefault(p, {})[i] = a.get("split")
             _INDEX.update(doc=self.assets, index=index)
         return index.get(rel, {})
 

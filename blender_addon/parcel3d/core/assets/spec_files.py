@@ -33,10 +33,10 @@ def check_assets(spec: dict, registry: Registry, source=None) -> None:
     whose hash its files and metadata still give, of the scene's split, and no file of it listed
     by an asset of another split (a hand-edited spec or registry must not leak across splits)."""
     for asset_id, digest in spec["assets"].items():
-        asset = registry.get(asset_id, source)
-        if asset["sha256"] != digest:
+        registry.get(asset_id, source)  # an unknown id names the spec line
+        asset = registry.check_record(asset_id)  # a well-formed record whose hash its files give
+        if asset.get("sha256") != digest:
             raise ConfigError(source, f"asset {asset_id!r} changed since this spec was planned (re-run plan)")
-        registry.check_record(asset_id)
         if not splits.uses(asset["split"], spec["split"]):
             raise ConfigError(source, f"asset {asset_id!r} belongs to the {asset['split']} split, not to this "
                                       f"{spec['split']} scene")

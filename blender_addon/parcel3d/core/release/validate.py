@@ -24,6 +24,7 @@ from ..geometry.cuboid_frame import corners_object
 from ..io import binvox, exr
 from ..io.jsonfile import read_json_object
 from ..io.objio import read_obj
+from ..names import inside
 from ..tolerances import (CORNER_BLOCK, CORNER_TOL_M, DAMAGED_INSIDE_TOL, DEPTH_ERROR_ABS_TOL, DEPTH_ERROR_REL_TOL,
                           DEPTH_REL_TOL, FRACTION_TOL, INTACT_FILL_TOL, K_TOL, OFF_AXIS_MIN_PIXELS,
                           OFF_AXIS_MIN_STRETCH, OFF_AXIS_QUANTILE, PROJ_TOL_PX, RECORD_ROTATION_TOL,
@@ -344,9 +345,29 @@ def _check_voxels(release, ann, v, faces) -> list[str]:
             f"scale {vox.scale:.5f})"]
 
 
+def _dataset_shape(dataset, name: str) -> str | None:
+    """What is wrong with a merged file's outline (lists of objects with ids), or None."""
+    if not isinstance(dataset, dict):
+        return f"{name}: not a JSON object"
+    for key in ("images", "annotations"):
+        if not isinstance(dataset.get(key), list) or not all(isinstance(x, dict) for x in dataset[key]):
+            return f"{name}: '{key}' must be a list of objects"
+    for k, im in enumerate(dataset["images"]):
+        if not isinstance(im.get("id"), int) or isinstance(im.get("id"), bool) or not isinstance(im.get("file_path"), str):
+            return f"{name}: images[{k}] needs an integer 'id' and a 'file_path' string"
+    for k, ann in enumerate(dataset["annotations"]):
+        for key in ("id", "image_id"):
+            if not isinstance(ann.get(key), int) or isinstance(ann.get(key), bool):
+                return f"{name}: annotations[{k}] needs an integer {key!r}"
+    return None
+
+
 def validate_dataset(release: Path, dataset: dict, name: str = "dataset") -> list[str]:
     """Problems across one merged Omni3D file (``name``, e.g. ``Parcel3D_train.json``): one line each."""
     release = Path(release)
+    shape = _dataset_shape(dataset, name)
+    if shape:
+        return [shape]
     images = {im["id"]: im for im in dataset["images"]}
     out = []
     for ann in dataset["annotations"]:
@@ -354,7 +375,11 @@ def validate_dataset(release: Path, dataset: dict, name: str = "dataset") -> lis
         if image is None:
             out.append(f"{name}: annotation {ann['id']}: image_id {ann['image_id']} has no image record")
             continue
-        rgb = release / image["file_path"]
+        try:
+            rgb = inside(release, image["file_path"], "image file_path", name)
+        except Parcel3DError as exc:
+            out.append(exc.one_line())
+            continue
         if not rgb.is_file():
             out.append(f"{image['file_path']}: image missing")
             continue
@@ -382,6 +407,6 @@ def validate_release(release: Path, datasets: Path | None = None) -> tuple[int, 
         except Parcel3DError as exc:
             problems.append(str(exc))
             continue
-        checked += len(data["annotations"])
+        checked += len(data["annotations"]) if isinstance(data.get("annotations"), list) else 0
         problems += validate_dataset(release, data, f.name)
     return checked, problems
