@@ -17,7 +17,6 @@ to the meshes folder).
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from dataclasses import dataclass
@@ -189,7 +188,8 @@ def load_predictions(path: os.PathLike | str, images: dict[int, dict], categorie
     ``Infinity`` literals parse (Python's ``json.dump`` writes them): the per-field checks above refuse
     them naming the detection and the field.
     """
-    from ..io.jsonfile import _Duplicate, _pairs
+    from ..errors import ConfigError
+    from ..io.jsonfile import loads_strict
     from ..io.safeio import decode_utf8, read_bytes
 
     path = Path(path)
@@ -199,11 +199,7 @@ def load_predictions(path: os.PathLike | str, images: dict[int, dict], categorie
     except Parcel3DError as exc:
         raise PredictionError(exc.path, exc.problem) from None
     try:
-        doc = json.loads(text, object_pairs_hook=_pairs)
-    except json.JSONDecodeError as exc:
-        raise PredictionError(path, f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
-    except _Duplicate as exc:
-        raise PredictionError(path, f"a detection has the key {exc.args[0]!r} twice") from None
-    except RecursionError:
-        raise PredictionError(path, "not valid JSON: nested too deeply") from None
+        doc = loads_strict(text, path, "a detection", allow_nan=True)  # NaN fields: named by parse_predictions
+    except ConfigError as exc:
+        raise PredictionError(exc.path, exc.problem) from None
     return parse_predictions(doc, images, categories, path)

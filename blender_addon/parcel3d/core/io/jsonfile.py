@@ -31,10 +31,12 @@ def _constant(name):
     raise ValueError(f"{name} is not a JSON number")
 
 
-def loads_strict(text: str, source, what: str = "document"):
-    """The JSON value of ``text``; ConfigError naming ``source`` on any deviation from strict JSON."""
+def loads_strict(text: str, source, what: str = "document", allow_nan: bool = False):
+    """The JSON value of ``text``; ConfigError naming ``source`` on any deviation from strict JSON
+    (``allow_nan``: NaN / Infinity literals pass, for files written by Python's ``json.dump`` whose
+    reader checks its numbers itself, e.g. detections)."""
     try:
-        return json.loads(text, object_pairs_hook=_pairs, parse_constant=_constant)
+        return json.loads(text, object_pairs_hook=_pairs, **({} if allow_nan else {"parse_constant": _constant}))
     except _Duplicate as exc:
         raise ConfigError(source, f"{what} has the key {exc.args[0]!r} twice") from None
     except json.JSONDecodeError as exc:
