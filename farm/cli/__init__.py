@@ -12,9 +12,9 @@ import sys
 from parcel3d.core.errors import Parcel3DError
 
 from .parser import build_parser
-from .policy import render_device, render_settings, shard_from_env
+from .policy import render_settings, shard_from_env
 
-__all__ = ["build_parser", "main", "render_device", "render_settings", "shard_from_env"]
+__all__ = ["build_parser", "main", "render_settings", "shard_from_env"]
 
 
 def main(argv: list[str] | None = None) -> int:

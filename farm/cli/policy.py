@@ -22,8 +22,6 @@ RUN_TIME_KEYS = ("render.device", "render.envmap_cache_mib", "render.cores_per_w
 def render_settings(release: Path, overrides: list[str]) -> RenderSettings:
     """The ``render`` section of a render run: the plan's recipe (else the defaults), with
     ``--set`` for :data:`RUN_TIME_KEYS` only."""
-    from parcel3d.core.config.devices import check_kind
-
     planned = Path(release) / layout.RESOLVED_MANIFEST
     recipe = load_resolved(planned) if planned.is_file() else Recipe()
     changes = {}
@@ -33,15 +31,9 @@ def render_settings(release: Path, overrides: list[str]) -> RenderSettings:
             raise ConfigError(None, f"--set {key}: render takes only {', '.join(RUN_TIME_KEYS)}; the other keys "
                                     "are fixed by the plan (set them on 'plan')")
         changes[key] = value
-    if changes:
+    if changes:  # checked as every recipe change is (render.device among cpu, gpu, auto)
         recipe = recipe.with_values(changes, source="--set " + ", ".join(changes))
-    check_kind(recipe.render.device, "--set render.device" if "render.device" in changes else str(planned))
     return recipe.render
-
-
-def render_device(release: Path, overrides: list[str]) -> str:
-    """``render.device`` of a render run: ``--set render.device=...``, else the plan's recipe, else cpu."""
-    return render_settings(release, overrides).device
 
 
 def shard_from_env() -> int:
