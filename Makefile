@@ -3,7 +3,7 @@ PYTHON_BOOTSTRAP ?= python3.11
 VENV    := .venv
 PY      := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed
-MANIFEST ?= manifest.json
+MANIFEST ?= recipes/demo.json
 OUT     ?= out/demo
 SHARD   ?=
 NUM_SHARDS ?= 1
@@ -33,6 +33,12 @@ $(STAMP): requirements.txt pyproject.toml
 
 venv: $(STAMP)
 
+# The optional PyTorch extra (parcel3d.dataset's torch Dataset), for the tests only: `make demo` needs no torch.
+TORCH_STAMP := $(VENV)/.installed-torch
+$(TORCH_STAMP): $(STAMP) requirements-torch.txt
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements-torch.txt
+	@touch $@
+
 sample-pack: $(STAMP)
 	$(PY) -m farm samplepack --out out/sample_pack
 
@@ -60,7 +66,7 @@ demo: sample-pack envmaps
 	$(PY) -m farm render --out $(OUT)
 	$(PY) -m farm release --out $(OUT)
 
-test: $(STAMP)
+test: $(STAMP) $(TORCH_STAMP)
 	$(PY) -m pytest -q tests
 
 test-fast: $(STAMP)

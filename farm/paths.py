@@ -10,5 +10,8 @@ from pathlib import Path
 REPO_ROOT = Path(__file__).resolve().parent.parent
 ASSETS_DIR = REPO_ROOT / "assets"
 ADDON_DIR = REPO_ROOT / "blender_addon"
-DEFAULT_MANIFEST = REPO_ROOT / "manifest.json"
+#: The shipped recipes (``python -m farm init --from NAME``); the paper's is the defaults themselves.
+RECIPES_DIR = REPO_ROOT / "recipes"
+#: The demo's recipe: named only by ``make demo`` (and the benches and tests that use the demo's sizes).
+DEMO_RECIPE = RECIPES_DIR / "demo.json"
 BUNDLED_IN = REPO_ROOT if (REPO_ROOT / "blender_manifest.toml").is_file() else None

@@ -48,7 +48,7 @@ def demo_recipe(sample_pack):
     """The repository's manifest with the test session's sample pack as its GSO root."""
     from parcel3d.core.config.manifest import load_recipe
 
-    return load_recipe(REPO / "manifest.json", [f'assets.gso=["{sample_pack}"]'])
+    return load_recipe(REPO / "recipes" / "demo.json", [f'assets.gso=["{sample_pack}"]'])
 
 
 @pytest.fixture(scope="session")

@@ -61,9 +61,9 @@ SET_CASES = [
 @pytest.mark.parametrize("item, source, message", SET_CASES)
 def test_bad_set_values_are_one_line_errors_naming_the_key(item, source, message, tmp_path):
     with pytest.raises(ConfigError) as err:
-        load_recipe(REPO / "manifest.json", [item])
+        load_recipe(REPO / "recipes" / "demo.json", [item])
     assert str(err.value).startswith(f"{source}: ") and message in str(err.value), str(err.value)
-    assert "manifest.json" not in str(err.value)  # blamed on --set, not on the file
+    assert "demo.json" not in str(err.value)  # blamed on --set, not on the file
 
 
 def test_bad_set_value_stops_plan_before_any_stage(tmp_path):

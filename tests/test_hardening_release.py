@@ -411,3 +411,70 @@ def test_plan_refuses_a_folder_or_file_in_the_way_before_any_stage(released, tmp
     proc = farm("plan", "--out", out, "--set", 'assets.gso=["/nonexistent-gso-root"]', timeout=120)
     assert proc.returncode == 1 and _one_error(proc) == f"error: {path}: {says} (move it away)"
     assert tree(out) == before  # no stage ran
+
+
+# --- a published release: no command but release rewrites a checksummed file --------------------------------
+
+def _published_bytes(out: Path) -> dict[str, bytes]:
+    return {n: (out / n).read_bytes() for n in PUBLISHED if (out / n).is_file()}
+
+
+def test_merge_and_stats_on_a_published_release_rewrite_nothing(released, tmp_path):
+    out = copy_of(released, tmp_path / "rel")
+    before = _published_bytes(out)
+    for command in ("merge", "stats"):
+        proc = farm(command, "--out", out)
+        assert proc.returncode == 0, proc.stderr
+        assert "as listed in SHA256SUMS; nothing rewritten" in proc.stdout, proc.stdout
+    assert _published_bytes(out) == before
+    assert sha256sum_check(out).returncode == 0
+    assert not (out / ".release").exists() or not any((out / ".release").iterdir())
+
+
+def test_validate_checks_sha256sums_and_merge_restores_the_published_file(released, tmp_path):
+    out = copy_of(released, tmp_path / "rel")
+    name = "Parcel3D_train.json"
+    data = (out / name).read_bytes()
+    (out / name).unlink()  # a copy of its own: never edit the hard link into the fixture
+    (out / name).write_bytes(data + b" ")  # still valid JSON, other bytes
+    proc = farm("validate", "--out", out)
+    assert proc.returncode == 1
+    assert f"SHA256SUMS: {name}: sha256 differs from the published one" in proc.stdout, proc.stdout[-2000:]
+    assert sha256sum_check(out).returncode != 0  # what sha256sum itself says
+    proc = farm("merge", "--out", out)
+    assert proc.returncode == 0 and f"restored {name}" in proc.stdout, proc.stdout + proc.stderr
+    assert sha256sum_check(out).returncode == 0
+    assert farm("validate", "--out", out).returncode == 0
+
+
+def test_a_merge_that_would_change_a_published_file_refuses(released, tmp_path):
+    out = copy_of(released, tmp_path / "rel")
+    before = _published_bytes(out)
+    specs = out / "specs" / "scenes.jsonl"
+    lines = specs.read_text().splitlines(keepends=True)
+    specs.unlink()
+    specs.write_text("".join(lines[:-1]))  # the plan lost a scene: the merged files would change
+    proc = farm("merge", "--out", out)
+    assert proc.returncode == 1
+    assert "merge would change" in proc.stderr and "run 'release' to republish" in proc.stderr, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert _published_bytes(out) == before
+    assert not (out / ".release").exists() or not any((out / ".release").iterdir())
+
+
+def test_the_datasheet_attributes_every_asset_the_release_ships(released):
+    sheet = (released / "DATASHEET.md").read_text()
+    registry = json.loads((released / "assets" / "registry.json").read_text())["assets"]
+    catalog = {m["name"]: m for m in json.loads((released / "catalog.json").read_text())["models"]}
+    models = {a["model"] for a in registry.values() if a["kind"] in ("model", "variant", "damaged")}
+    assert models and any(a["kind"] == "model" for a in registry.values())  # distractors ship too
+    for name in models:
+        row = next((line for line in sheet.splitlines() if line.startswith(f"| {name} |")), None)
+        assert row is not None, f"{name} is shipped but not in DATASHEET.md"
+        assert (catalog[name].get("license") or "-") in row
+    for asset_id, a in registry.items():
+        if a["kind"] == "env":
+            assert asset_id.removeprefix("env:") in sheet
+    boards = sum(a["kind"] == "board" for a in registry.values())
+    labels = sum(a["kind"] == "label" for a in registry.values())
+    assert f"| cardboard boards | {boards} |" in sheet and f"| labels and logos | {labels} " in sheet

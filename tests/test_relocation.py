@@ -32,7 +32,7 @@ def ok(proc):
 
 def _checkout_copy(dst: Path) -> Path:
     """The code of this checkout somewhere else (as a second clone would be)."""
-    for name in ("farm", "blender_addon", "assets", "manifest.json"):
+    for name in ("farm", "blender_addon", "assets", "recipes"):
         src = REPO / name
         (shutil.copytree(src, dst / name, ignore=shutil.ignore_patterns("__pycache__"))
          if src.is_dir() else shutil.copy2(src, dst / name))

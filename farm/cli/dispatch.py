@@ -92,6 +92,13 @@ def dispatch(args) -> int:
         else:
             release_cmds.run_preview_command(args.out, args.count)
         return 0
+    if args.command == "init":
+        from ..tools.init_recipe import write_recipe
+
+        path = write_recipe(args.dir, args.template, args.name, args.force)
+        print(f"init: {path} (from {args.template!r}); next:\n  python -m farm plan --manifest {path} "
+              f"--gso YOUR_GSO_DIR --hdri YOUR_HDRI_DIR --set scenes.count=10 --out {args.dir}")
+        return 0
     if args.command == "keys":
         from parcel3d.core.config.manifest import keys_table
 
@@ -102,11 +109,14 @@ def dispatch(args) -> int:
     if args.command == "devices":
         return _devices(args)
     recipe = load_recipe(args.manifest, args.overrides)
+    for key, given in (("assets.gso", getattr(args, "gso", None)), ("assets.hdri", getattr(args, "hdri", None))):
+        if given:  # --gso / --hdri: the same as --set assets.gso=[...], paths from the working directory
+            recipe = recipe.with_values({key: [str(Path(r).resolve()) for r in given]}, f"--{key.split('.')[1]}")
+    if args.manifest is None and args.command == "plan":
+        print("plan: no --manifest: the paper's defaults (python -m farm init DIR writes a recipe to edit)")
     if args.command == "catalog":
         from ..stages.catalog import run_catalog
 
-        if args.gso:
-            recipe = recipe.with_values({"assets.gso": [str(Path(r).resolve()) for r in args.gso]}, "--gso")
         roots = list(recipe.assets.gso)
         doc = run_catalog(roots, args.out, recipe, args.workers, args.verbose)
         if not doc["models"]:

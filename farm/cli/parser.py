@@ -9,7 +9,6 @@ from parcel3d.core.config.recipe import RenderSettings
 from parcel3d.core.look.labels import SET_COUNTS
 
 from ..analysis import commands as analysis_commands
-from ..paths import DEFAULT_MANIFEST
 from ..progress import default_render_workers, default_workers
 
 EPILOG = """\
@@ -22,6 +21,7 @@ stages (each idempotent and resumable):
   lookbook    contact sheet of baked boards and decorated parcels under two env maps
   labels      decal artwork: shipping labels with scannable barcodes, fragile labels, logos
   envmaps     twelve authored environment maps (six rooms by day and by night; 2048x1024 EXR)
+  init        a commented recipe to edit (templates: paper, demo, quick)
   keys        every recipe key (manifest / --set): default, type and range, help
   plan        missing asset stages, then every scene spec -> OUT/specs/scenes.jsonl
   render      render a shard of the specs (one persistent Blender session)
@@ -44,7 +44,9 @@ examples:
   python -m farm samplepack --out out/sample_pack
   python -m farm catalog --gso ~/datasets/gso --out out/release/catalog.json
   python -m farm variants --catalog out/release/catalog.json --out out/release/assets/scaled
-  python -m farm plan --out out/demo && python -m farm render --out out/demo --shard 0 --num-shards 4
+  python -m farm init out/mine --from quick && python -m farm plan --manifest out/mine/recipe.json \
+      --gso ~/datasets/gso --hdri ~/hdris --set scenes.count=10 --out out/mine
+  python -m farm render --out out/mine --shard 0 --num-shards 4 && python -m farm release --out out/mine
   python -m farm evaluate --release out/demo --split test --predictions preds.json [--meshes DIR]
   python -m farm damage-report --release out/demo      python -m farm sides --release out/demo
 """
@@ -70,10 +72,21 @@ COUNT, POSITIVE, SEED = _int_in(0, 1_000_000), _int_in(1, 100_000), _int_in(0, 2
 
 
 def _manifest_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--manifest", type=Path, default=DEFAULT_MANIFEST if DEFAULT_MANIFEST.is_file() else None,
-                   help="release recipe (default: the repository's manifest.json)")
+    p.add_argument("--manifest", type=Path, default=None,
+                   help="release recipe JSON (default: the paper's defaults; 'init DIR' writes a recipe to edit)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a manifest key, e.g. --set seed=7 --set 'assets.gso=[\"/data/gso\"]' (repeatable)")
+
+
+def _asset_args(p: argparse.ArgumentParser, hdri: bool = True) -> None:
+    """``--gso DIR`` (and ``--hdri PATH``): the same as ``--set assets.gso=[...]`` / ``assets.hdri``."""
+    p.add_argument("--gso", action="append", default=[], metavar="DIR",
+                   help="your GSO models: a folder of model folders and/or zips, or one model (repeatable; "
+                        "replaces the recipe's assets.gso)")
+    if hdri:
+        p.add_argument("--hdri", action="append", default=[], metavar="PATH",
+                       help="your environment maps: .hdr / .exr files or folders of them, at least one per split "
+                            "(repeatable; replaces assets.hdri; 'make envmaps' renders twelve of the project's own)")
 
 
 def _workers_arg(p: argparse.ArgumentParser) -> None:
@@ -103,10 +116,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "bounding box (Chamfer-L2 and normal consistency after gt-10 scaling), classify "
                                    "it picked / removed / distractor, group picked models by brand and category "
                                    "and assign hash-stable splits. Broken models are reported and skipped.")
-    p.add_argument("--gso", action="append", default=[], metavar="DIR",
-                   help="GSO root: a folder of model folders and/or zips, or one model (repeatable; "
-                        "default: the manifest's assets.gso)")
     p.add_argument("--out", type=Path, required=True, help="catalog JSON to write")
+    _asset_args(p, hdri=False)
     p.add_argument("--verbose", "-v", action="store_true", help="also print every model's scores")
     p.add_argument("--strict", action="store_true", help="exit 1 if any model was skipped")
     p.add_argument("--variants", type=Path, metavar="DIR", help="also build scaled variants into DIR")
@@ -187,15 +198,39 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sheet", action="store_true", help="also write OUT/contact_sheet.png (all maps, tone-mapped)")
     _workers_arg(p)
 
+    p = sub.add_parser("init", help="write a commented recipe to edit (DIR/recipe.json)",
+                       description="Write DIR/recipe.json: every recipe key with its value from a template and, "
+                                   "beside it as \"$key\", its help, type and range. Templates: paper (the paper's "
+                                   "defaults: 1080x720 at 128 samples, 230 boards at 1024 px), demo (the demo's sizes), "
+                                   "quick (a first look at your own data in minutes). Asset roots are left empty: "
+                                   "give them as --gso / --hdri to plan, or edit assets.gso / assets.hdri.")
+    p.add_argument("dir", type=Path, help="folder for recipe.json (made if need be)")
+    p.add_argument("--from", dest="template", choices=["paper", "demo", "quick"], default="quick",
+                   help="template (default: %(default)s)")
+    p.add_argument("--name", default=None, help="release name (default: the folder's name)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing DIR/recipe.json")
+
     sub.add_parser("keys", help="every recipe key: default, type and range, help (a Markdown table)",
                    description="Print every key a manifest or --set may change, with its default, type, range "
                                "and one line of help: the table of docs/commands.md, from core/config/recipe.py.")
 
     p = sub.add_parser("plan", help="asset stages that are missing, then every scene spec",
-                       description="Run catalog and variants where missing, then sample scenes.per_group scenes per "
-                                   "group with the scene preset (scenes.preset) into OUT/specs/scenes.jsonl. "
-                                   "Scene i depends only on (seed, i) and the assets.")
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="Check everything that can be checked without work (paths, presets, split "
+                                   "coverage of every asset kind, counts: one report of every problem), run the asset "
+                                   "stages that are missing (catalog, variants, damage, boards, artwork, imports), "
+                                   "then sample the scene specs into OUT/specs/scenes.jsonl: scenes.count in all, or "
+                                   "scenes.per_group per group of similar models. Scene i depends only on (seed, i) "
+                                   "and the assets.",
+                       epilog="your own data, 10 scenes:\n"
+                              "  python -m farm init my_release --from quick      # a commented recipe to edit\n"
+                              "  python -m farm plan --manifest my_release/recipe.json --gso ~/gso --hdri ~/hdris \\\n"
+                              "      --set scenes.count=10 --out my_release\n"
+                              "  python -m farm render --out my_release && python -m farm release --out my_release\n"
+                              "without --manifest the paper's defaults apply (230 boards at 1024 px, 1080x720 at "
+                              "128 samples).")
     p.add_argument("--out", type=Path, required=True, help="release folder")
+    _asset_args(p)
     p.add_argument("--num-shards", type=POSITIVE, default=1,
                    help="also write specs/shard-KKKKK-of-NNNNN.jsonl, scene i in shard i %% N (default: 1)")
     _manifest_args(p)

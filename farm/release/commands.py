@@ -31,7 +31,7 @@ from parcel3d.core.release.omni3d import merge
 from parcel3d.core.release.preview import annotated_scene, contact_sheet
 from parcel3d.core.release.validate import validate_release
 
-from .verify import verify_checksums, verify_inputs
+from .verify import read_sha256sums, verify_checksums, verify_inputs, verify_sha256sums
 from ..render.worker import is_complete, parse_line, read_specs
 
 
@@ -77,8 +77,54 @@ class Plan:
         return text
 
 
+def unless_published(release: Path, what: str, produce) -> list[Path]:
+    """Run ``produce(into)`` (it writes release files under ``into``, returns their paths) over the
+    release, or, when the release is published (``SHA256SUMS``), into a scratch folder first: files
+    that come out equal to the published bytes are left alone; a command that would change a
+    checksummed file refuses, naming it. No command but ``release`` rewrites a published file."""
+    release = Path(release)
+    listed, _ = read_sha256sums(release)
+    if not listed:
+        return produce(None)
+    scratch = release / STAGING / temp_suffix()  # removed by the next release if this run is killed
+    scratch.mkdir(parents=True)
+    try:
+        made = produce(scratch)
+        changed = []
+        for path in made:
+            rel = Path(path).relative_to(scratch).as_posix()
+            if rel in listed and sha256_file(path) != listed[rel]:
+                changed.append(rel)
+            elif rel not in listed and rel in {layout.dataset_name(s) for s in SPLITS}:
+                changed.append(rel)  # a split the published release does not have
+        if changed:
+            raise ConfigError(release, f"{what} would change {len(changed)} file(s) of the published release "
+                                       f"({changed[0]}{', ...' if len(changed) > 1 else ''}; listed in "
+                                       f"{layout.SHA256SUMS}): run 'release' to republish as one set")
+        restored = []
+        for path in made:  # equal to the published bytes: a file changed since is put back
+            target = release / Path(path).relative_to(scratch)
+            if not target.is_file() or sha256_file(target) != sha256_file(path):
+                os.replace(path, target)
+                restored.append(target.name)
+        print(f"{what}: the published files are as listed in SHA256SUMS"
+              + (f"; restored {', '.join(restored)}" if restored else "; nothing rewritten"))
+        return [release / Path(p).relative_to(scratch) for p in made]
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
 def run_merge(release: Path, plan: Plan | None = None, into: Path | None = None) -> dict[str, int]:
     """``Parcel3D_<split>.json`` from the plan's finished scenes (into ``into``, default the release)."""
+    if into is None and read_sha256sums(release)[0]:
+        counts: dict[str, int] = {}
+
+        def produce(scratch):
+            counts.update(run_merge(release, plan, scratch))
+            return [scratch / layout.dataset_name(s) for s in counts]
+
+        unless_published(release, "merge", produce)
+        return counts
     plan = plan or Plan(release)
     records = [r for _, r in plan.records()]
     counts = {}
@@ -128,6 +174,7 @@ def run_validate(release: Path, datasets: Path | None = None) -> int:
     plan = Plan(release)
     checked, problems = validate_release(release, datasets)
     problems += verify_checksums(release, plan)
+    problems += verify_sha256sums(release)  # a published release: every listed file as published
     problems += check_exposure(release, plan)
     problems += plan.bad
     for p in problems:
@@ -225,6 +272,8 @@ def write_sha256sums(release: Path, plan: Plan, into: Path | None = None) -> Pat
 def run_stats(release: Path, plan: Plan | None = None, into: Path | None = None) -> list[Path]:
     from .stats import write_stats
 
+    if into is None and read_sha256sums(release)[0]:
+        return unless_published(release, "stats", lambda scratch: run_stats(release, plan, scratch))
     paths = write_stats(Path(release), [rec for _, rec in (plan or Plan(release)).records()], into=into)
     print(f"stats: {len(paths)} plots in {Path(release) / layout.STATS}")
     return paths

@@ -36,6 +36,46 @@ def _distribution_rows(release: Path, records: list[dict]) -> list[str]:
     return summary_table(distributions(records, recipe, preset))
 
 
+def _shipped(release: Path) -> dict:
+    """What the release's registry ships, by kind: source model names, and the other assets' records."""
+    from parcel3d.core.assets.registry import Registry
+
+    out: dict = {"models": set(), "env": [], "board": [], "label": []}
+    if not (release / layout.REGISTRY).is_file():
+        return out
+    for asset_id, a in sorted(Registry.load(release).assets.items()):
+        if a.get("kind") in ("model", "variant", "damaged") and isinstance(a.get("model"), str):
+            out["models"].add(a["model"])
+        elif a.get("kind") in out:
+            out[a["kind"]].append((asset_id, a))
+    return out
+
+
+def _other_assets(shipped: dict) -> list[str]:
+    """Attribution of the assets that are not models: who made them and under which terms."""
+    lines = ["", "| asset kind | shipped | origin and licence |", "| --- | --- | --- |"]
+    from parcel3d.core.envmaps.rooms import ROOMS
+
+    authored = [(i, a) for i, a in shipped["env"] if i.removeprefix("env:") in ROOMS]
+    supplied = [(i, a) for i, a in shipped["env"] if i.removeprefix("env:") not in ROOMS]
+    for group, origin in ((authored, "named as the factory's authored rooms (`python -m farm envmaps` renders them "
+                                     "from `core/envmaps/rooms.py`; no third-party content)"),
+                          (supplied, "supplied by the recipe (`assets.hdri`); the factory records no licence for "
+                                     "them: state it here before publishing")):
+        if group:
+            names = ", ".join(f"{i.removeprefix('env:')} ({a.get('split')})" for i, a in group)
+            lines.append(f"| environment maps | {len(group)}: {names} | {origin} |")
+    if shipped["board"]:
+        lines.append(f"| cardboard boards | {len(shipped['board'])} | baked by the factory's cardboard shader "
+                     "(`assets/textures/board_NNNN.json` holds each board's parameters); no third-party content |")
+    if shipped["label"]:
+        kinds = Counter(a.get("label_kind", "?") for _, a in shipped["label"])
+        lines.append(f"| labels and logos | {len(shipped['label'])} "
+                     f"({', '.join(f'{k} {n}' for k, n in sorted(kinds.items()))}) | drawn by the factory "
+                     "(`python -m farm labels`): invented addresses, barcodes and brand names; no third-party content |")
+    return lines if len(lines) > 3 else []
+
+
 def write_datasheet(release: Path, records: list[dict], into: Path | None = None) -> Path:
     release = Path(release)
     specs = [r["spec"] for r in records]
@@ -47,6 +87,8 @@ def write_datasheet(release: Path, records: list[dict], into: Path | None = None
     catalog = {m["name"]: m for m in read_json_object(catalog_path, "catalog")["models"]} \
         if catalog_path.is_file() else {}
     used = sorted({s["target"]["model"] for s in specs} | {d["model"] for s in specs for d in s["distractors"]})
+    shipped = _shipped(release)
+    used = sorted(set(used) | shipped["models"])  # every model the release ships, used in a scene or not
     blender = sorted({read_json_object(release / layout.scene_dir_rel(s) / layout.COMPLETE, "marker").get("blender", "")
                       for s in specs})
     devices = Counter(describe(a.get("render_device") or {"kind": "cpu"}) for r in records for a in r["annotations"][:1])
@@ -75,6 +117,7 @@ def write_datasheet(release: Path, records: list[dict], into: Path | None = None
     for m in used:
         e = catalog.get(m, {})
         lines.append(f"| {m} | {e.get('class', '?')} | {e.get('license', '?') or '-'} | {e.get('copyright', '?') or '-'} |")
+    lines += _other_assets(shipped)
     envs = sorted({s["environment"].get("asset", "procedural sky") for s in specs})
     shared = manifest.get("assets", {}).get("shared_across_splits", [])
     fractions = manifest.get("catalog", {}).get("splits", {})  # stored sorted by key: name the order here

@@ -99,3 +99,39 @@ def verify_inputs(release: Path, plan) -> tuple[dict[str, str], list[str]]:
     digests.update(scenes)
     problems += bad
     return digests, list(dict.fromkeys(problems))  # one line per problem, even if two checks found it
+
+
+def read_sha256sums(release: Path) -> tuple[dict[str, str], list[str]]:
+    """(release-relative path -> sha256, problems) of ``SHA256SUMS`` (``sha256sum`` format); ({}, [])
+    when the release has none (not published)."""
+    path = Path(release) / layout.SHA256SUMS
+    if not path.is_file():
+        return {}, []
+    listed, problems = {}, []
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        return {}, [f"{path}: unreadable: {exc}"]
+    for n, line in enumerate(text.splitlines(), 1):
+        digest, sep, rel = line.partition("  ")
+        if not sep or len(digest) != 64 or any(c not in "0123456789abcdef" for c in digest):
+            problems.append(f"{path}: line {n}: not '<sha256>  <path>'")
+            continue
+        listed[rel] = digest
+    return listed, problems
+
+
+def verify_sha256sums(release: Path) -> list[str]:
+    """Every file ``SHA256SUMS`` lists exists inside the release with that digest (what
+    ``sha256sum -c SHA256SUMS`` checks, with the paths kept inside the release)."""
+    listed, problems = read_sha256sums(release)
+    for rel, digest in sorted(listed.items()):
+        try:
+            got = _hash_inside(Path(release), rel, "SHA256SUMS entry", Path(release) / layout.SHA256SUMS)
+        except Parcel3DError as exc:
+            problems.append(f"{layout.SHA256SUMS}: {exc.one_line()}")
+            continue
+        if got != digest:
+            problems.append(f"{layout.SHA256SUMS}: {rel}: sha256 differs from the published one (changed after "
+                            "release; run 'release' again to republish)")
+    return problems

@@ -101,9 +101,10 @@ class WorkerProcess:
         env = {**os.environ, "PARCEL3D_THREADS": str(self.threads), "PARCEL3D_NO_PROGRESS": "1", **self.env}
         log = open(logs / f"worker-{self.slot}.log", "ab")
         serve, inherit = _reply_channel(write_fd)
-        args = ["--out", str(self.release), "--serve", serve]
+        # absolute: the worker runs in the checkout (cwd=REPO_ROOT), not where --out was given
+        args = ["--out", str(Path(self.release).resolve()), "--serve", serve]
         if self.scenes is not None:
-            args += ["--scenes", str(self.scenes)]
+            args += ["--scenes", str(Path(self.scenes).resolve())]
         cmd = worker_command(args, self.blender)
         self.proc = subprocess.Popen(cmd, cwd=REPO_ROOT, stdin=subprocess.PIPE,
                                      stdout=log, stderr=subprocess.STDOUT, env=env, text=True, **inherit)

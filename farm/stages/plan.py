@@ -179,15 +179,16 @@ def run_plan(recipe: Recipe, out: Path, workers: int, num_shards: int = 1) -> di
 
     Returns the per-stage counts (``built``/``reused``/``failed``) and whether specs were written.
     """
+    from .preflight import preflight
+
     out = Path(out)
-    check_release_folder(out)
+    preset = preflight(recipe, out)  # every problem that needs no work, in one report, before any stage
     with exclusive(out, "plan", f"plan of {out}"):
         renders = live_holders(out, "render-shard-")
         if renders:  # replanning would rewrite the assets and specs a render is reading
             name, holder = renders[0]
             raise ConfigError(out, f"{len(renders)} render(s) running here ({name}: pid {holder.get('pid')} on "
                                    f"{holder.get('host')}); plan after they finish")
-        preset = check_presets(recipe)  # a bad preset is an error before any stage runs
         doc, stats = _assets(recipe, out, workers)
         registry = reg.Registry(out, doc, out / layout.REGISTRY)
         stored = release_manifest(recipe)

@@ -18,13 +18,14 @@ def runner(context):
 
 
 def manifest_file(context) -> str:
-    """The Farm panel's manifest, or a checkout's manifest.json (the bundled farm: the paper defaults)."""
+    """The Farm panel's manifest, or a checkout's demo recipe (the bundled farm: the paper defaults)."""
     chosen = context.scene.parcel3d.manifest_path
     if chosen:
         return bpy.path.abspath(chosen)
     run = runner(context)
-    if run is not None and run.kind == "checkout" and (run.root / "manifest.json").is_file():
-        return str(run.root / "manifest.json")
+    demo = None if run is None else run.root / "recipes" / "demo.json"
+    if run is not None and run.kind == "checkout" and demo.is_file():
+        return str(demo)
     return ""
 
 

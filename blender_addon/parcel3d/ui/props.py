@@ -116,7 +116,7 @@ class PARCEL3D_PG_settings(bpy.types.PropertyGroup):
 
     # Farm panel
     manifest_path: StringProperty(name="Manifest", subtype="FILE_PATH", default="",
-                                  description="Release recipe (empty: the checkout's manifest.json)")
+                                  description="Release recipe (empty: a checkout's recipes/demo.json, else the paper's defaults)")
     shard: IntProperty(name="Shard", default=0, min=0, description="Which shard to render (scene i is in shard "
                                                                    "i % shards)")
     num_shards: IntProperty(name="Shards", default=1, min=1)

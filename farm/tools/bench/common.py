@@ -13,7 +13,7 @@ import numpy as np
 from parcel3d.core import layout
 from parcel3d.core.config.manifest import load_recipe
 
-from ...paths import DEFAULT_MANIFEST
+from ...paths import DEMO_RECIPE, REPO_ROOT
 from ..samplepack import build_sample_pack
 
 
@@ -61,10 +61,10 @@ def _bench_plan(out: Path) -> list[dict]:
     overrides = ["scenes.per_group=2", "scenes.preset=grounded"]
     if SHARED_HDRI.is_file():  # a real environment makes the benchmark scene realistic (one map: shared)
         overrides += [f'assets.hdri=["{SHARED_HDRI}"]', 'assets.shared_across_splits=["envmaps"]']
-    recipe = load_recipe(DEFAULT_MANIFEST, overrides)
+    recipe = load_recipe(DEMO_RECIPE, overrides)
     specs_path = out / "plan" / layout.SCENES_JSONL
     if not specs_path.is_file() or not specs_path.read_text().strip():
-        build_sample_pack(DEFAULT_MANIFEST.parent / "out" / "sample_pack", quiet=True)
+        build_sample_pack(REPO_ROOT / "out" / "sample_pack", quiet=True)
         run_plan(recipe, out / "plan", 2)
     return [_json.loads(line) for line in specs_path.read_text().splitlines()]
 
@@ -87,7 +87,7 @@ def _bench_spec(out: Path, width: int, height: int, samples: int, threshold: flo
     return scale_spec
 
 
-SHARED_HDRI = DEFAULT_MANIFEST.parent.parent / "shared" / "hdri" / "venice_sunset_1k.hdr"
+SHARED_HDRI = REPO_ROOT.parent / "shared" / "hdri" / "venice_sunset_1k.hdr"
 #: The reference render's Cycles seed differs from the measured renders' by this much (an independent estimate).
 REFERENCE_SEED_OFFSET = 7919
 #: Margin around the target's projected box of the region the reference renders (fraction of its size).
@@ -141,7 +141,7 @@ def _tiny_specs(out: Path, per_group: int, width: int, height: int, samples: int
 
     from ...stages.plan import run_plan
 
-    recipe = load_recipe(DEFAULT_MANIFEST, [f"scenes.per_group={per_group}", f"render.width={width}",
+    recipe = load_recipe(DEMO_RECIPE, [f"scenes.per_group={per_group}", f"render.width={width}",
                                                 f"render.height={height}", f"render.samples={samples}"])
     run_plan(recipe, out, 2)
     return out / SCENES_JSONL

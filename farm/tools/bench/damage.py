@@ -12,7 +12,7 @@ import numpy as np
 from parcel3d.core import layout
 from parcel3d.core.config.manifest import load_recipe
 
-from ...paths import DEFAULT_MANIFEST
+from ...paths import DEMO_RECIPE
 
 
 def bench_damage(out: Path, count: int = 24) -> None:
@@ -22,7 +22,7 @@ def bench_damage(out: Path, count: int = 24) -> None:
 
     os.environ.setdefault("PARCEL3D_NO_PROGRESS", "1")
     out = Path(out) / "damage"
-    recipe = load_recipe(DEFAULT_MANIFEST, ["scenes.per_group=1", "scenes.damaged_fraction=0"])
+    recipe = load_recipe(DEMO_RECIPE, ["scenes.per_group=1", "scenes.damaged_fraction=0"])
     plan = out / "plan"
     if not (plan / layout.CATALOG).is_file():
         run_plan(recipe, plan, 2)

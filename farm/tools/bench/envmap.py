@@ -12,7 +12,7 @@ import numpy as np
 from parcel3d.core import layout
 from parcel3d.core.config.manifest import load_recipe
 
-from ...paths import DEFAULT_MANIFEST
+from ...paths import DEMO_RECIPE, REPO_ROOT
 from ..samplepack import build_sample_pack
 
 
@@ -59,13 +59,13 @@ def bench_envmap(out: Path, width: int = 8192) -> None:
     os.environ.setdefault("PARCEL3D_NO_PROGRESS", "1")
     out = Path(out) / "envmap"
     path = _write_8k_map(out / f"synthetic_{width // 1024}k.hdr", width, width // 2)
-    recipe = load_recipe(DEFAULT_MANIFEST, ["scenes.per_group=1", "scenes.damaged_fraction=0", "textures.count=0",
+    recipe = load_recipe(DEMO_RECIPE, ["scenes.per_group=1", "scenes.damaged_fraction=0", "textures.count=0",
                                                 "decals.shipping_p=0", "decals.logos=[0,0]", "decals.fragile_p=0",
                                                 "render.width=160", "render.height=120", "render.samples=1",
                                                 f'assets.hdri=["{path}"]', 'assets.shared_across_splits=["envmaps"]'])
     specs_path = out / "plan" / layout.SCENES_JSONL
     if not specs_path.is_file() or not specs_path.read_text().strip():
-        build_sample_pack(DEFAULT_MANIFEST.parent / "out" / "sample_pack", quiet=True)  # the manifest's GSO root
+        build_sample_pack(REPO_ROOT / "out" / "sample_pack", quiet=True)  # the manifest's GSO root
         run_plan(recipe, out / "plan", 2)
     base = _json.loads(specs_path.read_text().splitlines()[0])
     mapped = with_hash({**base, "render": {**base["render"], "denoise": False, "adaptive_threshold": 0.0}})

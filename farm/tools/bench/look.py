@@ -11,7 +11,7 @@ import numpy as np
 
 from parcel3d.core.config.manifest import load_recipe
 
-from ...paths import DEFAULT_MANIFEST
+from ...paths import DEMO_RECIPE
 
 
 def bench_look(out: Path, boards: int = 3, decals: int = 8) -> None:
@@ -27,7 +27,7 @@ def bench_look(out: Path, boards: int = 3, decals: int = 8) -> None:
 
     os.environ.setdefault("PARCEL3D_NO_PROGRESS", "1")
     out = Path(out) / "look"
-    recipe = load_recipe(DEFAULT_MANIFEST, ["scenes.per_group=1", "scenes.damaged_fraction=0",
+    recipe = load_recipe(DEMO_RECIPE, ["scenes.per_group=1", "scenes.damaged_fraction=0",
                                                 "textures.count=0", "decals.shipping_p=0", "decals.logos=[0,0]",
                                                 "decals.fragile_p=0"])
     plan = out / "plan"

@@ -40,6 +40,8 @@ def merge_checked(base: dict, update: dict, source: str | None, schema: dict | N
     """Update ``base`` in place with ``update``: every key must exist in ``base`` and every value
     must fit ``schema`` (dotted key -> type; without a schema, the default's type)."""
     for key, value in update.items():
+        if key.startswith("$"):  # "$comment", "$width": comments (python -m farm init writes one per key)
+            continue
         path = f"{prefix}.{key}" if prefix else key
         if key not in base:
             known = ", ".join(sorted(k for k in base if not k.startswith("_")))

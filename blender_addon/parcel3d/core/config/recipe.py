@@ -146,7 +146,9 @@ class DecalSettings:
 
 @dataclass(frozen=True)
 class SceneSettings:
-    per_group: int = setting(200, Int(1, 1_000_000), "scenes per group of similar picked models")
+    per_group: int = setting(200, Int(1, 1_000_000), "scenes per group of similar picked models (when scenes.count is 0)")
+    count: int = setting(0, Int(0, 10_000_000), "total scenes, split by catalog.splits and spread evenly over each "
+                                                "split's groups (0: scenes.per_group per group)")
     damaged_fraction: float = setting(0.5, PROB, "probability that a scene's target is a damaged model")
     preset: str = setting("paper", Str("preset"), "scene preset (presets/scenes/NAME.json or user:NAME)")
     place_tries: int = setting(50, Int(1, 10_000), "placement tries of a distractor before it is left out")

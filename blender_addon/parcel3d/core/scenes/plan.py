@@ -12,6 +12,7 @@ from ..errors import ConfigError
 from ..names import SPLITS
 from ..look.parcel import LookPools, pools_from_registry
 from ..assets.registry import Registry
+from ..assets.splits import quotas
 from ..config.recipe import Recipe
 from .sampling import damaged_assets, distractor_assets, sample_scene, target_assets
 
@@ -24,7 +25,8 @@ def _need(count_by_split: dict[str, int], splits_used: list[str], what: str, fix
 
 
 class ScenePlanner:
-    """Scene ``index`` of a release: group ``index // scenes.per_group`` of the picked models."""
+    """Scene ``index`` of a release: ``scenes.per_group`` scenes per group of picked models, or
+    ``scenes.count`` in all (see :meth:`_scene_groups`)."""
 
     def __init__(self, registry: Registry, recipe: Recipe, preset: dict):
         self.recipe, self.preset, self.registry = recipe, preset, registry
@@ -44,6 +46,7 @@ class ScenePlanner:
         self.maps = {s: registry.ids("env", s) for s in SPLITS}
         self.luminance = {i: (registry.get(i).get("luminance"), registry.get(i).get("background_p95"))
                           for i in registry.ids("env")}
+        self.scene_groups = self._scene_groups()
         self.pools = {s: pools_from_registry(registry, s, recipe.textures, recipe.decals) for s in used}
         self._check_splits(used)
 
@@ -81,13 +84,29 @@ class ScenePlanner:
                                               "summary above) but scenes.damaged_fraction is "
                                               f"{self.damaged_fraction:g}")
 
+    def _scene_groups(self) -> list[str]:
+        """The group of every scene. ``scenes.per_group`` each (group after group), or with
+        ``scenes.count`` a total: split by ``catalog.splits`` (largest remainder, among the splits that
+        have groups) and dealt round-robin over each split's groups, so groups differ by at most one."""
+        total = self.recipe.scenes.count
+        if not total:
+            return [g for g in self.groups for _ in range(self.per_group)]
+        fractions = self.recipe.catalog.splits.as_dict()
+        have = {s for s in SPLITS if any(self.split_of[g] == s for g in self.groups)}
+        counts = quotas(total, {s: fractions[s] if s in have else 0.0 for s in SPLITS})
+        out = []
+        for s in SPLITS:
+            in_split = [g for g in self.groups if self.split_of[g] == s]
+            out += [in_split[k % len(in_split)] for k in range(counts[s])] if in_split else []
+        return out
+
     def __len__(self) -> int:
-        return len(self.groups) * self.per_group
+        return len(self.scene_groups)
 
     def scene(self, index: int) -> dict:
         if not 0 <= index < len(self):
             raise ConfigError(None, f"scene index {index} is outside the plan (0..{len(self) - 1})")
-        group = self.groups[index // self.per_group]
+        group = self.scene_groups[index]
         split = self.split_of[group]
         return sample_scene(index=index, seed=self.seed, split=split,
                             targets=[a for a in self.targets if a.group == group],

@@ -1,0 +1,102 @@
+"""What ``plan`` checks before any work: everything that needs no catalog, bake or render.
+
+The release folder, every preset the recipe names, the asset roots, and the split coverage of the
+asset kinds whose splits are known from names and counts alone (environment maps by file name,
+boards by index): a recipe that cannot give every split what it needs stops here, in one report
+of every problem, instead of after minutes of baking. The planner checks the same coverage again
+on the real registry (groups of models and distractors are known only after the catalog).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from parcel3d.core.assets.splits import quotas
+from parcel3d.core.config.recipe import Recipe
+from parcel3d.core.errors import ConfigError, Parcel3DError
+from parcel3d.core.names import SPLITS
+
+
+class PlanProblems(ConfigError):
+    """Every problem the checks before work found: one line each."""
+
+    def __init__(self, problems: list[str]):
+        self.problems = list(problems)
+        super().__init__(None, f"{len(self.problems)} problem(s) found before any work")
+
+    def __reduce__(self):
+        return (type(self), (self.problems,))
+
+    def __str__(self) -> str:
+        return f"{self.one_line()}:\n" + "\n".join(f"  - {p}" for p in self.problems)
+
+
+def _coverage(kind: str, n: int, fractions: dict, wanted: list[str], fix: str) -> list[str]:
+    """A problem when a pool of ``n`` assets leaves a wanted split without one (the split rule of
+    core/assets/splits.py: quotas by the fractions, largest remainder)."""
+    counts = quotas(n, fractions)
+    empty = [s for s in wanted if not counts[s]]
+    if not empty:
+        return []
+    have = ", ".join(f"{s} {counts[s]}" for s in SPLITS)
+    return [f"{kind}: {n} give split {empty[0]!r} none ({have}); {fix}"]
+
+
+def asset_problems(recipe: Recipe) -> list[str]:
+    """The asset roots and the splits of environment maps and boards."""
+    from .imports import envmap_files
+
+    out = []
+    a = recipe.assets
+    if not a.gso:
+        out.append("assets.gso: no GSO root: give your models with --gso DIR (or --set 'assets.gso=[\"DIR\"]'); "
+                   "python -m farm samplepack --out DIR builds the project's sample pack")
+    for root in map(Path, a.gso):
+        if not root.exists():
+            out.append(f"{root}: GSO root (assets.gso) does not exist")
+        elif not (root.is_dir() or root.suffix.lower() == ".zip"):
+            out.append(f"{root}: GSO root (assets.gso) is neither a folder nor a .zip")
+    fractions = recipe.catalog.splits.as_dict()
+    wanted = [s for s in SPLITS if fractions[s] > 0]
+    shared = set(a.shared_across_splits)
+    if a.hdri:
+        try:
+            names = [f.stem for f in envmap_files(list(a.hdri))]
+        except Parcel3DError as exc:
+            out.append(exc.one_line())
+        else:
+            if not names:
+                out.append(f"assets.hdri: no .hdr or .exr file in {', '.join(a.hdri)}")
+            elif "envmaps" not in shared:
+                out += _coverage("assets.hdri", len(names), fractions, wanted,
+                                 f"add maps (at least {len(wanted)}, one per split) or "
+                                 "--set 'assets.shared_across_splits=[\"envmaps\"]'")
+    t = recipe.textures
+    if t.count > 0 and t.cardboard_p > 0 and "boards" not in shared:
+        out += _coverage("textures.count", t.count, fractions, wanted,
+                         f"raise textures.count (>= {len(wanted)} gives every split one) or "
+                         "--set 'assets.shared_across_splits=[\"boards\"]'")
+    return out
+
+
+def preflight(recipe: Recipe, out: Path) -> dict:
+    """Every check that needs no work; raises :class:`PlanProblems` listing all that failed.
+    Returns the scene preset."""
+    from .plan import check_presets, check_release_folder
+
+    problems, preset = [], None
+    fresh = not Path(out).exists()
+    try:
+        check_release_folder(out)
+    except Parcel3DError as exc:
+        problems.append(exc.one_line())
+    try:
+        preset = check_presets(recipe)
+    except Parcel3DError as exc:
+        problems.append(exc.one_line())
+    problems += asset_problems(recipe)
+    if problems:
+        if fresh and Path(out).is_dir() and not any(Path(out).iterdir()):
+            Path(out).rmdir()  # made only to probe it: a refused plan leaves nothing behind
+        raise PlanProblems(problems)
+    return preset
