@@ -409,7 +409,10 @@ def test_plan_refuses_a_folder_or_file_in_the_way_before_any_stage(released, tmp
         says = "is not a regular file where the release writes one"
     before = tree(out)
     proc = farm("plan", "--out", out, "--set", 'assets.gso=["/nonexistent-gso-root"]', timeout=120)
-    assert proc.returncode == 1 and _one_error(proc) == f"error: {path}: {says} (move it away)"
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr
+    assert proc.stderr.splitlines() == ["error: 2 problem(s) found before any work:",  # one report, one line each
+                                        f"  - {path}: {says} (move it away)",
+                                        "  - /nonexistent-gso-root: GSO root (assets.gso) does not exist"]
     assert tree(out) == before  # no stage ran
 
 
