@@ -101,7 +101,7 @@ def test_ground_truth_as_predictions_scores_100_everywhere(tiny):
         e = m["mesh"]["per_category"][cat]
         assert e["f1@0.3"] == pytest.approx(100.0, abs=0.05) and e["mesh_AP"] == pytest.approx(100.0)  # sampling floor: 99.99
     out = tmp_path / "out-p"
-    assert {p.name for p in out.iterdir()} == {"metrics.json", "report.md", "pr_curves.png"}
+    assert {p.name for p in out.iterdir()} == {"metrics.json", "report.md", "pr_curves.png", "per_image.csv"}
     assert json.loads((out / "metrics.json").read_text())["AP3D"]["AP"] == pytest.approx(100.0)
 
 

@@ -105,6 +105,7 @@ def test_a_file_in_the_way_of_the_release_layout_is_one_line_before_any_stage(sa
         assert sorted(p.name for p in out.iterdir()) == [name]  # nothing else was written
     not_a_folder = tmp_path / "plain_file"
     not_a_folder.write_text("x")
-    proc = subprocess.run([sys.executable, "-m", "farm", "plan", "--out", str(not_a_folder)], cwd=REPO,
+    proc = subprocess.run([sys.executable, "-m", "farm", "plan", "--out", str(not_a_folder),
+                           "--set", f'assets.gso=["{sample_pack}"]'], cwd=REPO,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 1 and proc.stderr.strip() == f"error: {not_a_folder}: is a file, not a release folder"

@@ -412,7 +412,7 @@ def test_plan_refuses_a_folder_or_file_in_the_way_before_any_stage(released, tmp
     assert proc.returncode == 1 and "Traceback" not in proc.stderr
     assert proc.stderr.splitlines() == ["error: 2 problem(s) found before any work:",  # one report, one line each
                                         f"  - {path}: {says} (move it away)",
-                                        "  - /nonexistent-gso-root: GSO root (assets.gso) does not exist"]
+                                        "  - /nonexistent-gso-root: GSO root (assets.gso) is not a folder or a zip"]
     assert tree(out) == before  # no stage ran
 
 

@@ -24,25 +24,49 @@ def add_parsers(sub) -> None:
     from ..progress import default_workers
 
     p = _fmt(sub.add_parser(
-        "evaluate", help="AP2D / AP3D (Omni3D protocol) and mesh metrics of predictions on a release split",
+        "evaluate", help="AP2D (COCO), mask AP, AP3D (Omni3D) and mesh metrics of predictions on a release split",
         description="Evaluate detections against a release split (OUT/Parcel3D_<split>.json).\n\n"
-                    "Inputs: predictions in the Cube R-CNN / Omni3D results format: a JSON list of detections\n"
+                    "Inputs: predictions in the COCO / Cube R-CNN / Omni3D results format: a JSON list of detections\n"
                     "(or of {image_id, instances: [...]}) with image_id, category_id (0 normal box, 1 damaged box)\n"
-                    "or category_name, score, bbox [x, y, w, h], and bbox3D (8 x 3 corners, Omni3D order) or\n"
-                    "center_cam + dimensions [W, H, L] + R_cam (or pose). Optional per detection: a mesh, an OBJ\n"
-                    "in --meshes DIR named <image_id>_<rank>.obj (rank = order of the detection among its image's\n"
-                    "detections in the file) or given by its 'mesh' key. Without --meshes the predicted 3D boxes\n"
-                    "themselves are scored as meshes.\n\n"
-                    "Protocol: AP3D with IoU 0.05:0.05:0.50 (exact oriented-box IoU), 101 recall points,\n"
-                    "maxDets 100, depth ranges near/medium/far; AP2D as Omni3D's 2D mode (COCO IoU 0.50:0.95);\n"
-                    "per category and overall; AP3D@15/25/50. Mesh R-CNN metrics at gt-10 scale with 10,000\n"
-                    "samples (Chamfer-L2, normal consistency, F1@0.1..0.5) and Mesh AP (2D box IoU > 0.5 and\n"
-                    "F1@0.3 > 0.5), for normal and damaged boxes separately.\n\n"
-                    "Outputs (default OUT/analysis/evaluate/<split>-<predictions name>/): report.md,\n"
-                    "metrics.json (every number), pr_curves.png."))
+                    "or category_name, score, and any of:\n"
+                    "  bbox [x, y, w, h]                   a 2D box (COCO results format);\n"
+                    "  segmentation                        a mask: COCO RLE {size: [h, w], counts: str or list}\n"
+                    "                                      of the image's size, or polygons [[x0, y0, x1, y1, ...]];\n"
+                    "  bbox3D (8 x 3 corners, Omni3D order) or center_cam + dimensions [W, H, L] + R_cam (or pose):\n"
+                    "                                      a 3D box (some of its keys without the others: an error).\n"
+                    "A detection without bbox gets its mask's bounding box, else its projected 3D box. Optional per\n"
+                    "detection: a mesh, an OBJ in --meshes DIR named <image_id>_<rank>.obj (rank = order of the\n"
+                    "detection among its image's detections in the file) or given by its 'mesh' key. Without\n"
+                    "--meshes the predicted 3D boxes themselves are scored as meshes.\n\n"
+                    "What is computed:\n"
+                    "  AP2D     always. --ap2d-mode coco (default): COCO's protocol exactly as pycocotools' COCOeval\n"
+                    "           'bbox' on the annotations' bbox (the tight box of the mask): IoU 0.50:0.05:0.95,\n"
+                    "           101 recall points, maxDets 1/10/100, area ranges small/medium/large from the\n"
+                    "           annotations' area, only iscrowd ignored. --ap2d-mode omni3d: Omni3D's 2D mode\n"
+                    "           (ground-truth box bbox2D_trunc, Cube R-CNN's ignore filters).\n"
+                    "  mask AP  when every detection has a segmentation: COCO's 'segm' protocol against the\n"
+                    "           annotations' segmentation RLE.\n"
+                    "  AP3D     when every detection has a 3D box: Omni3D's protocol, IoU 0.05:0.05:0.50 (exact\n"
+                    "           oriented-box IoU), depth ranges near/medium/far, AP3D@15/25/50. Predictions\n"
+                    "           without 3D boxes (or with them on only some detections) are evaluated in 2D, and\n"
+                    "           AP3D is reported as 'not computed' (with how many detections lack one), not as 0.\n"
+                    "  meshes   Mesh R-CNN metrics at gt-10 scale with 10,000 samples (Chamfer-L2, normal\n"
+                    "           consistency, F1@0.1..0.5) and Mesh AP (2D box IoU > 0.5 and F1@0.3 > 0.5), for\n"
+                    "           normal and damaged boxes separately; needs --meshes (omni3d / pix3d frame) or a 3D\n"
+                    "           box on every detection.\n"
+                    f"A category with fewer than {tol.MIN_GT_PER_CATEGORY} ground truths in the split gets a warning "
+                    "(its AP means\nlittle).\n\n"
+                    "Outputs (default OUT/analysis/evaluate/<split>-<predictions name>/): report.md (says the AP2D\n"
+                    "mode), metrics.json (every number), pr_curves.png, per_image.csv (per image: ground truths,\n"
+                    "ignored ones, detections, true / false positives and misses at 2D IoU 0.5 and 3D IoU 0.25,\n"
+                    "best IoU per ground truth; columns in docs/analysis.md)."))
     p.add_argument("--release", type=Path, required=True, help="release folder (with Parcel3D_<split>.json)")
     p.add_argument("--split", default="test", help="split to evaluate (default: %(default)s)")
-    p.add_argument("--predictions", type=Path, help="predictions JSON (Cube R-CNN / Omni3D results format)")
+    p.add_argument("--predictions", type=Path, help="predictions JSON (COCO / Cube R-CNN / Omni3D results format)")
+    p.add_argument("--ap2d-mode", choices=["coco", "omni3d"], default="coco",
+                   help="AP2D protocol: COCO's on the annotations' bbox, or Omni3D's 2D mode on bbox2D_trunc with "
+                        "Cube R-CNN's ignore filters (default: %(default)s); also the 2D box --write-gt writes and "
+                        "the mesh metrics pair with")
     p.add_argument("--meshes", type=Path, help="folder of predicted meshes (OBJ), see above")
     p.add_argument("--mesh-frame", choices=["omni3d", "pix3d", "object"], default="omni3d",
                    help="frame of the predicted meshes: Omni3D camera (x right, y down), Pix3D camera (x left, "
@@ -50,8 +74,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--samples", type=int, default=tol.MESH_SAMPLES, help="surface samples per mesh (default: %(default)s)")
     p.add_argument("--out", type=Path, help="output folder (default: under OUT/analysis/evaluate/)")
     p.add_argument("--write-gt", type=Path, metavar="DIR",
-                   help="instead: write the split's ground truth as predictions (DIR/predictions.json) and its GT "
-                        "meshes (DIR/meshes/) - the sanity check that scores 100 - and exit")
+                   help="instead: write the split's ground truth as predictions (DIR/predictions.json: the 2D box of "
+                        "--ap2d-mode, the mask, the 3D box) and its GT meshes (DIR/meshes/) - the sanity check that "
+                        "scores 100 - and exit")
 
     p = _fmt(sub.add_parser(
         "damage-report", help="quantify damaged parcels: deformation, regions, voxel difference, patterns",
@@ -132,10 +157,8 @@ def _run(args) -> int:
         from .evaluate import run_evaluate
 
         m = run_evaluate(args.release, args.split, args.predictions, args.meshes, args.mesh_frame, args.out,
-                         samples=args.samples)
-        print(f"evaluate: AP3D {m['AP3D']['AP']:.1f}  AP3D@15/25/50 {m['AP3D']['AP15']:.1f} / {m['AP3D']['AP25']:.1f} / "
-              f"{m['AP3D']['AP50']:.1f}  AP2D {m['AP2D']['AP']:.1f}  ({m['counts']['detections']} detections, "
-              f"{m['counts']['ground_truths']} ground truths)")
+                         samples=args.samples, ap2d_mode=args.ap2d_mode)
+        print(f"evaluate: {_summary_line(m)}")
         return 0
     if args.command == "damage-report":
         from parcel3d.core.analysis.deformation import DamageParams
@@ -167,6 +190,19 @@ def _run(args) -> int:
     return 0
 
 
+def _summary_line(m: dict) -> str:
+    """AP2D (mode), mask AP and AP3D of :func:`run_evaluate`'s metrics on one line."""
+    a2, am, a3 = m["AP2D"], m["APmask"], m["AP3D"]
+    parts = [f"AP2D ({m['ap2d_mode']}) {a2['AP']:.1f}  AP2D@50/75 {a2['AP50']:.1f} / {a2['AP75']:.1f}"]
+    if am["computed"]:
+        parts.append(f"mask AP {am['AP']:.1f}")
+    if a3["computed"]:
+        parts.append(f"AP3D {a3['AP']:.1f}  AP3D@15/25/50 {a3['AP15']:.1f} / {a3['AP25']:.1f} / {a3['AP50']:.1f}")
+    else:
+        parts.append("AP3D not computed")
+    return "  ".join(parts) + f"  ({m['counts']['detections']} detections, {m['counts']['ground_truths']} ground truths)"
+
+
 def _write_gt(args) -> int:
     import numpy as np
 
@@ -176,7 +212,7 @@ def _write_gt(args) -> int:
     from .release_io import load_split, mesh_arrays
 
     doc = load_split(args.release, args.split)
-    preds = gt_as_predictions(doc)
+    preds = gt_as_predictions(doc, args.ap2d_mode)
     meshes = args.write_gt / "meshes"
     rank: dict[int, int] = {}
     for ann in doc["annotations"]:

@@ -55,7 +55,8 @@ def _previous(out: Path) -> dict[str, dict]:
 def check_roots(roots: list[str], source: str = "assets.gso") -> list[str]:
     """Every GSO root must exist: a missing root is a one-line error, never an empty catalog."""
     if not roots:
-        raise ConfigError(source, "no GSO roots: pass --gso DIR or set assets.gso in the manifest")
+        raise ConfigError(source, "no GSO roots: pass --gso DIR or set assets.gso in the manifest (python -m farm "
+                                  "samplepack --out DIR builds the project's sample pack)")
     for root in roots:
         p = Path(root)
         if not (p.is_dir() or (p.is_file() and p.suffix.lower() == ".zip")):

@@ -28,6 +28,8 @@ class PlanProblems(ConfigError):
         return (type(self), (self.problems,))
 
     def __str__(self) -> str:
+        if len(self.problems) == 1:  # one problem: its own line, as every other error
+            return self.problems[0]
         return f"{self.one_line()}:\n" + "\n".join(f"  - {p}" for p in self.problems)
 
 
@@ -44,18 +46,16 @@ def _coverage(kind: str, n: int, fractions: dict, wanted: list[str], fix: str) -
 
 def asset_problems(recipe: Recipe) -> list[str]:
     """The asset roots and the splits of environment maps and boards."""
+    from .catalog import check_roots
     from .imports import envmap_files
 
     out = []
     a = recipe.assets
-    if not a.gso:
-        out.append("assets.gso: no GSO root: give your models with --gso DIR (or --set 'assets.gso=[\"DIR\"]'); "
-                   "python -m farm samplepack --out DIR builds the project's sample pack")
-    for root in map(Path, a.gso):
-        if not root.exists():
-            out.append(f"{root}: GSO root (assets.gso) does not exist")
-        elif not (root.is_dir() or root.suffix.lower() == ".zip"):
-            out.append(f"{root}: GSO root (assets.gso) is neither a folder nor a .zip")
+    for roots in ([list(a.gso)] if not a.gso else [[r] for r in a.gso]):
+        try:
+            check_roots(roots)  # the catalog's own check, for every root
+        except Parcel3DError as exc:
+            out.append(exc.one_line())
     fractions = recipe.catalog.splits.as_dict()
     wanted = [s for s in SPLITS if fractions[s] > 0]
     shared = set(a.shared_across_splits)
@@ -84,6 +84,14 @@ def preflight(recipe: Recipe, out: Path) -> dict:
     Returns the scene preset."""
     from .plan import check_presets, check_release_folder
 
+    from ..locks import live_holders
+
+    if Path(out).is_dir():
+        renders = live_holders(out, "render-shard-")
+        if renders:  # replanning would rewrite what they read: nothing else matters until they finish
+            name, holder = renders[0]
+            raise ConfigError(out, f"{len(renders)} render(s) running here ({name}: pid {holder.get('pid')} on "
+                                   f"{holder.get('host')}); plan after they finish")
     problems, preset = [], None
     fresh = not Path(out).exists()
     try:

@@ -81,6 +81,9 @@ REPORTED_3D = (0.15, 0.25, 0.50)
 REPORTED_2D = (0.50, 0.75, 0.95)
 #: COCO's guard: a match needs IoU >= min(t, 1 - MATCH_IOU_CAP_EPS).
 MATCH_IOU_CAP_EPS = 1e-10
+#: A category with fewer ground truths than this in the evaluated split gets a warning: its AP moves
+#: in steps of 1 / n of recall and by a whole detection's worth of precision (1 ground truth: 0 or 100).
+MIN_GT_PER_CATEGORY = 10
 
 # Ground-truth ignore flags: Cube R-CNN's test-time filter settings (config.py TEST.*, tools/train_net.py).
 IGNORE_VISIBILITY_MAX = 0.5      # visibility <= this -> ignored

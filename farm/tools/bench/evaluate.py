@@ -72,7 +72,8 @@ def fabricate_release(out: Path, n_images: int, per_image: int, rng) -> dict:
                      "category_name": "normal box" if k % 2 == 0 else "damaged box", "valid3D": True,
                      "behind_camera": False, "bbox3D_cam": corners[k].tolist(), "center_cam": center[k].tolist(),
                      "R_cam": R[k].tolist(), "dimensions": dims[k].tolist(), "bbox2D_proj": b, "bbox2D_trunc": b,
-                     "bbox2D_tight": b, "bbox": [b[0], b[1], b[2] - b[0], b[3] - b[1]], "visibility": 1.0,
+                     "bbox2D_tight": b, "bbox": [b[0], b[1], b[2] - b[0], b[3] - b[1]],
+                     "area": (b[2] - b[0]) * (b[3] - b[1]), "visibility": 1.0,
                      "truncation": 0.0, "lidar_pts": 100, "segmentation_pts": 100, "depth_error": 0.0,
                      "model": mesh, "scene_id": f"test_{image_id[k]:06d}", "damage": None, "iscrowd": 0})
     images = [{"id": i, "dataset_id": 20, "width": WIDTH, "height": HEIGHT, "K": K.tolist(),

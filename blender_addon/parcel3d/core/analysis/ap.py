@@ -1,12 +1,16 @@
-"""Average precision with the Omni3D protocol (a COCO evaluation with 3D boxes and depth ranges).
+"""Average precision: COCO's protocol (pycocotools ``COCOeval``), and Omni3D's (the same with 3D boxes
+and depth ranges).
 
-Our own implementation of the semantics of ``Omni3Deval`` (cubercnn/evaluation/omni3d_evaluation.py),
-which wraps pycocotools' ``COCOeval``:
+Our own implementation of the semantics of ``COCOeval`` and of ``Omni3Deval``
+(cubercnn/evaluation/omni3d_evaluation.py), which wraps it; the IoU (2D boxes, masks, 3D boxes) is
+the caller's:
 
 - per (image, category): detections sorted by score (at most ``maxDets``), each greedily matched to
   the best still-unmatched ground truth with IoU >= t; ground truths flagged *ignore*, or whose range
   value (2D: box area, 3D: centre depth) is outside the range, are matched last and make their
   detection *ignored* instead of a true positive; unmatched detections outside the range are ignored;
+  a *crowd* ground truth (COCO ``iscrowd``; the caller flags it ignored too) stays available after a
+  match, so any number of detections can land on it;
 - per category and range: detections of all images sorted by score, cumulative TP / FP, precision made
   monotone from the right, sampled at 101 recall points (``searchsorted(..., side='left')``);
 - AP = mean of those precisions over IoU thresholds and recall points (and categories for the
@@ -45,8 +49,9 @@ def params_2d(category_ids=(0, 1)) -> Params:
 class Item:
     """One ground truth or detection of one image.
 
-    ``box`` is whatever the IoU function takes ((4,) xywh or (8, 3) corners); ``range_value`` the
-    area (2D) or centre depth (3D); ``score`` is 1 for ground truths.
+    ``box`` is whatever the IoU function takes ((4,) xywh, (8, 3) corners or a COCO RLE dict);
+    ``range_value`` the area (2D) or centre depth (3D); ``score`` is 1 for ground truths; ``crowd``
+    marks a COCO crowd region (ground truths only).
     """
 
     id: int
@@ -56,6 +61,7 @@ class Item:
     range_value: float
     score: float = 1.0
     ignore: bool = False
+    crowd: bool = False
 
 
 @dataclass
@@ -72,6 +78,9 @@ class Result:
     recall: np.ndarray
     scores: np.ndarray
     matches: dict  # (image_id, category_id) -> per-image matching at the "all" range (for reports)
+    #: each matches entry: scores (D,), matched / dt_ignore (T, D) bool, gt_ignore (G,) bool,
+    #: gt_matched (T, G) bool, ious (D, G) float, dt_ids / gt_ids, dt_match_gt (T lists of D ids or None);
+    #: detections in score order (the top maxDets), ground truths regular first (COCO's order)
 
 
 def _evaluate_image(gts: list[Item], dts: list[Item], ious: np.ndarray, lo: float, hi: float, max_det: int,
@@ -84,8 +93,9 @@ def _evaluate_image(gts: list[Item], dts: list[Item], ious: np.ndarray, lo: floa
     g_order = np.argsort(g_ignore, kind="mergesort")  # regular ground truths first
     gts = [gts[i] for i in g_order]
     g_ignore = g_ignore[g_order]
+    crowd = [g.crowd for g in gts]
     dts = dts[:max_det]
-    iou = ious[:len(dts)][:, g_order] if len(ious) else ious
+    iou = ious[:len(dts)][:, g_order] if len(ious) else np.zeros((len(dts), len(gts)))
     T, G, D = len(thresholds), len(gts), len(dts)
     gt_matched = np.zeros((T, G), bool)
     dt_match = np.full((T, D), -1, int)   # index into the sorted gts
@@ -96,7 +106,7 @@ def _evaluate_image(gts: list[Item], dts: list[Item], ious: np.ndarray, lo: floa
                 best = min(t, 1 - tol.MATCH_IOU_CAP_EPS)
                 m = -1
                 for gi in range(G):
-                    if gt_matched[ti, gi]:
+                    if gt_matched[ti, gi] and not crowd[gi]:
                         continue
                     if m > -1 and not g_ignore[m] and g_ignore[gi]:
                         break  # already matched a regular gt; only ignored ones remain
@@ -111,11 +121,12 @@ def _evaluate_image(gts: list[Item], dts: list[Item], ious: np.ndarray, lo: floa
     outside = np.array([d.range_value < lo or d.range_value > hi for d in dts], bool)
     dt_ignore |= (dt_match < 0) & outside[None, :]
     return {"scores": np.array([d.score for d in dts], float), "matched": dt_match >= 0, "dt_ignore": dt_ignore,
-            "gt_ignore": g_ignore, "dt_ids": [d.id for d in dts], "gt_ids": [g.id for g in gts],
+            "gt_ignore": g_ignore, "gt_matched": gt_matched, "ious": iou,
+            "dt_ids": [d.id for d in dts], "gt_ids": [g.id for g in gts],
             "dt_match_gt": [[gts[m].id if m >= 0 else None for m in row] for row in dt_match]}
 
 
-def evaluate(gts: list[Item], dts: list[Item], iou_fn, params: Params, iou_batch=None) -> Result:
+def evaluate(gts: list[Item], dts: list[Item], iou_fn, params: Params, iou_batch=None, iou_items=None) -> Result:
     """Match and accumulate.
 
     Parameters
@@ -124,6 +135,8 @@ def evaluate(gts: list[Item], dts: list[Item], iou_fn, params: Params, iou_batch
     iou_fn : callable ``(det_boxes, gt_boxes) -> (d, g) float`` IoU matrix
     iou_batch : optional callable ``[(det_boxes, gt_boxes), ...] -> [(d, g) float, ...]``, the same
         matrices for every (image, category) at once (used instead of ``iou_fn`` when given)
+    iou_items : optional callable ``(det_items, gt_items) -> (d, g) float``, given the items
+        themselves (crowd flags, RLE masks; used instead of both when given)
 
     Only each (image, category)'s top ``max(max_dets)`` detections by score are matched (COCO), so
     only their IoUs are computed.
@@ -140,8 +153,11 @@ def evaluate(gts: list[Item], dts: list[Item], iou_fn, params: Params, iou_batch
         d_sorted = [d_list[i] for i in order][:max_det]
         per_key[key] = (g_list, d_sorted)
     need = [key for key, (g_list, d_sorted) in per_key.items() if d_sorted and g_list]
-    boxes = [(np.array([d.box for d in per_key[k][1]]), np.array([g.box for g in per_key[k][0]])) for k in need]
-    matrices = iou_batch(boxes) if iou_batch is not None else [iou_fn(d, g) for d, g in boxes]
+    if iou_items is not None:
+        matrices = [iou_items(per_key[k][1], per_key[k][0]) for k in need]
+    else:
+        boxes = [(np.array([d.box for d in per_key[k][1]]), np.array([g.box for g in per_key[k][0]])) for k in need]
+        matrices = iou_batch(boxes) if iou_batch is not None else [iou_fn(d, g) for d, g in boxes]
     computed = dict(zip(need, matrices))
     for key, (g_list, d_sorted) in per_key.items():
         ious = computed.get(key)

@@ -1,18 +1,25 @@
-"""Reading detections in the Cube R-CNN / Omni3D results format, with one-line errors.
+"""Reading detections in the Cube R-CNN / Omni3D (or plain COCO) results format, with one-line errors.
 
 Accepted layouts (JSON):
 
-- a list of instances (Omni3D's ``omni_instances_results.json``);
+- a list of instances (Omni3D's ``omni_instances_results.json``, a COCO results file);
 - a list of per-image records ``{"image_id", "instances": [...]}`` (Cube R-CNN's
   ``instances_predictions``, saved as JSON);
 - an object with such a list under ``"instances"`` or ``"predictions"``.
 
 An instance has ``image_id``, ``category_id`` (0 normal box, 1 damaged box; or ``category_name``),
-``score``, ``bbox`` ``[x, y, w, h]`` (COCO results format; optional: the projected 3D box clipped to the
-image otherwise), and a 3D box: ``bbox3D`` (8 x 3 corners in Omni3D order, what Omni3D's IoU uses) or
-``center_cam`` + ``dimensions`` ``[W, H, L]`` + ``R_cam`` (or Cube R-CNN's ``pose``). Optional:
-``depth`` (default: mean z of the corners, as Cube R-CNN writes it) and ``mesh`` (an OBJ path relative
-to the meshes folder).
+``score``, and a 2D box, a mask or a 3D box:
+
+- ``bbox`` ``[x, y, w, h]`` (COCO results format);
+- ``segmentation``: a COCO RLE ``{"size": [h, w], "counts": str | list}`` of the image's size, or
+  polygons; a detection with a mask and no ``bbox`` gets the mask's bounding box;
+- a 3D box: ``bbox3D`` (8 x 3 corners in Omni3D order, what Omni3D's IoU uses) or ``center_cam`` +
+  ``dimensions`` ``[W, H, L]`` + ``R_cam`` (or Cube R-CNN's ``pose``); a detection with only a 3D box
+  gets the projected 3D box clipped to the image as its ``bbox``. A detection with none of these keys
+  is 2D only (``corners`` None); one with some but not all of them is an error.
+
+Optional: ``depth`` (default: mean z of the corners, as Cube R-CNN writes it) and ``mesh`` (an OBJ
+path relative to the meshes folder).
 """
 
 from __future__ import annotations
@@ -28,6 +35,10 @@ from ..geometry.camera import project
 from ..geometry.cuboid_frame import corners_object
 from ..errors import Parcel3DError
 from .. import tolerances as tol
+from .coco2d import rles_with_area_and_box, segmentation_problem
+
+#: Keys of a 3D box given by pose (``bbox3D`` is the other way).
+_3D_KEYS = ("center_cam", "dimensions", "R_cam", "pose")
 
 
 class PredictionError(Parcel3DError):
@@ -38,8 +49,10 @@ class PredictionError(Parcel3DError):
 class Detection:
     """One predicted box.
 
-    corners : (8, 3) float, Omni3D camera frame, Omni3D corner order
-    bbox : (4,) float, [x, y, w, h] pixels
+    corners : (8, 3) float, Omni3D camera frame, Omni3D corner order; None for a 2D-only detection
+    bbox : (4,) float, [x, y, w, h] pixels (given, else the mask's box, else the projected 3D box)
+    segmentation : the checked COCO segmentation as given (RLE or polygons), or None
+    rle : the mask as a compressed COCO RLE (``coco2d.to_rle``) when it has a segmentation
     """
 
     index: int            # position in the file (0-based), for messages and mesh names
@@ -47,10 +60,18 @@ class Detection:
     category_id: int
     score: float
     bbox: np.ndarray
-    corners: np.ndarray
-    depth: float
+    corners: np.ndarray | None
+    depth: float | None
     rank: int = 0         # position among the detections of its image, in file order
     mesh: str | None = None
+    bbox_given: bool = True       # the file gave 'bbox' (its w * h is the area COCO's ranges use)
+    segmentation: object = None
+    rle: dict | None = None
+    mask_area: float | None = None
+
+    @property
+    def has_3d(self) -> bool:
+        return self.corners is not None
 
 
 def _finite_array(value, shape, what: str, where: str, path) -> np.ndarray:
@@ -132,14 +153,20 @@ def parse_predictions(doc, images: dict[int, dict], categories: dict[str, int], 
         if isinstance(score, bool) or not isinstance(score, (int, float)) or not math.isfinite(score):
             raise PredictionError(path, f"{where}: 'score' is missing, NaN or not a number")
         image = images[image_id]
+        segm = inst.get("segmentation")
+        if segm is not None:
+            problem = segmentation_problem(segm, int(image["height"]), int(image["width"]))
+            if problem:
+                raise PredictionError(path, f"{where}: {problem}")
+        corners = None
         if inst.get("bbox3D") is not None:
             corners = _finite_array(inst["bbox3D"], (8, 3), "bbox3D", where, path)
-        else:
+        elif any(inst.get(k) is not None for k in _3D_KEYS):
             missing = [k for k in ("center_cam", "dimensions") if inst.get(k) is None]
             rot_key = "R_cam" if inst.get("R_cam") is not None else "pose" if inst.get("pose") is not None else None
             if missing or rot_key is None:
-                raise PredictionError(path, f"{where}: no 3D box: give 'bbox3D' or 'center_cam', 'dimensions' and "
-                                            f"'R_cam' (or 'pose')")
+                raise PredictionError(path, f"{where}: incomplete 3D box: give 'bbox3D' or 'center_cam', 'dimensions' "
+                                            f"and 'R_cam' (or 'pose'), or none of them (a 2D-only detection)")
             center = _finite_array(inst["center_cam"], (3,), "center_cam", where, path)
             dims = _finite_array(inst["dimensions"], (3,), "dimensions", where, path)
             R = _finite_array(inst[rot_key], (3, 3), rot_key, where, path)
@@ -152,10 +179,17 @@ def parse_predictions(doc, images: dict[int, dict], categories: dict[str, int], 
             bbox = _finite_array(inst["bbox"], (4,), "bbox", where, path)
             if bbox[2] < 0 or bbox[3] < 0:
                 raise PredictionError(path, f"{where}: 'bbox' [x, y, w, h] has a negative size")
-        else:
+        elif segm is not None:
+            bbox = None  # the mask's box, below
+        elif corners is not None:
             bbox = projected_box(corners, np.asarray(image["K"], float), image["width"], image["height"])
+        else:
+            raise PredictionError(path, f"{where}: no box: give 'bbox' [x, y, w, h], a 'segmentation' or a 3D box "
+                                        f"('bbox3D', or 'center_cam' + 'dimensions' + 'R_cam')")
         depth = inst.get("depth")
-        if depth is None:
+        if corners is None:
+            depth = None
+        elif depth is None:
             depth = float(corners[:, 2].mean())
         elif isinstance(depth, bool) or not isinstance(depth, (int, float)) or not math.isfinite(depth):
             raise PredictionError(path, f"{where}: 'depth' is NaN or not a number")
@@ -165,8 +199,23 @@ def parse_predictions(doc, images: dict[int, dict], categories: dict[str, int], 
         rank = per_image.get(image_id, 0)
         per_image[image_id] = rank + 1
         dets.append(Detection(index=n, image_id=image_id, category_id=cat, score=float(score), bbox=bbox,
-                              corners=corners, depth=float(depth), rank=rank, mesh=mesh))
+                              corners=corners, depth=None if depth is None else float(depth), rank=rank, mesh=mesh,
+                              bbox_given=inst.get("bbox") is not None, segmentation=segm))
+    _prepare_masks(dets, images)
     return dets
+
+
+def _prepare_masks(dets: list[Detection], images: dict[int, dict]) -> None:
+    """RLE, area and (where no 'bbox' was given) box of every detection with a mask."""
+    with_mask = [d for d in dets if d.segmentation is not None]
+    if not with_mask:
+        return
+    sizes = [(int(images[d.image_id]["height"]), int(images[d.image_id]["width"])) for d in with_mask]
+    rles, areas, boxes = rles_with_area_and_box([d.segmentation for d in with_mask], sizes)
+    for d, r, a, b in zip(with_mask, rles, areas, boxes):
+        d.rle, d.mask_area = r, float(a)
+        if d.bbox is None:
+            d.bbox = b
 
 
 def projected_box(corners: np.ndarray, K: np.ndarray, width: int, height: int) -> np.ndarray:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import rle
+from .. import layout
 from ..geometry.camera import OMNI_TO_PIX3D, project
 from ..geometry.cuboid_frame import corners_object
 
@@ -153,16 +154,39 @@ def info_record(split: str, version: str) -> dict:
     }
 
 
+def mask_instances(spec: dict, annotations: list[dict]) -> list[dict]:
+    """Which pixel value of a scene's mask is which object: the target (instance 1, its annotation's id)
+    and the distractors (2.., not annotated) that are in the render, by instance id. A distractor an
+    occlusion re-render removed (``occlusion_resamples[].removed_instance``) has no pixel and is left out."""
+    removed = {r["removed_instance"] for a in annotations for r in a.get("occlusion_resamples", [])}
+    target = spec["target"]
+    items = [{"instance_id": target["instance_id"], "kind": "target", "asset": target["asset"],
+              "model": target["model"], "annotation_id": annotations[0]["id"] if annotations else None}]
+    items += [{"instance_id": d["instance_id"], "kind": "distractor", "asset": d["asset"], "model": d["model"],
+               "annotation_id": None} for d in spec["distractors"] if d["instance_id"] not in removed]
+    return sorted(items, key=lambda m: m["instance_id"])
+
+
+def merged_image(record: dict) -> dict:
+    """A scene's image record with the release-relative paths of its depth map and mask, and what the
+    mask's ids are (from the scene record's spec; the scene's own annotations.json stays as rendered)."""
+    spec = record["spec"]
+    folder = layout.scene_dir_rel(spec)
+    return {**record["image"], "depth_file": f"{folder}/{layout.DEPTH}", "mask_file": f"{folder}/{layout.MASK}",
+            "mask_instances": mask_instances(spec, record["annotations"])}
+
+
 def merge(scene_records: list[dict], split: str, version: str) -> dict:
-    """One Omni3D dataset from per-scene ``{"image": ..., "annotations": [...]}`` records.
+    """One Omni3D dataset from per-scene ``{"image": ..., "annotations": [...], "spec": ...}`` records.
 
     Ids come from the records (derived from scene indices), so the result does not depend on
-    the order scenes finished in: records are sorted by image id.
+    the order scenes finished in: records are sorted by image id. Every key is documented in
+    :mod:`.schema` (and docs/format.md).
     """
     ordered = sorted(scene_records, key=lambda r: r["image"]["id"])
     return {
         "info": info_record(split, version),
-        "images": [r["image"] for r in ordered],
+        "images": [merged_image(r) for r in ordered],
         "categories": CATEGORIES,
         "annotations": [a for r in ordered for a in r["annotations"]],
     }

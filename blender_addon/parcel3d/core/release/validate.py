@@ -29,7 +29,7 @@ from ..tolerances import (CORNER_BLOCK, CORNER_TOL_M, DAMAGED_INSIDE_TOL, DEPTH_
                           DEPTH_REL_TOL, FRACTION_TOL, INTACT_FILL_TOL, K_TOL, OFF_AXIS_MIN_PIXELS,
                           OFF_AXIS_MIN_STRETCH, OFF_AXIS_QUANTILE, PROJ_TOL_PX, RECORD_ROTATION_TOL,
                           UNOCCLUDED_PERIMETER_PX, UNOCCLUDED_REL_TOL, VOXEL_IOU_MIN, VOXEL_SUBRAYS)
-from . import rle
+from . import rle, schema_check
 
 EDGE_NAMES = ("x0", "y0", "x1", "y1")
 
@@ -345,36 +345,47 @@ def _check_voxels(release, ann, v, faces) -> list[str]:
             f"scale {vox.scale:.5f})"]
 
 
-def _dataset_shape(dataset, name: str) -> str | None:
-    """What is wrong with a merged file's outline (lists of objects with ids), or None."""
-    if not isinstance(dataset, dict):
-        return f"{name}: not a JSON object"
-    for key in ("images", "annotations"):
-        if not isinstance(dataset.get(key), list) or not all(isinstance(x, dict) for x in dataset[key]):
-            return f"{name}: '{key}' must be a list of objects"
-    for k, im in enumerate(dataset["images"]):
-        if not isinstance(im.get("id"), int) or isinstance(im.get("id"), bool) or not isinstance(im.get("file_path"), str):
-            return f"{name}: images[{k}] needs an integer 'id' and a 'file_path' string"
-    for k, ann in enumerate(dataset["annotations"]):
-        for key in ("id", "image_id"):
-            if not isinstance(ann.get(key), int) or isinstance(ann.get(key), bool):
-                return f"{name}: annotations[{k}] needs an integer {key!r}"
-    return None
+def _check_image_files(release: Path, image: dict, ann_ids: set, name: str) -> list[str]:
+    """``depth_file`` / ``mask_file`` are the scene's files, ``mask_instances`` name this image's annotations
+    and every pixel value of mask.png but 0 (an unreadable or missing mask is :func:`check_record`'s finding)."""
+    scene, where = Path(image["file_path"]).parent, f"{name} image {image['id']}"
+    out = [f"{where}: {key} {image[key]!r} is not {(scene / file).as_posix()}" for key, file in
+           (("depth_file", layout.DEPTH), ("mask_file", layout.MASK)) if image[key] != (scene / file).as_posix()]
+    out += [f"{where}: mask_instances: annotation_id {m['annotation_id']} is not an annotation of this image"
+            for m in image["mask_instances"] if m["annotation_id"] is not None and m["annotation_id"] not in ann_ids]
+    try:
+        with Image.open(inside(release, image["mask_file"], "image mask_file", name)) as im:
+            values = set(np.unique(np.asarray(im)).tolist()) - {0}
+    except (Parcel3DError, OSError, ValueError):
+        return out
+    unlisted = sorted(values - {m["instance_id"] for m in image["mask_instances"]})
+    return out + ([f"{image['mask_file']}: holds instance ids {unlisted} that {where} mask_instances does not list"]
+                  if unlisted else [])
 
 
 def validate_dataset(release: Path, dataset: dict, name: str = "dataset") -> list[str]:
-    """Problems across one merged Omni3D file (``name``, e.g. ``Parcel3D_train.json``): one line each."""
+    """Problems across one merged Omni3D file (``name``, e.g. ``Parcel3D_train.json``): one line each.
+
+    Every record is checked against :mod:`.schema` (missing, unknown, wrongly typed keys); the other checks
+    run on the well-formed records."""
     release = Path(release)
-    shape = _dataset_shape(dataset, name)
-    if shape:
+    if shape := schema_check.outline_problem(dataset, name):
         return [shape]
     images = {im["id"]: im for im in dataset["images"]}
-    out = []
+    out = schema_check.check_dataset(dataset, name)
+    ann_ids: dict = {}
+    for ann in dataset["annotations"]:
+        ann_ids.setdefault(ann["image_id"], set()).add(ann["id"])
+    for image in images.values():
+        if not schema_check.malformed(image, "image"):
+            out += _check_image_files(release, image, ann_ids.get(image["id"], set()), name)
     for ann in dataset["annotations"]:
         image = images.get(ann["image_id"])
         if image is None:
             out.append(f"{name}: annotation {ann['id']}: image_id {ann['image_id']} has no image record")
             continue
+        if schema_check.malformed(ann, "annotation") or schema_check.malformed(image, "image"):
+            continue  # named by the schema check above
         try:
             rgb = inside(release, image["file_path"], "image file_path", name)
         except Parcel3DError as exc:
