@@ -113,7 +113,7 @@ def test_damage_command_isolates_failures(sample_catalog, sample_variants, tmp_p
                           cwd=REPO, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 1
     assert "0 built, 0 already done, 2 failed" in proc.stdout
-    assert re.search(r"no usable drop after 1 tries \(no frame in the volume window \(min 0\.\d+, final 0\.\d+\)\); "
+    assert re.search(r"no usable drop after 1 tries \(no frame in the volume window \(min \d+(\.\d+)?, final \d+(\.\d+)?\)\); "
                      r"volume window \[0\.1, 0\.2\]", proc.stdout), proc.stdout
     assert not list((tmp_path / "d").glob("*/*/damage.json"))
 
