@@ -216,12 +216,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("plan", help="asset stages that are missing, then every scene spec",
                        formatter_class=argparse.RawDescriptionHelpFormatter,
-                       description="Check everything that can be checked without work (paths, presets, split "
-                                   "coverage of every asset kind, counts: one report of every problem), run the asset "
-                                   "stages that are missing (catalog, variants, damage, boards, artwork, imports), "
-                                   "then sample the scene specs into OUT/specs/scenes.jsonl: scenes.count in all, or "
-                                   "scenes.per_group per group of similar models. Scene i depends only on (seed, i) "
-                                   "and the assets.",
+                       description="1. check everything that needs no work (paths, presets, split coverage of\n"
+                                   "   env maps and boards, counts) and report every problem at once;\n"
+                                   "2. run the asset stages that are missing (catalog, variants, damage, boards,\n"
+                                   "   artwork, imports), each keyed by content;\n"
+                                   "3. sample the scene specs into OUT/specs/scenes.jsonl: scenes.count in all\n"
+                                   "   (split by catalog.splits), or scenes.per_group per group of similar models.\n"
+                                   "Scene i depends only on (seed, i) and the assets.",
                        epilog="your own data, 10 scenes:\n"
                               "  python -m farm init my_release --from quick      # a commented recipe to edit\n"
                               "  python -m farm plan --manifest my_release/recipe.json --gso ~/gso --hdri ~/hdris \\\n"
