@@ -103,6 +103,11 @@ def preflight(recipe: Recipe, out: Path) -> dict:
     except Parcel3DError as exc:
         problems.append(exc.one_line())
     problems += asset_problems(recipe)
+    count = recipe.scenes.count
+    fractions = recipe.catalog.splits.as_dict()
+    empty = [s for s, n in quotas(count, fractions).items() if fractions[s] > 0 and not n] if count else []
+    if empty:  # allowed (a first look), but said: the release will have no such split
+        print(f"plan: note: scenes.count {count} gives split(s) {', '.join(empty)} no scene")
     if problems:
         if fresh and Path(out).is_dir() and not any(Path(out).iterdir()):
             Path(out).rmdir()  # made only to probe it: a refused plan leaves nothing behind
