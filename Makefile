@@ -80,6 +80,7 @@ bench: sample-pack
 	$(PY) -m farm bench look
 	$(PY) -m farm bench envmap
 	$(PY) -m farm bench evaluate
+	$(PY) -m farm bench browse
 
 # The Blender extension, one zip per platform, with the wheels of the packages Blender does not ship
 # (pip downloads them for every platform and Python).

@@ -18,6 +18,10 @@ def dispatch(args) -> int:
     handled = analysis_commands.dispatch(args)
     if handled is not None:
         return handled
+    if args.command == "browse":
+        from ..browse import cli as browse_cli
+
+        return browse_cli.run(args)
     if args.command == "samplepack":
         from ..tools.samplepack import build_sample_pack
 
@@ -72,6 +76,10 @@ def dispatch(args) -> int:
             bench.bench_envmap(args.out)
         elif args.what == "evaluate":
             bench.bench_evaluate(args.out)
+        elif args.what == "browse":
+            from ..tools.bench.browse import bench_browse
+
+            bench_browse(args.out)
         else:
             bench.bench_render(args.out)
         return 0

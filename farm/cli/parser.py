@@ -9,6 +9,7 @@ from parcel3d.core.config.recipe import RenderSettings
 from parcel3d.core.look.labels import SET_COUNTS
 
 from ..analysis import commands as analysis_commands
+from ..browse import cli as browse_cli
 from ..progress import default_render_workers, default_workers
 
 EPILOG = """\
@@ -39,6 +40,7 @@ analysis (outputs under OUT/analysis/ unless --out):
   evaluate       AP2D / AP3D (Omni3D protocol) and Mesh R-CNN mesh metrics of predictions on a split
   damage-report  quantify damaged parcels: deformation, DBSCAN regions, voxel difference, damage patterns
   sides          rectified fixed-scale side views of each parcel's box faces; --compare A B: change maps
+  browse         a static page to browse a release (OUT/browse/index.html; release writes it too)
 
 examples:
   python -m farm samplepack --out out/sample_pack
@@ -313,9 +315,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--bench-only", action="store_true", help="only the engine timing")
 
     analysis_commands.add_parsers(sub)
+    browse_cli.add_parser(sub)
 
     p = sub.add_parser("bench", help="benchmarks (figures, not pass/fail)")
-    p.add_argument("what", choices=["catalog", "render", "farm", "damage", "look", "envmap", "evaluate"], help="which benchmark")
+    p.add_argument("what", choices=["catalog", "render", "farm", "damage", "look", "envmap", "evaluate", "browse"],
+                   help="which benchmark")
     p.add_argument("--models", type=_int_in(1, 1_000_000), default=1030,
                    help="synthetic catalog size (default: %(default)s)")
     p.add_argument("--out", type=Path, default=Path("out/bench"), help="scratch folder (default: %(default)s)")

@@ -369,9 +369,23 @@ def run_release(release: Path) -> int:
         with _quietly():
             staging.rmdir()  # only if empty: another release may be staging beside this one
     sums = release / layout.SHA256SUMS
+    page = _browse_page(release)
     print(f"release: {release}\n  preview:   {release / layout.PREVIEW}\n  datasheet: {release / layout.DATASHEET}"
-          f"\n  checksums: {sums}")
+          f"\n  checksums: {sums}" + (f"\n  browse:    {page}" if page else ""))
     return 0
+
+
+def _browse_page(release: Path) -> Path | None:
+    """The release's browse page (``browse/index.html``): a view of the published files, never in
+    SHA256SUMS; a failure to draw it is a warning, the release stands."""
+    from ..browse.build import build_browser
+    from ..progress import default_workers
+
+    try:
+        return build_browser(release, workers=default_workers())
+    except (Parcel3DError, OSError) as exc:
+        print(f"warning: browse page not written: {exc}", file=sys.stderr)
+        return None
 
 
 class _quietly:

@@ -35,6 +35,8 @@ PREVIEW = "preview.jpg"
 #: ``preview --count N`` on a released folder (see :func:`preview_name`).
 PREVIEW_OCCLUDED = "preview_occluded.jpg"
 STATS = "stats"                  # distribution plots (``stats/<name>.png``)
+#: The browse page (``browse/index.html``, by ``release`` and ``browse``): a view, never in SHA256SUMS.
+BROWSE = "browse"
 #: The merged Omni3D datasets, one per split: see :func:`dataset_name`.
 DATASET_PREFIX = "Parcel3D_"
 DATASET_GLOB = "Parcel3D_*.json"

@@ -262,6 +262,9 @@ RELEASE_FILES = (
          "recipe's target range"),
     File(layout.PREVIEW, "JPEG", "contact sheet of the first scenes with their projected boxes"),
     File(f"{layout.STATS}/", "PNG files", "distribution plots (`stats/<name>.png`)"),
+    File(f"{layout.BROWSE}/", "HTML, JS, JPEG, PNG", "the browse page (`browse/index.html`, open from the file "
+         "system): thumbnails, filters, per-scene overlays; written by `release` and `farm browse`, not in the "
+         "checksums ([Browse](browse.md))"),
     File(layout.PREVIEW_OCCLUDED, "JPEG", "on demand (`farm preview --occluded`), like the `preview_<N>.jpg` of "
          "`farm preview --count N` after a release: not in the checksums"),
     File(layout.CATALOG, "JSON", "the catalogued GSO models: class (picked / distractor), box, group, split"),
