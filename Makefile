@@ -10,7 +10,7 @@ NUM_SHARDS ?= 1
 SET     ?=
 SET_ARGS := $(foreach kv,$(SET),--set $(kv))
 
-.PHONY: help venv demo test test-fast bench catalog variants plan render sample-pack envmaps addon compat clean
+.PHONY: help venv chromium demo test test-fast bench catalog variants plan render sample-pack envmaps addon compat clean
 
 help:
 	@echo "make demo    - set up .venv and run the main job on the shipped sample pack (out/demo)"
@@ -33,11 +33,22 @@ $(STAMP): requirements.txt pyproject.toml
 
 venv: $(STAMP)
 
-# The optional PyTorch extra (parcel3d.dataset's torch Dataset), for the tests only: `make demo` needs no torch.
-TORCH_STAMP := $(VENV)/.installed-torch
-$(TORCH_STAMP): $(STAMP) requirements-torch.txt
-	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements-torch.txt
+# The optional extras the tests exercise (`make demo` needs none of them): PyTorch for parcel3d.dataset's
+# torch Dataset, Playwright for the browser test. Installed with requirements.txt as constraints, so
+# nothing pinned there changes.
+EXTRAS := requirements-torch.txt requirements-browser.txt
+EXTRAS_STAMP := $(VENV)/.installed-extras
+$(EXTRAS_STAMP): $(STAMP) $(EXTRAS)
+	$(PY) -m pip install --quiet --disable-pip-version-check -c requirements.txt $(foreach f,$(EXTRAS),-r $(f))
 	@touch $@
+
+# Debian's Chromium for the browser test (tests/test_browse.py), through the package manager; where
+# it cannot be installed (no apt-get, not root and no sudo) the test skips and says so.
+chromium:
+	@command -v chromium >/dev/null 2>&1 || { \
+	  if command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium; \
+	  elif command -v apt-get >/dev/null 2>&1 && command -v sudo >/dev/null 2>&1; then sudo apt-get update -qq && sudo DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium; \
+	  else echo "note: chromium not installed (no apt-get or root): the browser test will skip"; fi; }
 
 sample-pack: $(STAMP)
 	$(PY) -m farm samplepack --out out/sample_pack
@@ -66,7 +77,7 @@ demo: sample-pack envmaps
 	$(PY) -m farm render --out $(OUT)
 	$(PY) -m farm release --out $(OUT)
 
-test: $(STAMP) $(TORCH_STAMP)
+test: $(STAMP) $(EXTRAS_STAMP) chromium
 	$(PY) -m pytest -q tests
 
 test-fast: $(STAMP)
