@@ -225,7 +225,7 @@ def test_heat_map_is_the_depth_below_the_intact_box():
     png, stats = overlays.heat_overlay(depth, target, corners, K)
     assert abs(stats["max_m"] - 0.01) < 1e-5 and abs(stats["scale_m"] - 0.01) < 1e-5 and stats["outside"] == 0
     index = np.asarray(Image.open(io.BytesIO(png)))
-    assert (index[dent] == 254).all() and (index[target & ~dent] == 1).all() and (index[~target] == 0).all()
+    assert (index[dent] == 255).all() and (index[target & ~dent] == 1).all() and (index[~target] == 0).all()
     assert overlays.heat_overlay(depth, np.zeros_like(target), corners, K) is None  # no target pixel
 
 

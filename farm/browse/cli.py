@@ -15,7 +15,7 @@ The grid: thumbnails of every scene of Parcel3D_<split>.json, filtered by split,
 the damage's impact face and preset, a visibility range, occluded (visibility < 1), env map and
 resting face, with a live count. A scene page (index.html#scene=<scene_id>): the image with the
 projected 3D box (its +x end red), bbox2D_tight and bbox2D_proj, the instance mask, depth as a colour
-map and, for damaged targets, a heat map of |scene depth - depth of the intact box|; the record's
+map and, for damaged targets, a heat map of how far each surface point lies inside the intact box; the record's
 fields; keys left / right (previous / next scene), Escape (back to the grid).
 
 Re-running is cheap: a scene's thumbnail and overlays are remade only when its _complete.json

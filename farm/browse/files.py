@@ -11,7 +11,7 @@ from parcel3d.core import layout
 from parcel3d.core.io.atomic import write_bytes_atomic
 
 #: Bump when a picture's drawing changes: every cached thumbnail and overlay is then remade.
-BUILD_VERSION = 1
+BUILD_VERSION = 3
 #: Bump when the page's data files change shape (app.js checks it).
 DATA_FORMAT = 1
 THUMB_WIDTH = 192

@@ -14,7 +14,7 @@ import numpy as np
 from PIL import Image
 
 from parcel3d.core.geometry.camera import project
-from parcel3d.core.geometry.cuboid_frame import CUBOID_EDGES
+from parcel3d.core.geometry.cuboid_frame import CORNER_SIGNS, CUBOID_EDGES
 from parcel3d.core.geometry.raster import rasterize
 
 #: The +x end of the box (x = +L/2: corners 1, 2, 5, 6), drawn in red like core/release/preview.py.
@@ -30,7 +30,8 @@ DISTRACTOR_COLOURS = ((255, 150, 40), (80, 150, 255), (220, 80, 230), (250, 230,
 MASK_ALPHA = 150
 DEPTH_MAP, HEAT_MAP = "turbo", "inferno"
 #: Heat overlay: a target pixel the intact box does not cover (the dented mesh bulges out of it).
-OUTSIDE_COLOUR = (0, 255, 255)
+#: A surface point this far (metres) past a box face still lies on it (depth and K are rounded).
+SURFACE_TOL_M = 1e-4
 #: Heat scale floor (metres): an intact-looking target is not stretched to full colour by noise.
 HEAT_MIN_SCALE_M = 0.002
 
@@ -117,32 +118,56 @@ def box_depth(corners_cam: np.ndarray, K: np.ndarray, width: int, height: int) -
     return depth
 
 
+def surface_distance(depth: np.ndarray, pixels: np.ndarray, corners_cam, K) -> tuple[np.ndarray, np.ndarray]:
+    """How far each pixel's surface point lies from the intact cuboid's surface, in metres.
+
+    Each pixel's depth is back-projected through its centre (x = (i + 0.5 - px) z / f); the point is
+    taken into the box frame recovered from the 8 corners (centre, axes, half extents) and measured
+    to the box's surface: a view-independent measure (a dent seen at a grazing angle reads its depth,
+    not the length of the ray through it). Returns ((n,) distances, (n,) bool: the point is outside the box).
+
+    Parameters
+    ----------
+    depth : (h, w) float, z-depth (metres)
+    pixels : (h, w) bool, the pixels to measure (finite depth)
+    corners_cam : (8, 3) float, the box corners in the camera frame, Omni3D order
+    K : (3, 3) float
+    """
+    c = np.asarray(corners_cam, float).reshape(8, 3)
+    K = np.asarray(K, float).reshape(3, 3)
+    centre = c.mean(axis=0)
+    M = np.linalg.lstsq(CORNER_SIGNS.astype(float), c - centre, rcond=None)[0].T  # columns: half-edge vectors
+    half = np.linalg.norm(M, axis=0)
+    R = M / np.where(half > 0, half, 1.0)
+    ys, xs = np.nonzero(pixels)
+    z = depth[ys, xs]
+    points = np.stack([(xs + 0.5 - K[0, 2]) * z / K[0, 0], (ys + 0.5 - K[1, 2]) * z / K[1, 1], z], axis=1)
+    local = np.abs((points - centre) @ R)
+    beyond = np.maximum(local - half, 0.0)
+    outside = (beyond > SURFACE_TOL_M).any(axis=1)  # on a face, up to rounding, counts as on it
+    distance = np.where(outside, np.linalg.norm(beyond, axis=1), np.maximum((half - local).min(axis=1), 0.0))
+    return distance, outside
+
+
 def heat_overlay(depth: np.ndarray, target: np.ndarray, corners_cam, K) -> tuple[bytes, dict] | None:
-    """The damage heat map: on each visible target pixel, |scene depth - depth of the intact box|
-    (the annotation's cuboid rasterised), black (0) .. yellow (the scale's top); pixels the box does
-    not cover in cyan. (png, {"scale_m", "mean_m", "max_m", "outside"}) or None without target pixels."""
+    """The damage heat map: on each visible target pixel, the distance of its surface point from the
+    intact box's surface (:func:`surface_distance`; dented in or bulging out), black (0) .. yellow
+    (the scale's top, the 99th percentile). (png, {"scale_m", "mean_m", "max_m", "outside", "pixels"};
+    ``outside``: points bulging out of the box) or None without target pixels."""
     depth = np.asarray(depth, np.float64)
     target = np.asarray(target, bool) & np.isfinite(depth) & (depth < 1e9)
     if not target.any():
         return None
-    h, w = depth.shape
-    box = box_depth(corners_cam, K, w, h).astype(np.float64)
-    covered = target & np.isfinite(box)
-    outside = target & ~np.isfinite(box)
-    diff = np.abs(depth - np.where(np.isfinite(box), box, 0.0))
-    values = diff[covered]
-    scale = max(float(np.percentile(values, 99)) if values.size else 0.0, HEAT_MIN_SCALE_M)
+    values, out_of_box = surface_distance(depth, target, corners_cam, K)
+    scale = max(float(np.percentile(values, 99)), HEAT_MIN_SCALE_M)
     index = np.zeros(depth.shape, np.uint8)
-    index[covered] = 1 + np.clip(np.round(diff[covered] / scale * 253), 0, 253).astype(np.uint8)
-    index[outside] = 255
+    index[target] = 1 + np.clip(np.round(values / scale * 254), 0, 254).astype(np.uint8)
     palette = np.zeros((256, 3), np.uint8)
-    palette[1:255] = lut(HEAT_MAP)[np.round(np.linspace(0, 255, 254)).astype(int)]
-    palette[255] = OUTSIDE_COLOUR
+    palette[1:] = lut(HEAT_MAP)[np.round(np.linspace(0, 255, 255)).astype(int)]
     alpha = np.full(256, 230, np.uint8)
     alpha[0] = 0
-    stats = {"scale_m": round(scale, 5), "mean_m": round(float(values.mean()), 5) if values.size else None,
-             "max_m": round(float(values.max()), 5) if values.size else None, "outside": int(outside.sum()),
-             "pixels": int(target.sum())}
+    stats = {"scale_m": round(scale, 5), "mean_m": round(float(values.mean()), 5),
+             "max_m": round(float(values.max()), 5), "outside": int(out_of_box.sum()), "pixels": int(target.sum())}
     return _paletted(index, palette, alpha), stats
 
 

@@ -105,7 +105,6 @@ def _index_doc(release: Path, out: Path, dicts: dict, rows: list[list], chunks: 
             "count": len(rows), "fields": list(FIELDS), "dicts": dicts, "chunks": chunks,
             "thumb_width": THUMB_WIDTH, "image_size": sizes,
             "legend": {"depth": overlays.gradient(overlays.DEPTH_MAP), "heat": overlays.gradient(overlays.HEAT_MAP),
-                       "outside": "#%02x%02x%02x" % overlays.OUTSIDE_COLOUR,
                        "mask_target": "#%02x%02x%02x" % overlays.TARGET_COLOUR,
                        "mask_distractors": ["#%02x%02x%02x" % c for c in overlays.DISTRACTOR_COLOURS]},
             "scene_dir": SCENE_DIR, "record": RECORD_JS, "thumbs": THUMBS_DIR}

@@ -352,10 +352,10 @@
       if (view.heat) {
         s.appendChild(legendBar(L.heat));
         s.appendChild(el("p", "ends", "0 mm … " + fmt(view.heat.scale_m * 1000, 1) + " mm or more"));
-        const p = el("p", null, "On each visible target pixel: |scene depth − depth of the intact cuboid|, the annotation's 3D box "
-          + "(the undamaged parcel) rasterised with K. Dark: the surface lies on the box face; bright: dented in (or bulging out). ");
-        const k = el("span", "sw"); k.style.background = L.outside; p.appendChild(k);
-        p.appendChild(document.createTextNode(" target pixels outside the intact box (" + view.heat.outside + ")."));
+        const p = el("p", null, "On each visible target pixel: how far its surface point (back-projected from depth.exr) lies "
+          + "from the surface of the intact cuboid, the annotation's 3D box (the undamaged parcel): dented in or bulging out. "
+          + "Dark: on the box face; bright: deformed. " + view.heat.outside + " of " + view.heat.pixels
+          + " points bulge out of the box.");
         s.appendChild(p);
         s.appendChild(el("p", null, "mean " + fmt(view.heat.mean_m * 1000, 1) + " mm, max " + fmt(view.heat.max_m * 1000, 1)
           + " mm over " + view.heat.pixels + " pixels."));
