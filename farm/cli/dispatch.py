@@ -18,10 +18,12 @@ def dispatch(args) -> int:
     handled = analysis_commands.dispatch(args)
     if handled is not None:
         return handled
-    if args.command == "browse":
+    if args.command in ("browse", "view", "export"):  # each imports its optional package itself
         from ..browse import cli as browse_cli
+        from ..export import cli as export_cli
+        from ..view import cli as view_cli
 
-        return browse_cli.run(args)
+        return {"browse": browse_cli, "view": view_cli, "export": export_cli}[args.command].run(args)
     if args.command == "samplepack":
         from ..tools.samplepack import build_sample_pack
 

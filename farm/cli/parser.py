@@ -10,6 +10,8 @@ from parcel3d.core.look.labels import SET_COUNTS
 
 from ..analysis import commands as analysis_commands
 from ..browse import cli as browse_cli
+from ..export import cli as export_cli
+from ..view import cli as view_cli
 from ..progress import default_render_workers, default_workers
 
 EPILOG = """\
@@ -41,6 +43,8 @@ analysis (outputs under OUT/analysis/ unless --out):
   damage-report  quantify damaged parcels: deformation, DBSCAN regions, voxel difference, damage patterns
   sides          rectified fixed-scale side views of each parcel's box faces; --compare A B: change maps
   browse         a static page to browse a release (OUT/browse/index.html; release writes it too)
+  view           a 3D Rerun recording of scenes: camera, image, depth, masks, boxes, GT meshes (extra: view)
+  export         a release as a FiftyOne dataset, exported to OUT/analysis/fiftyone/ (extra: fiftyone)
 
 examples:
   python -m farm samplepack --out out/sample_pack
@@ -316,6 +320,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     analysis_commands.add_parsers(sub)
     browse_cli.add_parser(sub)
+    view_cli.add_parser(sub)
+    export_cli.add_parser(sub)
 
     p = sub.add_parser("bench", help="benchmarks (figures, not pass/fail)")
     p.add_argument("what", choices=["catalog", "render", "farm", "damage", "look", "envmap", "evaluate", "browse"],

@@ -12,7 +12,7 @@ from .schema import RECORDS, RELEASE_FILES, SCENE_DIR, SCENE_FILES, Key, Record
 
 NAV = ("[README](../README.md) · [Commands](commands.md) · [Assets](assets.md) · [Damage](damage.md) · "
        "[Look](look.md) · [Env maps](envmaps.md) · [Cluster](cluster.md) · [Annotations](annotations.md) · "
-       "[Format](format.md) · [Add-on](addon.md) · [Analysis](analysis.md) · [Compat](compat.md) · "
+       "[Format](format.md) · [Browse](browse.md) · [View](view.md) · [Add-on](addon.md) · [Analysis](analysis.md) · [Compat](compat.md) · "
        "[Benchmarks](benchmarks.md)")
 
 #: Reading one scene's depth map and mask: docs/format.md shows it, tests/test_format_doc.py runs it.
