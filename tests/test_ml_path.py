@@ -47,8 +47,8 @@ def test_plan_reports_every_problem_before_any_work(tmp_path):
     assert lines[0] == "error: 4 problem(s) found before any work:", proc.stderr
     problems = "\n".join(lines[1:])
     assert f"{tmp_path / 'no_such_gso'}: GSO root (assets.gso) is not a folder or a zip" in problems  # --gso: from the cwd
-    assert "assets.hdri: 2 give split 'validation' none" in problems
-    assert "textures.count: 2 give split 'validation' none" in problems
+    assert "assets.hdri: 2 maps leave split 'validation' without one" in problems
+    assert "textures.count: 2 boards leave split 'validation' without one" in problems
     assert "scenes preset 'user:nope'" in problems
     assert not out.exists()  # no stage ran, nothing was left behind
 

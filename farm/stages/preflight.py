@@ -33,7 +33,7 @@ class PlanProblems(ConfigError):
         return f"{self.one_line()}:\n" + "\n".join(f"  - {p}" for p in self.problems)
 
 
-def _coverage(kind: str, n: int, fractions: dict, wanted: list[str], fix: str) -> list[str]:
+def _coverage(kind: str, n: int, fractions: dict, wanted: list[str], fix: str, noun: str = "asset") -> list[str]:
     """A problem when a pool of ``n`` assets leaves a wanted split without one (the split rule of
     core/assets/splits.py: quotas by the fractions, largest remainder)."""
     counts = quotas(n, fractions)
@@ -41,7 +41,7 @@ def _coverage(kind: str, n: int, fractions: dict, wanted: list[str], fix: str) -
     if not empty:
         return []
     have = ", ".join(f"{s} {counts[s]}" for s in SPLITS)
-    return [f"{kind}: {n} give split {empty[0]!r} none ({have}); {fix}"]
+    return [f"{kind}: {n} {noun}{'' if n == 1 else 's'} leave split {empty[0]!r} without one ({have}); {fix}"]
 
 
 def asset_problems(recipe: Recipe) -> list[str]:
@@ -70,12 +70,12 @@ def asset_problems(recipe: Recipe) -> list[str]:
             elif "envmaps" not in shared:
                 out += _coverage("assets.hdri", len(names), fractions, wanted,
                                  f"add maps (at least {len(wanted)}, one per split) or "
-                                 "--set 'assets.shared_across_splits=[\"envmaps\"]'")
+                                 "--set 'assets.shared_across_splits=[\"envmaps\"]'", "map")
     t = recipe.textures
     if t.count > 0 and t.cardboard_p > 0 and "boards" not in shared:
         out += _coverage("textures.count", t.count, fractions, wanted,
                          f"raise textures.count (>= {len(wanted)} gives every split one) or "
-                         "--set 'assets.shared_across_splits=[\"boards\"]'")
+                         "--set 'assets.shared_across_splits=[\"boards\"]'", "board")
     return out
 
 
