@@ -82,7 +82,10 @@ def _det_mesh(det: Detection, meshes: Path | None, frame: str) -> tuple[np.ndarr
     """The detection's mesh in the Omni3D camera frame: its OBJ, or its predicted cuboid."""
     if meshes is None:
         return det.corners, outward_cuboid_triangles(det.corners)
-    path = meshes / det.mesh if det.mesh else meshes / f"{det.image_id}_{det.rank}.obj"
+    from parcel3d.core.names import inside
+
+    # a 'mesh' key names a file inside --meshes, never elsewhere on the machine
+    path = inside(meshes, det.mesh, "detection's 'mesh'", meshes) if det.mesh else meshes / f"{det.image_id}_{det.rank}.obj"
     if not path.is_file():
         raise AnalysisError(path, f"missing mesh of detection {det.index} (image {det.image_id}); name it "
                                   f"<image_id>_<rank>.obj or give 'mesh' in the predictions")

@@ -41,3 +41,31 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted; finished items are kept and the next run resumes", file=sys.stderr)
         return 130
+    except OSError as exc:  # a file system refusal the command did not word itself: still one line
+        print(f"error: {exc.filename or ''}{': ' if exc.filename else ''}{exc.strerror or exc}", file=sys.stderr)
+        return 1
+    except Exception as exc:  # a bug or an input no check foresaw: one line, the traceback kept aside
+        return _unexpected(exc)
+
+
+def _unexpected(exc: Exception) -> int:
+    """One line for an unforeseen failure; the full traceback goes to a file in our private temp folder
+    (``PARCEL3D_TRACEBACK=1`` prints it instead)."""
+    import os
+    import traceback
+
+    from .. import _private_temp_folder
+
+    text = "".join(traceback.format_exception(exc))
+    if os.environ.get("PARCEL3D_TRACEBACK"):
+        sys.stderr.write(text)
+        return 1
+    where = os.path.join(_private_temp_folder(), "last-traceback.txt")
+    try:
+        with open(where, "w", encoding="utf-8") as fh:
+            fh.write(text)
+    except OSError:
+        where = "(not saved)"
+    print(f"error: unexpected {type(exc).__name__}: {' '.join(str(exc).split())[:300]} (a bug or an unchecked "
+          f"input; traceback: {where})", file=sys.stderr)
+    return 1

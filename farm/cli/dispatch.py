@@ -106,8 +106,10 @@ def dispatch(args) -> int:
         from ..tools.init_recipe import write_recipe
 
         path = write_recipe(args.dir, args.template, args.name, args.force)
-        print(f"init: {path} (from {args.template!r}); next:\n  python -m farm plan --manifest {path} "
-              f"--gso YOUR_GSO_DIR --hdri YOUR_HDRI_DIR --set scenes.count=10 --out {args.dir}")
+        import shlex
+
+        print(f"init: {path} (from {args.template!r}); next:\n  python -m farm plan --manifest {shlex.quote(str(path))} "
+              f"--gso YOUR_GSO_DIR --hdri YOUR_HDRI_DIR --set scenes.count=10 --out {shlex.quote(str(args.dir))}")
         return 0
     if args.command == "keys":
         from parcel3d.core.config.manifest import keys_table
@@ -121,7 +123,10 @@ def dispatch(args) -> int:
     recipe = load_recipe(args.manifest, args.overrides)
     for key, given in (("assets.gso", getattr(args, "gso", None)), ("assets.hdri", getattr(args, "hdri", None))):
         if given:  # --gso / --hdri: the same as --set assets.gso=[...], paths from the working directory
-            recipe = recipe.with_values({key: [str(Path(r).resolve()) for r in given]}, f"--{key.split('.')[1]}")
+            flag = f"--{key.split('.')[1]}"
+            if any(not r.strip() for r in given):  # '' would mean the working directory
+                raise ConfigError(flag, "an empty path (give a folder or a file)")
+            recipe = recipe.with_values({key: [str(Path(r).resolve()) for r in given]}, flag)
     if args.manifest is None and args.command == "plan":
         print("plan: no --manifest: the paper's defaults (python -m farm init DIR writes a recipe to edit)")
     if args.command == "catalog":

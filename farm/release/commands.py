@@ -83,11 +83,17 @@ def unless_published(release: Path, what: str, produce) -> list[Path]:
     that come out equal to the published bytes are left alone; a command that would change a
     checksummed file refuses, naming it. No command but ``release`` rewrites a published file."""
     release = Path(release)
-    listed, _ = read_sha256sums(release)
+    listed, problems = read_sha256sums(release)
+    if problems:  # a damaged SHA256SUMS does not make a release unpublished: only 'release' may mend it
+        raise ConfigError(release, f"{what} refused: {problems[0]}; run 'release' to republish as one set")
     if not listed:
         return produce(None)
-    scratch = release / STAGING / temp_suffix()  # removed by the next release if this run is killed
-    scratch.mkdir(parents=True)
+    staging = release / STAGING
+    scratch = staging / temp_suffix()  # removed by the next release if this run is killed
+    try:
+        scratch.mkdir(parents=True)
+    except OSError as exc:
+        raise ConfigError(scratch, f"cannot make a scratch folder for {what}: {exc.strerror or exc}") from None
     try:
         made = produce(scratch)
         changed = []
@@ -105,22 +111,28 @@ def unless_published(release: Path, what: str, produce) -> list[Path]:
         for path in made:  # equal to the published bytes: a file changed since is put back
             target = release / Path(path).relative_to(scratch)
             if not target.is_file() or sha256_file(target) != sha256_file(path):
-                os.replace(path, target)
+                try:
+                    os.replace(path, target)
+                except OSError as exc:
+                    raise ConfigError(target, f"cannot restore the published file: {exc.strerror or exc}") from None
                 restored.append(target.name)
         print(f"{what}: the published files are as listed in SHA256SUMS"
               + (f"; restored {', '.join(restored)}" if restored else "; nothing rewritten"))
         return [release / Path(p).relative_to(scratch) for p in made]
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
+        with _quietly():
+            staging.rmdir()  # only if empty: a release may be staging beside this run
 
 
-def run_merge(release: Path, plan: Plan | None = None, into: Path | None = None) -> dict[str, int]:
+def run_merge(release: Path, plan: Plan | None = None, into: Path | None = None,
+              report: bool = True) -> dict[str, int]:
     """``Parcel3D_<split>.json`` from the plan's finished scenes (into ``into``, default the release)."""
-    if into is None and read_sha256sums(release)[0]:
+    if into is None and os.path.lexists(Path(release) / layout.SHA256SUMS):
         counts: dict[str, int] = {}
 
         def produce(scratch):
-            counts.update(run_merge(release, plan, scratch))
+            counts.update(run_merge(release, plan, scratch, report=False))
             return [scratch / layout.dataset_name(s) for s in counts]
 
         unless_published(release, "merge", produce)
@@ -137,8 +149,9 @@ def run_merge(release: Path, plan: Plan | None = None, into: Path | None = None)
             continue
         write_json_atomic(path, merge(chosen, split, __version__), indent=None)
         counts[split] = len(chosen)
-    print(f"merge: {plan.report()}; " + (", ".join(f"{k} {v} images -> {layout.dataset_name(k)}"
-                                                   for k, v in counts.items()) or "nothing to merge"))
+    if report:
+        print(f"merge: {plan.report()}; " + (", ".join(f"{k} {v} images -> {layout.dataset_name(k)}"
+                                                       for k, v in counts.items()) or "nothing to merge"))
     return counts
 
 
@@ -156,14 +169,22 @@ def check_exposure(release: Path, plan: Plan) -> list[str]:
     """Every finished image's clipped fraction, measured again from its rgb.png."""
     from PIL import Image
 
+    from parcel3d.core.io.safeio import open_regular, picture_problem
     from parcel3d.core.scenes.outputs import clipped_fraction
 
     limit = max_clipped_fraction(release)
     problems = []
     for spec in plan.finished:
         path = Path(release) / layout.scene_dir_rel(spec) / layout.RGB
-        with Image.open(path) as im:
-            share = clipped_fraction(np.asarray(im.convert("RGB")))
+        try:
+            with open_regular(path, what="image") as fh, Image.open(fh) as im:
+                share = clipped_fraction(np.asarray(im.convert("RGB")))
+        except Parcel3DError as exc:
+            problems.append(exc.one_line())
+            continue
+        except (OSError, ValueError, Image.DecompressionBombError) as exc:  # a corrupt PNG is a finding
+            problems.append(f"{path}: {picture_problem(exc)}")
+            continue
         if share > limit:
             problems.append(f"{path}: {100 * share:.1f}% of its pixels are clipped (limit {100 * limit:g}%)")
     return problems
@@ -272,7 +293,7 @@ def write_sha256sums(release: Path, plan: Plan, into: Path | None = None) -> Pat
 def run_stats(release: Path, plan: Plan | None = None, into: Path | None = None) -> list[Path]:
     from .stats import write_stats
 
-    if into is None and read_sha256sums(release)[0]:
+    if into is None and os.path.lexists(Path(release) / layout.SHA256SUMS):
         return unless_published(release, "stats", lambda scratch: run_stats(release, plan, scratch))
     paths = write_stats(Path(release), [rec for _, rec in (plan or Plan(release)).records()], into=into)
     print(f"stats: {len(paths)} plots in {Path(release) / layout.STATS}")

@@ -104,20 +104,26 @@ def verify_inputs(release: Path, plan) -> tuple[dict[str, str], list[str]]:
 def read_sha256sums(release: Path) -> tuple[dict[str, str], list[str]]:
     """(release-relative path -> sha256, problems) of ``SHA256SUMS`` (``sha256sum`` format); ({}, [])
     when the release has none (not published)."""
+    from parcel3d.core.io.safeio import read_text
+
     path = Path(release) / layout.SHA256SUMS
-    if not path.is_file():
+    if not os.path.lexists(path):
         return {}, []
     listed, problems = {}, []
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        return {}, [f"{path}: unreadable: {exc}"]
+    try:  # a FIFO, a folder or a huge file where SHA256SUMS should be is a problem, never "not published"
+        text = read_text(path, what="SHA256SUMS")
+    except Parcel3DError as exc:
+        return {}, [exc.one_line()]
     for n, line in enumerate(text.splitlines(), 1):
         digest, sep, rel = line.partition("  ")
         if not sep or len(digest) != 64 or any(c not in "0123456789abcdef" for c in digest):
             problems.append(f"{path}: line {n}: not '<sha256>  <path>'")
             continue
+        if rel in listed and listed[rel] != digest:
+            problems.append(f"{path}: line {n}: {rel} is listed twice with different digests")
         listed[rel] = digest
+    if not listed and not problems:
+        problems.append(f"{path}: lists no file")
     return listed, problems
 
 

@@ -57,11 +57,14 @@ def write_recipe(folder: Path, template: str = "quick", name: str | None = None,
     if path.exists() and not force:
         raise ConfigError(path, "exists already (pass --force to overwrite it)")
     recipe = template_recipe(template)
-    name = name or folder.resolve().name
-    recipe = recipe.with_values({"name": name}, "--name" if name else "the folder's name")
+    source = "--name" if name else f"{folder} (the release name is the folder's name; pass --name)"
+    recipe = recipe.with_values({"name": name or folder.resolve().name}, source)
     if folder.exists() and not folder.is_dir():
         raise ConfigError(folder, "is a file, not a folder")
-    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(folder, f"cannot create the folder: {exc.strerror or exc}") from None
     text = json.dumps(commented(recipe, template), indent=2) + "\n"
     write_text_atomic(path, text)
     load_recipe(path)  # what we wrote loads back as the same recipe

@@ -133,3 +133,6 @@ MIN_FACE_COS = 0.15                    # a face is visible when cos(normal, view
 MIN_FACE_VALID = 0.05                  # faces with fewer valid pixels than this fraction are dropped
 CHANGE_THRESHOLD = 1.0                 # per-pixel change (in normalised colour std units) counted as changed
 CHANGE_BLUR_PX = 1                     # box blur radius before differencing (resampling noise)
+#: A predicted polygon's coordinates may lie at most this many image sizes from the origin (pycocotools'
+#: polygon rasteriser crashes the process on coordinates such as 1e15).
+POLYGON_COORD_LIMIT = 100.0

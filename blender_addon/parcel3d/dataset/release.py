@@ -85,7 +85,7 @@ class ParcelObject:
 
         try:
             return rle.decode(self.record["segmentation"]).astype(bool)
-        except (KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError, IndexError) as exc:
             raise ReleaseError(self.release, f"annotation {self.id}: unreadable segmentation ({exc})") from None
 
     def mesh(self) -> tuple[np.ndarray, np.ndarray]:
@@ -133,31 +133,43 @@ class Sample:
 
     def image(self) -> np.ndarray:
         """(h, w, 3) uint8 RGB."""
-        from PIL import Image
-
-        path = self._path("file_path", layout.RGB)
-        try:
-            with Image.open(path) as im:
-                return np.asarray(im.convert("RGB"))
-        except OSError as exc:
-            raise ReleaseError(path, f"cannot read the image: {exc}") from None
+        return np.asarray(self._picture(self._path("file_path", layout.RGB), "image").convert("RGB"))
 
     def depth(self) -> np.ndarray:
         """(h, w) float32: z-depth in metres along the camera's axis, ``inf`` where no surface."""
         from ..core.io.exr import read_depth
+        from ..core.io.safeio import check_regular
 
-        return read_depth(self._path("depth_file", layout.DEPTH))
+        path = self._path("depth_file", layout.DEPTH)
+        check_regular(path, what="depth map")  # a FIFO would block OpenEXR forever
+        return self._sized(read_depth(path), path, "depth map")
 
     def instance_ids(self) -> np.ndarray:
         """(h, w) int: mask.png's instance ids (0 background; :attr:`instances` says which is which)."""
+        return np.asarray(self._picture(self._path("mask_file", layout.MASK), "mask")).astype(np.int64)
+
+    def _picture(self, path: Path, what: str):
+        """A PNG of the scene, read from a checked regular file, of the record's size."""
         from PIL import Image
 
-        path = self._path("mask_file", layout.MASK)
-        try:
-            with Image.open(path) as im:
-                return np.asarray(im).astype(np.int64)
-        except OSError as exc:
-            raise ReleaseError(path, f"cannot read the mask: {exc}") from None
+        from ..core.io.safeio import open_regular, picture_problem
+
+        with open_regular(path, what=what) as fh:
+            try:
+                with Image.open(fh) as im:
+                    im.load()
+                    picture = im.copy()
+            except (OSError, ValueError, Image.DecompressionBombError) as exc:
+                raise ReleaseError(path, picture_problem(exc).replace("the image", f"the {what}")) from None
+        self._sized(np.empty((picture.height, picture.width)), path, what)
+        return picture
+
+    def _sized(self, array: np.ndarray, path: Path, what: str) -> np.ndarray:
+        width, height = self.size
+        if array.shape[:2] != (height, width):
+            raise ReleaseError(path, f"the {what} is {array.shape[1]}x{array.shape[0]}, its image record says "
+                                     f"{width}x{height}")
+        return array
 
     @property
     def instances(self) -> list[dict]:
@@ -171,10 +183,9 @@ class SplitView:
 
     def __init__(self, release: Path, split: str, dataset: dict):
         self.release, self.name = release, split
-        images = dataset.get("images")
-        annotations = dataset.get("annotations")
-        if not isinstance(images, list) or not isinstance(annotations, list):
-            raise ReleaseError(release / layout.dataset_name(split), "needs 'images' and 'annotations' lists")
+        source = release / layout.dataset_name(split)
+        _check_records(dataset, source)  # the release format's own checks: a bad record is one line here
+        images, annotations = dataset["images"], dataset["annotations"]
         by_image: dict[int, list[ParcelObject]] = {}
         for ann in annotations:
             by_image.setdefault(ann.get("image_id"), []).append(ParcelObject(ann, release))
@@ -197,6 +208,26 @@ class SplitView:
         return f"SplitView({self.name!r}, {len(self)} images)"
 
 
+def _check_records(dataset, source: Path) -> None:
+    """Every image and annotation record against the release schema (core/release/schema.py):
+    ReleaseError naming the file and the first problem, so that no malformed record reaches a reader."""
+    from ..core.release import schema_check
+
+    shape = schema_check.outline_problem(dataset, source.name)
+    if shape:
+        raise ReleaseError(source, shape.removeprefix(f"{source.name}: "))
+    for kind, key in (("image", "images"), ("annotation", "annotations")):
+        for record in dataset[key]:
+            if schema_check.malformed(record, kind):
+                first = next(p for p in schema_check.check_record(record, kind, f"{kind} {record.get('id')}")
+                             if "unknown key" not in p)
+                raise ReleaseError(source, first)
+    ids = {im["id"] for im in dataset["images"]}
+    orphan = next((a for a in dataset["annotations"] if a["image_id"] not in ids), None)
+    if orphan is not None:
+        raise ReleaseError(source, f"annotation {orphan['id']}: image_id {orphan['image_id']} has no image record")
+
+
 class Release:
     """A released (or merged) Parcel3D folder: ``Parcel3D_<split>.json`` and the scenes they name."""
 
@@ -215,7 +246,8 @@ class Release:
     def split(self, name: str) -> SplitView:
         if name not in self.splits:
             raise ReleaseError(self.path, f"no split {name!r} (has {', '.join(self.splits)})")
-        return SplitView(self.path, name, read_json_object(self.path / layout.dataset_name(name), "annotations file"))
+        path = inside(self.path, layout.dataset_name(name), "annotations file", self.path)  # no link out of it
+        return SplitView(self.path, name, read_json_object(path, "annotations file"))
 
     def __repr__(self) -> str:
         return f"Release({os.fspath(self.path)!r}, splits={self.splits})"

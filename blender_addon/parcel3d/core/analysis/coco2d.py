@@ -55,11 +55,15 @@ def segmentation_problem(segm, height: int, width: int) -> str | None:
             return f"'segmentation' RLE counts cover {sum(runs)} pixels, not {height} x {width}"
         return None
     if isinstance(segm, list) and segm:
+        limit = tol.POLYGON_COORD_LIMIT * max(int(height), int(width), 1)
         for poly in segm:
             if (not isinstance(poly, list) or len(poly) < 6 or len(poly) % 2
                     or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
                                for v in poly)):
                 return "'segmentation' polygons must be lists of at least 3 finite (x, y) pairs"
+            if max(abs(v) for v in poly) > limit:  # pycocotools' rasteriser crashes on huge coordinates
+                return (f"'segmentation' polygon coordinates reach {max(abs(v) for v in poly):g}, beyond "
+                        f"+-{limit:g} ({tol.POLYGON_COORD_LIMIT:g}x the image's size)")
         return None
     return "'segmentation' must be an RLE {size, counts} or a list of polygons"
 

@@ -54,7 +54,11 @@ def list_panoramas(paths, recursive: bool = True) -> list[str]:
             found += [f for f in walk if f.is_file() and f.suffix.lower() in SUFFIXES
                       and not any(part.startswith(".") for part in f.relative_to(p).parts)]
         elif p.is_file():
+            if p.suffix.lower() not in SUFFIXES:
+                raise Parcel3DError(p, f"is not an environment map ({' or '.join(sorted(SUFFIXES))} file)")
             found.append(p)
+        elif p.exists():
+            raise Parcel3DError(p, "environment map path is neither a file nor a folder (a FIFO or a device?)")
         else:
             raise Parcel3DError(p, "environment map path does not exist")
     best: dict[tuple[str, str], Path] = {}

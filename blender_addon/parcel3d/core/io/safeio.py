@@ -70,3 +70,11 @@ def is_inside(path: os.PathLike | str, root: os.PathLike | str) -> bool:
     except ValueError:
         return False
     return True
+
+
+def picture_problem(exc: Exception) -> str:
+    """What Pillow's failure to read a picture means, in words (not its repr of a file handle)."""
+    text = " ".join(str(exc).split())
+    if "cannot identify image file" in text:
+        return "cannot read the image: not a picture Pillow can decode"
+    return f"cannot read the image: {text or type(exc).__name__}"

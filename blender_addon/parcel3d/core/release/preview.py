@@ -28,7 +28,17 @@ def draw_box(image: Image.Image, keypoints: list[float], tight=None, width: int 
 
 
 def annotated_scene(scene_folder: Path, record: dict) -> Image.Image:
-    img = Image.open(Path(scene_folder) / layout.RGB)
+    """The scene's rgb.png with its boxes drawn; Parcel3DError naming the file when it is unreadable."""
+    from ..errors import Parcel3DError
+    from ..io.safeio import open_regular, picture_problem
+
+    path = Path(scene_folder) / layout.RGB
+    with open_regular(path, what="image") as fh:
+        try:
+            img = Image.open(fh)
+            img.load()
+        except (OSError, ValueError, Image.DecompressionBombError) as exc:
+            raise Parcel3DError(path, picture_problem(exc)) from None
     for ann in record["annotations"]:
         img = draw_box(img, ann["keypoints"], ann["bbox2D_tight"])
     return img
