@@ -195,17 +195,31 @@ def test_loader_arrays_equal_an_independent_read_of_the_files(release):
     assert seen == len(chosen)
 
 
-def test_loader_refuses_paths_outside_the_release(tmp_path):
+@pytest.mark.blender
+def test_loader_refuses_paths_outside_the_release(release, tmp_path):
+    import shutil
+
+    from conftest import _link_or_copy
+
     from parcel3d.dataset import Release
 
-    (tmp_path / "Parcel3D_test.json").write_text(json.dumps({
-        "images": [{"id": 1, "file_path": "../outside.png", "width": 4, "height": 4, "K": [1, 0, 2, 0, 1, 2, 0, 0, 1]}],
-        "annotations": []}))
-    sample = Release(tmp_path).split("test")[0]
+    out = tmp_path / "rel"
+    shutil.copytree(release[0], out, copy_function=_link_or_copy, symlinks=True)
+    name = sorted(out.glob("Parcel3D_*.json"))[0]
+    doc = json.loads(name.read_text())
+    doc["images"][0]["file_path"] = "../outside.png"
+    doc["images"][0]["depth_file"] = "/etc/passwd"
+    name.unlink()
+    name.write_text(json.dumps(doc))
+    split = name.stem.removeprefix("Parcel3D_")
+    sample = Release(out).split(split)[0]
     with pytest.raises(ConfigError, match="must be a relative path inside its root"):
         sample.image()
-    with pytest.raises(Parcel3DError, match="no split .train."):
-        Release(tmp_path).split("train")
+    with pytest.raises(ConfigError, match="must be a relative path inside its root"):
+        sample.depth()
+    missing = next(s for s in ("train", "validation", "test") if s not in Release(out).splits)
+    with pytest.raises(Parcel3DError, match=f"no split '{missing}'"):
+        Release(out).split(missing)
     (tmp_path / "empty").mkdir()
     with pytest.raises(Parcel3DError, match="no Parcel3D_"):
         Release(tmp_path / "empty")
