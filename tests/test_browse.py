@@ -326,3 +326,104 @@ def test_scene_page_draws_the_record_and_keys_move(page, built):
     page.keyboard.press("Escape")
     page.wait_for_selector("body[data-view=grid][data-ready=grid]")
     _clean_log(page)
+
+
+# --- bad input -----------------------------------------------------------------------------------
+
+def test_out_must_be_new_empty_or_an_earlier_browse_folder(release, tmp_path, capsys):
+    """A folder of someone else's files is never cleaned or overwritten; nor is the release itself."""
+    from parcel3d.core.errors import ConfigError
+
+    from farm.browse.build import build_browser
+
+    rel = _copy(release[0], tmp_path / "rel")
+    theirs = tmp_path / "theirs"
+    for name in ("thumbs/holiday.jpg", "scene/notes/todo.txt", "data/rows-007.js", "index.html", "app.js"):
+        (theirs / name).parent.mkdir(parents=True, exist_ok=True)
+        (theirs / name).write_text(f"mine: {name}")
+    before = _hashes(theirs)
+    sums = _hashes(rel)
+    for out in (theirs, rel, tmp_path, theirs / "index.html", theirs / "index.html" / "sub"):
+        with pytest.raises(ConfigError) as err:
+            build_browser(rel, out)
+        assert len(str(err.value).splitlines()) == 1 and str(err.value).startswith(str(out)), err.value
+    assert _hashes(theirs) == before and _hashes(rel) == sums  # nothing written, nothing removed
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert build_browser(rel, empty) == empty / "index.html"
+    assert json.loads((empty / "data" / "cache.json").read_text())["format"] == "parcel3d-browse"
+    capsys.readouterr()
+    build_browser(rel, empty)  # an earlier browse folder of ours: rebuilt
+    assert "0 drawn, 3 reused" in capsys.readouterr().out
+    (empty / "data" / "cache.json").unlink()  # a folder written before the marker: known by its data/index.js
+    build_browser(rel, empty)
+    assert json.loads((empty / "data" / "cache.json").read_text())["format"] == "parcel3d-browse"
+
+
+def test_a_source_file_changed_after_the_build_is_drawn_again(release, tmp_path, capsys):
+    """The cache key holds each source file's size and mtime: a truncated rgb.png is noticed and reported."""
+    from farm.browse.build import build_browser
+
+    rel = _copy(release[0], tmp_path / "rel")
+    scenes = _datasets(rel)
+    build_browser(rel)
+    rgb = rel / scenes[1]["image"]["file_path"]
+    rgb.write_bytes(rgb.read_bytes()[:200])  # truncated; _complete.json unchanged
+    capsys.readouterr()
+    build_browser(rel)
+    out = capsys.readouterr()
+    warnings = [line for line in out.err.splitlines() if "warning" in line]
+    assert len(warnings) == 1 and str(rgb) in warnings[0] and "cannot read" in warnings[0], out.err
+    assert "1 drawn, 2 reused, 1 shown as missing" in out.out
+    assert not (rel / "browse" / "thumbs" / f"{scenes[1]['ann']['scene_id']}.jpg").exists()
+
+
+def test_malformed_records_and_cache_are_warnings_not_tracebacks(release, tmp_path, capsys):
+    """Each malformed record leaves its scene out with one warning naming the file; the rest is built.
+    A damaged cache.json is ignored."""
+    from parcel3d.core import layout
+
+    from farm.browse.build import build_browser
+
+    rel = _copy(release[0], tmp_path / "rel")
+    split = _datasets(rel)[0]["split"]
+    path = rel / layout.dataset_name(split)
+    original = json.loads(path.read_text())
+    build_browser(rel)
+    a = next(k for k, ann in enumerate(original["annotations"]) if ann["image_id"] == original["images"][0]["id"])
+    sid = original["annotations"][a]["scene_id"]  # the scene of images[0] and annotations[a]
+
+    def annotation(key, value):
+        return lambda d: d["annotations"][a].__setitem__(key, value)
+
+    def image(key, value):
+        return lambda d: d["images"][0].__setitem__(key, value)
+
+    def corner(value):
+        return lambda d: d["annotations"][a]["bbox3D_cam"][0].__setitem__(0, value)
+
+    cases = {"visibility": annotation("visibility", float("inf")), "bbox3D_cam[0][0]": corner(float("-inf")),
+             "K": image("K", [1, 2, 3]), "bbox3D_cam": annotation("bbox3D_cam", [["a", "b", "c"]] * 8),
+             "width": image("width", "wide"), "not an object": lambda d: d["images"].append(7),
+             "extra": annotation("extra", float("inf"))}
+    for what, change in cases.items():
+        doc = json.loads(json.dumps(original))
+        change(doc)
+        path.write_text(json.dumps(doc).replace("Infinity", "1e400"))  # 1e400: JSON that reads as inf
+        capsys.readouterr()
+        build_browser(rel)
+        out = capsys.readouterr()
+        warnings = [line for line in out.err.splitlines() if "warning" in line]
+        assert len(warnings) == 1 and warnings[0].startswith(f"browse: warning: {path}"), (what, out.err)
+        assert what.split("[")[0].split()[0] in warnings[0] and "left out" in warnings[0], (what, warnings)
+        if what != "not an object":
+            assert "2 scenes" in out.out and "1 left out" in out.out, (what, out.out)
+            assert not (rel / "browse" / "thumbs" / f"{sid}.jpg").exists()
+    path.write_text(json.dumps(original))
+    for cache in ('{"version": 3, "scenes": []}', '{"format": "parcel3d-browse", "version": 3, "scenes": '
+                  f'{{"{sid}": {{"key": "k", "meta": "m"}}}}}}', "[]", "{"):
+        (rel / "browse" / "data" / "cache.json").write_text(cache)
+        capsys.readouterr()
+        build_browser(rel)
+        out = capsys.readouterr()
+        assert "3 scenes" in out.out and "warning" not in out.err, (cache, out)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -30,7 +31,7 @@ import json, sys
 from pathlib import Path
 sys.path.insert(0, sys.argv[1])
 import farm, argparse
-release, export_dir, result = Path(sys.argv[2]), Path(sys.argv[3]), Path(sys.argv[4])
+release, export_dir, result, damaged = Path(sys.argv[2]), Path(sys.argv[3]), Path(sys.argv[4]), Path(sys.argv[5])
 try:
     import fiftyone as fo
 except Exception as exc:
@@ -76,6 +77,44 @@ for s in fresh.iter_samples():
                            "resting_face": s.resting_face, "width": s.metadata.width, "height": s.metadata.height,
                            "detections": dets, "instances": s.instances.mask.tolist(),
                            "box3d": [k.points for k in s.box3d.keypoints]})
+# --- guards (stderr sections after the second '---': foreign, dir, midway, damaged) ---
+import hashlib
+def digest(folder):
+    return {p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+g = out["guards"] = {}
+foreign = fo.Dataset("t-foreign", persistent=True)
+foreign.add_sample(fo.Sample(filepath=str(release / "nothing.png")))
+print("---", file=sys.stderr, flush=True)
+g["foreign"] = run("--release", str(release), "--dir", str(export_dir.parent / "f"), "--name", "t-foreign")
+g["foreign_kept"] = len(fo.load_dataset("t-foreign"))
+g["foreign_dir"] = (export_dir.parent / "f").exists()
+g["foreign_replaced"] = run("--release", str(release), "--dir", str(export_dir.parent / "f"), "--name", "t-foreign",
+                            "--replace")
+g["foreign_after"] = [len(fo.load_dataset("t-foreign")), fo.load_dataset("t-foreign").info.get(fx.MARKER)]
+print("---", file=sys.stderr, flush=True)
+(export_dir.parent / "afile").write_text("a file")
+listed = sorted(fo.list_datasets())
+g["dir"] = run("--release", str(release), "--dir", str(export_dir.parent / "afile" / "sub"), "--name", "t-new")
+g["dir_db_unchanged"] = sorted(fo.list_datasets()) == listed
+print("---", file=sys.stderr, flush=True)
+before = digest(export_dir)
+real, calls = fx.make_sample, []
+def second_fails(scene):
+    calls.append(scene)
+    if len(calls) == 2:
+        raise RuntimeError("the database went away")
+    return real(scene)
+fx.make_sample = second_fails
+g["midway"] = run("--release", str(release), "--dir", str(export_dir), "--name", "t-export")
+fx.make_sample = real
+g["midway_db"] = [sorted(fo.list_datasets()) == listed, len(fo.load_dataset("t-export")),
+                  fo.load_dataset("t-export").persistent]
+g["midway_dir_unchanged"] = digest(export_dir) == before
+g["leftovers"] = sorted(p.name for p in export_dir.parent.iterdir() if "partial" in p.name or ".old-" in p.name)
+print("---", file=sys.stderr, flush=True)
+g["damaged"] = run("--release", str(damaged), "--dir", str(export_dir.parent / "d"), "--name", "t-damaged")
+g["damaged_count"] = len(fo.load_dataset("t-damaged"))
 result.write_text(json.dumps(out))
 """
 
@@ -98,8 +137,13 @@ def exported(release, tmp_path_factory):
 
     before = listing()
     result = tmp / "result.json"
+    damaged = tmp / "damaged"  # a copy of the release without one scene's mask.png
+    shutil.copytree(root, damaged, ignore=shutil.ignore_patterns("assets", "extracted", "logs", "specs"))
+    first = min(json.loads(p.read_text())["images"][0]["mask_file"] for p in damaged.glob(layout.DATASET_GLOB))
+    (damaged / first).unlink()
     proc = subprocess.run([sys.executable, "-c", CHILD, str(REPO), str(root.resolve()), str(tmp / "export"),
-                           str(result)], capture_output=True, text=True, timeout=600, cwd=REPO, env=env)
+                           str(result), str(damaged)], capture_output=True, text=True, timeout=600, cwd=REPO,
+                          env=env)
     if proc.returncode == NO_FIFTYONE:
         pytest.skip(proc.stderr.strip().splitlines()[-1])
     if proc.returncode == NO_DATABASE:
@@ -107,7 +151,7 @@ def exported(release, tmp_path_factory):
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-5000:]
     assert listing() == before, "the test touched ~/.fiftyone"
     assert any((tmp / "db").iterdir()), "FiftyOne's database was not in FIFTYONE_DATABASE_DIR"
-    return root, json.loads(result.read_text()), proc.stderr, tmp / "export"
+    return root, json.loads(result.read_text()), proc.stderr, tmp / "export", damaged / first, proc.stdout
 
 
 def _docs(root: Path) -> dict[str, dict]:
@@ -119,7 +163,7 @@ def _docs(root: Path) -> dict[str, dict]:
 
 
 def test_the_exported_folder_loads_back_as_the_release(exported):
-    root, out, _, export_dir = exported
+    root, out, _, export_dir, _, _ = exported
     docs = _docs(root)
     images = {Path(im["file_path"]).parent.name: (split, im) for split, d in docs.items()
               for im in sorted(d["images"], key=lambda im: im["id"])}
@@ -168,7 +212,7 @@ def test_the_exported_folder_loads_back_as_the_release(exported):
 
 
 def test_bad_arguments_are_one_line_errors(exported):
-    root, out, stderr, _ = exported
+    root, out, stderr, _, _, _ = exported
     assert out["errors"] == {"missing": 1, "split": 1, "dir": 1}
     lines = [ln for ln in stderr.split("---")[0].splitlines() if ln.startswith("error: ")]
     assert len(lines) == 3, stderr
@@ -193,3 +237,41 @@ def test_without_fiftyone_the_command_says_what_to_install(release, tmp_path):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "pip install" in lines[0] and "requirements-fiftyone.txt" in lines[0], proc.stderr
     assert not (tmp_path / "fo").exists()
+
+
+def _section(stderr: str, k: int) -> list[str]:
+    """The ``error:`` / ``warning`` lines of the k-th stderr section of the child."""
+    return [ln for ln in stderr.split("---")[k].splitlines() if ln.startswith(("error: ", "export: warning"))]
+
+
+def test_a_dataset_not_made_by_the_command_is_replaced_only_with_replace(exported):
+    _, out, stderr, *_ = exported
+    g = out["guards"]
+    assert g["foreign"] == 1 and g["foreign_kept"] == 1 and not g["foreign_dir"]
+    lines = _section(stderr, 2)
+    assert len(lines) == 1 and "t-foreign" in lines[0] and "--replace" in lines[0], lines
+    assert g["foreign_replaced"] == 0 and g["foreign_after"] == [3, 1]
+
+
+def test_a_bad_dir_is_refused_before_the_database_is_touched(exported):
+    _, out, stderr, *_ = exported
+    assert out["guards"]["dir"] == 1 and out["guards"]["dir_db_unchanged"]
+    lines = _section(stderr, 3)
+    assert len(lines) == 1 and "afile" in lines[0] and "--dir" in lines[0], lines
+
+
+def test_a_failure_part_way_leaves_the_database_and_the_folder_as_they_were(exported):
+    _, out, stderr, *_ = exported
+    g = out["guards"]
+    assert g["midway"] == 1 and g["midway_db"] == [True, 3, True] and g["midway_dir_unchanged"]
+    assert g["leftovers"] == []
+    lines = _section(stderr, 4)
+    assert len(lines) == 1 and "t-export" in lines[0] and "left as they were" in lines[0], lines
+
+
+def test_a_bad_scene_is_skipped_and_the_rest_exported(exported):
+    _, out, stderr, _, gone, stdout = exported
+    assert out["guards"]["damaged"] == 0 and out["guards"]["damaged_count"] == 2
+    lines = _section(stderr, 5)
+    assert len(lines) == 1 and str(gone) in lines[0] and "skipped" in lines[0], lines
+    assert "2 images" in stdout and "1 of 3 images skipped" in stdout, stdout

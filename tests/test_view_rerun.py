@@ -255,3 +255,114 @@ def test_a_headless_viewer_shows_every_view_without_errors(release, rerun_sdk, t
         assert np.asarray(Image.open(shot3d).convert("L")).std() > 5  # not a blank view
     finally:
         viewer.quit()
+
+
+# --- bad input -----------------------------------------------------------------------------------
+
+def _small_copy(src: Path, dst: Path) -> Path:
+    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("assets", "extracted", "logs", "specs"))
+    return dst
+
+
+def _one_error(capsys, named: str) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and named in err[0], err
+    return err[0]
+
+
+def test_out_never_overwrites_a_release_file_or_a_folder(release, tmp_path, capsys):
+    """--out must end in .rrd and must not be a published file, a folder or '/': one line, nothing written."""
+    root = _small_copy(release[0], tmp_path / "rel")
+    published = root / "analysis" / "pub.rrd"
+    published.parent.mkdir(parents=True, exist_ok=True)
+    published.write_bytes(b"published")
+    (root / layout.SHA256SUMS).write_text(f"{'0' * 64}  analysis/pub.rrd\n")
+    (root / "a.rrd").mkdir()
+    split_file = root / layout.dataset_name(next(iter(split_docs(root))))
+    before = {p: p.read_bytes() for p in (split_file, published)}
+    capsys.readouterr()
+    for out, named in ((split_file, ".rrd"), (Path("/"), ".rrd"), (root, ".rrd"), (published, "SHA256SUMS"),
+                       (root / "a.rrd", "folder"), (split_file / "x.rrd", "not a folder")):
+        assert _run("--release", str(root), "--out", str(out)) == 1
+        _one_error(capsys, named)
+    assert {p: p.read_bytes() for p in before} == before
+    assert not [p for p in [*tmp_path.iterdir(), *root.rglob("*")] if "partial" in p.name]
+
+
+def test_a_bad_scene_is_skipped_and_the_rest_recorded(release, rerun_sdk, tmp_path, capsys):
+    root = _small_copy(release[0], tmp_path / "rel")
+    docs = split_docs(root)
+    images = sorted((im for d in docs.values() for im in d["images"]), key=lambda im: im["file_path"])
+    model = next(a["model"] for d in docs.values() for a in d["annotations"]
+                 if a["scene_id"] == Path(images[1]["file_path"]).parent.name)
+    gone = [root / images[0]["depth_file"], root / model]
+    for p in gone:
+        p.unlink()
+    out = tmp_path / "v.rrd"
+    capsys.readouterr()
+    assert _run("--release", str(root), "--out", str(out)) == 0
+    captured = capsys.readouterr()
+    warnings = [ln for ln in captured.err.splitlines() if "warning" in ln]
+    assert len(warnings) == 2 and all(any(str(p) in w for w in warnings) for p in gone), captured.err
+    assert "1 scene(s)" in captured.out and "2 of 3 skipped" in captured.out, captured.out
+    kept = Path(images[2]["file_path"]).parent.name
+    assert {e.split("/")[1] for e in read_entities(out) if e.startswith("scenes/")} == {kept}
+    # nothing recordable: exit 1, no file, no partial
+    (root / images[2]["file_path"]).unlink()
+    assert _run("--release", str(root), "--out", str(tmp_path / "none.rrd")) == 1
+    assert "none of the 3" in capsys.readouterr().err
+    assert not (tmp_path / "none.rrd").exists() and not [p for p in tmp_path.iterdir() if "partial" in p.name]
+
+
+def test_a_failure_part_way_leaves_no_partial_and_the_earlier_recording(release, rerun_sdk, tmp_path, capsys,
+                                                                        monkeypatch):
+    from farm.view import rerun_view
+
+    root, _ = release
+    out = tmp_path / "analysis" / "view.rrd"
+    assert _run("--release", str(root), "--out", str(out), "--count", "1") == 0
+    earlier = out.read_bytes()
+    calls = []
+    real = rerun_view.info_text
+
+    def second_fails(scene, spec):
+        calls.append(scene.scene_id)
+        if len(calls) == 2:
+            raise RuntimeError("the SDK failed")  # not a bad scene: the whole run fails
+        return real(scene, spec)
+
+    monkeypatch.setattr(rerun_view, "info_text", second_fails)
+    capsys.readouterr()
+    assert _run("--release", str(root), "--out", str(out)) == 1
+    _one_error(capsys, str(out))
+    assert out.read_bytes() == earlier
+    assert sorted(p.name for p in out.parent.iterdir()) == ["view.rrd"]
+
+
+def test_fifos_never_block_the_recording(release, rerun_sdk, tmp_path):
+    """A FIFO where a scene file should be is one skipped scene, and one at the old partial name is left
+    alone (the recording goes to a new file of its own): the command ends."""
+    import os
+
+    root = _small_copy(release[0], tmp_path / "rel")
+    docs = split_docs(root)
+    images = sorted((im for d in docs.values() for im in d["images"]), key=lambda im: im["file_path"])
+    rgb = root / images[0]["file_path"]
+    rgb.unlink()
+    os.mkfifo(rgb)
+    spec = root / Path(images[1]["file_path"]).parent / layout.ANNOTATIONS
+    spec.unlink()
+    os.mkfifo(spec)
+    out = tmp_path / "v.rrd"
+    os.mkfifo(tmp_path / "v.rrd.partial")
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); import farm, argparse\n"
+            "from farm.view import cli\n"
+            "p = argparse.ArgumentParser(); cli.add_parser(p.add_subparsers(dest='command'))\n"
+            "sys.exit(cli.run(p.parse_args(['view', '--release', sys.argv[2], '--out', sys.argv[3]])))\n")
+    proc = subprocess.run([sys.executable, "-c", code, str(REPO), str(root), str(out)], capture_output=True,
+                          text=True, timeout=120, cwd=REPO, env={**os.environ, "PARCEL3D_NO_PROGRESS": "1"})
+    assert proc.returncode == 0, proc.stderr
+    warnings = [ln for ln in proc.stderr.splitlines() if "warning" in ln]
+    assert len(warnings) == 1 and str(rgb) in warnings[0] and "skipped" in warnings[0], proc.stderr
+    assert "2 scene(s)" in proc.stdout and "1 of 3 skipped" in proc.stdout
+    assert out.is_file()

@@ -18,8 +18,12 @@ projected 3D box (its +x end red), bbox2D_tight and bbox2D_proj, the instance ma
 map and, for damaged targets, a heat map of how far each surface point lies inside the intact box; the record's
 fields; keys left / right (previous / next scene), Escape (back to the grid).
 
-Re-running is cheap: a scene's thumbnail and overlays are remade only when its _complete.json
-changed. A scene whose rgb.png is missing is one warning and is shown as missing. See docs/browse.md.
+Re-running is cheap: a scene's thumbnail and overlays are remade only when its _complete.json or one
+of its rgb.png, depth.exr, mask.png changed (size or modification time). A scene whose rgb.png is
+missing or unreadable is one warning and is shown as missing; a scene whose records are malformed is
+one warning and is left out (the summary counts them). --out must be a new or empty folder, or an
+earlier browse folder (the build removes the files of scenes no longer there): any other folder, the
+release itself or a folder holding it is refused. See docs/browse.md.
 """
 
 EPILOG = """\
@@ -38,7 +42,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--release", type=Path, required=True,
                    help="release folder (with Parcel3D_<split>.json and scenes/)")
     p.add_argument("--out", type=Path, default=None,
-                   help="folder of the page (default: RELEASE/browse); its files are rewritten only when they change")
+                   help="folder of the page (default: RELEASE/browse): new, empty or an earlier browse folder; "
+                        "its files are rewritten only when they change")
     p.add_argument("--workers", type=int, default=default_workers(),
                    help="processes drawing thumbnails and overlays (default: %(default)s, the cores)")
     return p

@@ -159,6 +159,8 @@ def heat_overlay(depth: np.ndarray, target: np.ndarray, corners_cam, K) -> tuple
     if not target.any():
         return None
     values, out_of_box = surface_distance(depth, target, corners_cam, K)
+    if not np.isfinite(values).all():
+        raise ValueError("the box and K give distances that are not finite")
     scale = max(float(np.percentile(values, 99)), HEAT_MIN_SCALE_M)
     index = np.zeros(depth.shape, np.uint8)
     index[target] = 1 + np.clip(np.round(values / scale * 254), 0, 254).astype(np.uint8)
@@ -177,5 +179,8 @@ def projected_corners(annotation: dict, K) -> list[list[float]] | None:
     corners = np.asarray(annotation.get("bbox3D_cam") or [], float)
     if corners.shape != (8, 3) or annotation.get("behind_camera") or (corners[:, 2] <= 0).any():
         return None
-    uv = project(np.asarray(K, float).reshape(3, 3), corners)
+    with np.errstate(all="ignore"):
+        uv = project(np.asarray(K, float).reshape(3, 3), corners)
+    if not np.isfinite(uv).all():  # finite but huge numbers in the record: nothing sensible to draw
+        return None
     return [[round(float(u), 3), round(float(v), 3)] for u, v in uv]

@@ -16,8 +16,13 @@ INSTALL = ("pip install -c requirements.txt -r requirements-fiftyone.txt && "
 
 DESCRIPTION = """\
 Export a release to another tool. --format fiftyone: a FiftyOne dataset (stored in FiftyOne's
-database under --name, default parcel3d-<release folder name>; a dataset of that name is replaced)
-with one sample per image:
+database under --name, default parcel3d-<release folder name>) with one sample per image. An earlier
+export of this command under that name is replaced; any other dataset of that name is left alone and
+the command stops (one line) unless --replace is given. The dataset is built under a temporary name
+and takes the name only when complete: a failure leaves the database (and --dir) as they were.
+An image that cannot be read (a missing or unreadable rgb.png, mask.png or segmentation) is skipped
+with one warning line naming the file; the summary says how many were skipped (exit 1 only when none
+could be exported). Each sample:
   filepath          the image (absolute path of rgb.png); tags: its split
   ground_truth      Detections, one per annotation: label = category, relative box from bbox, the
                     visible pixels as a mask cropped to the box, attributes: visibility, truncation,
@@ -28,8 +33,9 @@ with one sample per image:
   scene fields      scene_id, split, image_id, K, depth_file, mask_file (release-relative), env_map,
                     resting_face, mask_instances
 The dataset is also exported (FiftyOne's FiftyOneDataset format, media not copied, image paths
-relative to the release) to --dir (default OUT/analysis/fiftyone/; the exporter empties it first, so
-it must be new, empty or an earlier export). Load it anywhere the release is:
+relative to the release) to --dir (default OUT/analysis/fiftyone/; written beside it and moved into
+place, replacing what is there, so it must be new, empty or an earlier export; checked before anything
+is written to the database). Load it anywhere the release is:
   import fiftyone as fo
   ds = fo.Dataset.from_dir("OUT/analysis/fiftyone", fo.types.FiftyOneDataset, rel_dir="OUT")
 Launch the App on it:
@@ -47,7 +53,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--format", choices=FORMATS, required=True, help="what to export to (today: fiftyone)")
     p.add_argument("--release", type=Path, required=True, help="release folder (with Parcel3D_<split>.json)")
     p.add_argument("--name", default=None,
-                   help="FiftyOne dataset name (default: parcel3d-<release folder name>); replaced if it exists")
+                   help="FiftyOne dataset name (default: parcel3d-<release folder name>); an earlier export of "
+                        "this command of that name is replaced, another dataset only with --replace")
+    p.add_argument("--replace", action="store_true",
+                   help="replace a FiftyOne dataset of that --name even when this command did not make it")
     p.add_argument("--split", nargs="+", action="extend", default=None, metavar="S",
                    help="split(s) to export (default: all)")
     p.add_argument("--dir", type=Path, default=None, metavar="DIR",
@@ -56,10 +65,13 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 
 def run(args) -> int:
+    """Export; 0 when at least one image was exported (skipped images are warnings), 1 otherwise."""
     from parcel3d.core.errors import Parcel3DError
 
+    from ..view.output import os_error_line
     from ..view.scenes import open_release, select_scenes
 
+    out = args.dir
     try:
         release = open_release(args.release)
         scenes = select_scenes(release, None, args.split)
@@ -74,16 +86,20 @@ def run(args) -> int:
             return 1
         name = args.name or fx.default_name(release.path)
         categories = _categories(release, [s.split for s in scenes])
-        dataset = fx.run_export(scenes, release.path, name, out, categories)
+        skipped: list[str] = []
+        dataset = fx.run_export(scenes, release.path, name, out, categories,
+                                replace=getattr(args, "replace", False), skipped=skipped)
+        detections = dataset.count("ground_truth.detections")
     except Parcel3DError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     except OSError as exc:
-        print(f"error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+        print(f"error: {os_error_line(exc, out if out is not None else args.release)}", file=sys.stderr)
         return 1
-    print(f"export: {len(dataset)} images, {dataset.count('ground_truth.detections')} detections -> FiftyOne "
-          f"dataset {name!r} and {out}  (App: python -c \"import fiftyone as fo; "
-          f"fo.launch_app(fo.load_dataset('{name}')).wait()\")")
+    print(f"export: {len(dataset)} images, {detections} detections -> FiftyOne "
+          f"dataset {name!r} and {out}"
+          + (f" ({len(skipped)} of {len(scenes)} images skipped: see the warnings above)" if skipped else "")
+          + f"  (App: python -c \"import fiftyone as fo; fo.launch_app(fo.load_dataset('{name}')).wait()\")")
     return 0
 
 

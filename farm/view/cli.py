@@ -25,6 +25,13 @@ in the scene's camera frame (metres; x right, y down, z forward = Rerun's RDF):
 Scenes: --scene ID ... (scene ids such as train_000003), else the first --count images of --split
 (default: every split, train, validation, test).
 
+A scene that cannot be read (a missing or unreadable rgb.png, depth.exr, mask.png or model.obj) is
+skipped with one warning line naming the file; the others are recorded and the summary says how many
+were skipped. Exit status 0 when at least one scene was recorded, 1 when none could be (nothing is
+written then) or on a bad argument. --out must end in .rrd and must not be a folder, an existing link,
+FIFO or device, or a file the release publishes (listed in its SHA256SUMS); the recording is written
+to a temporary file beside it and moved into place, and removed on any failure.
+
 Open the recording with the viewer of the same version: `rerun OUT/analysis/view.rrd` (the rerun
 command comes with rerun-sdk), or pass --spawn to start one and stream to it as well.
 
@@ -46,7 +53,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--max-points", type=_positive, default=40_000,
                    help="at most this many back-projected depth points per scene (default: %(default)s)")
     p.add_argument("--out", type=Path, default=None, metavar="FILE",
-                   help="recording to write (default: OUT/analysis/view.rrd)")
+                   help="recording to write, a name ending in .rrd (default: OUT/analysis/view.rrd); "
+                        "an earlier recording of that name is replaced")
     p.add_argument("--spawn", action="store_true",
                    help="also start a Rerun viewer (rr.spawn) and stream the scenes to it")
     return p
@@ -63,28 +71,35 @@ def _positive(text: str) -> int:
 
 
 def run(args) -> int:
+    """Record the chosen scenes; 0 when at least one was recorded (skipped scenes are warnings), 1 on
+    a bad argument or when none could be."""
     from parcel3d.core.errors import Parcel3DError
 
+    from .output import check_recording, os_error_line
     from .scenes import open_release, select_scenes
 
+    out = args.out
     try:
         release = open_release(args.release)
         scenes = select_scenes(release, args.scene, args.split, None if args.scene else args.count)
         if not scenes:
             raise Parcel3DError(release.path, "the chosen split(s) have no images")
+        out = check_recording(args.out if args.out is not None else release.path / "analysis" / "view.rrd",
+                              release.path)
         try:
             from . import rerun_view
         except ImportError as exc:
             reason = "" if isinstance(exc, ModuleNotFoundError) else f" ({' '.join(str(exc).split())})"
             print(f"error: python -m farm view needs the Rerun SDK: {INSTALL}{reason}", file=sys.stderr)
             return 1
-        out = args.out if args.out is not None else release.path / "analysis" / "view.rrd"
-        rerun_view.write_view(scenes, out, spawn=args.spawn, max_points=args.max_points)
+        out, recorded, skipped = rerun_view.write_view(scenes, out, spawn=args.spawn, max_points=args.max_points)
     except Parcel3DError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     except OSError as exc:
-        print(f"error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+        print(f"error: {os_error_line(exc, out if out is not None else args.release)}", file=sys.stderr)
         return 1
-    print(f"view: {len(scenes)} scene(s) -> {out}  (open it with: rerun {out})")
+    print(f"view: {len(recorded)} scene(s) -> {out}"
+          + (f" ({len(skipped)} of {len(scenes)} skipped: see the warnings above)" if skipped else "")
+          + f"  (open it with: rerun {out})")
     return 0

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import sys
 import uuid
 from pathlib import Path
 
@@ -33,7 +34,7 @@ import rerun.blueprint as rrb
 from parcel3d.core.errors import Parcel3DError
 
 from ..progress import bar
-from .scenes import Scene, environment_name, impact_direction_cam, resting_face
+from .scenes import SCENE_ERRORS, Scene, environment_name, impact_direction_cam, resting_face, scene_problem
 
 APPLICATION_ID = "parcel3d"
 #: Colours: the target by category (normal / damaged), distractors, the impact arrow.
@@ -122,51 +123,56 @@ def info_text(scene: Scene, spec: dict | None) -> str:
     return "\n".join(lines) + "\n"
 
 
-def log_scene(rec: rr.RecordingStream, scene: Scene, max_points: int = DEFAULT_MAX_POINTS) -> None:
-    """Every entity of one scene (see the module's docstring), static."""
+def load_scene(scene: Scene, max_points: int = DEFAULT_MAX_POINTS) -> list[tuple[str, list]]:
+    """Every entity of one scene (see the module's docstring) as (entity path, archetypes), all files
+    read and every archetype built first: a scene with a missing or unreadable file fails here, before
+    anything of it is logged."""
     s = scene.sample
     spec = scene.spec()
     K = s.K
     width, height = s.size
-    rec.log(entity(scene), rr.ViewCoordinates.RDF, annotation_context(scene), static=True)
-    rec.log(entity(scene, "info"), rr.TextDocument(info_text(scene, spec), media_type=rr.MediaType.MARKDOWN),
-            static=True)
-    rec.log(entity(scene, "camera"), rr.Pinhole(image_from_camera=K, resolution=[width, height],
-                                                camera_xyz=rr.ViewCoordinates.RDF, image_plane_distance=0.1),
-            static=True)
     rgb = s.image()
-    rec.log(entity(scene, "camera", "rgb"), rr.Image(rgb), static=True)
     depth = s.depth()
-    rec.log(entity(scene, "camera", "depth"),
-            rr.DepthImage(np.where(np.isfinite(depth), depth, 0.0).astype(np.float32), meter=1.0), static=True)
     ids = s.instance_ids()
-    rec.log(entity(scene, "camera", "mask"),
-            rr.SegmentationImage(ids.astype(np.uint16 if ids.max(initial=0) > 255 else np.uint8), opacity=0.5),
-            static=True)
+    items = [(entity(scene), [rr.ViewCoordinates.RDF, annotation_context(scene)]),
+             (entity(scene, "info"), [rr.TextDocument(info_text(scene, spec), media_type=rr.MediaType.MARKDOWN)]),
+             (entity(scene, "camera"), [rr.Pinhole(image_from_camera=K, resolution=[width, height],
+                                                   camera_xyz=rr.ViewCoordinates.RDF, image_plane_distance=0.1)]),
+             (entity(scene, "camera", "rgb"), [rr.Image(rgb)]),
+             (entity(scene, "camera", "depth"),
+              [rr.DepthImage(np.where(np.isfinite(depth), depth, 0.0).astype(np.float32), meter=1.0)]),
+             (entity(scene, "camera", "mask"),
+              [rr.SegmentationImage(ids.astype(np.uint16 if ids.max(initial=0) > 255 else np.uint8), opacity=0.5)])]
     points, rows, cols = back_project(depth, K, max_points)
-    rec.log(entity(scene, "points"), rr.Points3D(points, colors=rgb[rows, cols], class_ids=ids[rows, cols],
-                                                 radii=rr.Radius.ui_points(1.5)), static=True)
+    items.append((entity(scene, "points"), [rr.Points3D(points, colors=rgb[rows, cols], class_ids=ids[rows, cols],
+                                                        radii=rr.Radius.ui_points(1.5))]))
     target_instance = {m.get("annotation_id"): m["instance_id"] for m in s.instances if m.get("annotation_id")}
     for obj in s.objects:
         colour = CATEGORY_COLOURS.get(obj.category_id, CATEGORY_COLOURS[0])
-        rec.log(entity(scene, "objects", obj.id, "box"),
-                rr.Boxes3D(centers=[obj.center_cam], half_sizes=[half_sizes(obj.dimensions)],
-                           quaternions=[quaternion_xyzw(obj.R_cam)], colors=[colour],
-                           labels=[f"{obj.category_name} {obj.id}"]), static=True)
+        items.append((entity(scene, "objects", obj.id, "box"),
+                      [rr.Boxes3D(centers=[obj.center_cam], half_sizes=[half_sizes(obj.dimensions)],
+                                  quaternions=[quaternion_xyzw(obj.R_cam)], colors=[colour],
+                                  labels=[f"{obj.category_name} {obj.id}"])]))
         vertices, faces = obj.mesh()
-        rec.log(entity(scene, "objects", obj.id, "mesh"),
-                rr.Mesh3D(vertex_positions=vertices, triangle_indices=faces,
-                          vertex_normals=vertex_normals(vertices, faces), albedo_factor=colour,
-                          class_ids=[target_instance.get(obj.id, 1)]), static=True)
+        items.append((entity(scene, "objects", obj.id, "mesh"),
+                      [rr.Mesh3D(vertex_positions=vertices, triangle_indices=faces,
+                                 vertex_normals=vertex_normals(vertices, faces), albedo_factor=colour,
+                                 class_ids=[target_instance.get(obj.id, 1)])]))
         direction = impact_direction_cam(obj.record, spec)
         if direction is not None:
             damage = obj.record["damage"]
-            rec.log(entity(scene, "objects", obj.id, "impact"),
-                    rr.Arrows3D(origins=[obj.center_cam], vectors=[direction * float(np.max(obj.dimensions))],
-                                colors=[IMPACT_COLOUR],
-                                labels=[f"impact {damage.get('impact_face')}"
-                                        f"{'' if damage.get('impact_visible') else ' (not facing the camera)'}"]),
-                    static=True)
+            items.append((entity(scene, "objects", obj.id, "impact"),
+                          [rr.Arrows3D(origins=[obj.center_cam], vectors=[direction * float(np.max(obj.dimensions))],
+                                       colors=[IMPACT_COLOUR],
+                                       labels=[f"impact {damage.get('impact_face')}"
+                                               f"{'' if damage.get('impact_visible') else ' (not facing the camera)'}"])]))
+    return items
+
+
+def log_scene(rec: rr.RecordingStream, scene: Scene, max_points: int = DEFAULT_MAX_POINTS) -> None:
+    """Every entity of one scene (see the module's docstring), static."""
+    for path, archetypes in load_scene(scene, max_points):
+        rec.log(path, *archetypes, static=True)
 
 
 def blueprint(scenes: list[Scene]) -> rrb.Blueprint:
@@ -212,35 +218,91 @@ class ViewerError(Parcel3DError):
     """The viewer asked for with ``--spawn`` did not start or did not take the data."""
 
 
-def _record(rec: rr.RecordingStream, scenes: list[Scene], max_points: int, desc: str) -> None:
-    try:
-        with bar(len(scenes), desc, unit="scene") as progress:
-            for scene in scenes:
-                log_scene(rec, scene, max_points)
-                progress.update(1)
-        rec.flush()
-    finally:
-        rec.disconnect()
+class NothingRecorded(Parcel3DError):
+    """None of the chosen scenes could be recorded."""
 
 
-def write_view(scenes: list[Scene], out: Path, spawn: bool = False, max_points: int = DEFAULT_MAX_POINTS) -> Path:
-    """Log ``scenes`` into ``out`` (an ``.rrd``, written to a temporary name then moved into place);
-    with ``spawn`` then also start a Rerun viewer (``rr.spawn``) and stream the same scenes to it."""
+def _warn(text: str) -> None:
+    print(f"view: warning: {text}", file=sys.stderr, flush=True)
+
+
+def _record(rec: rr.RecordingStream, scenes: list[Scene], max_points: int, desc: str) -> tuple[list[Scene], list[str]]:
+    """Log each scene that can be read: (recorded scenes, one line per skipped scene, also printed)."""
+    recorded, skipped = [], []
+    with bar(len(scenes), desc, unit="scene") as progress:
+        for scene in scenes:
+            try:
+                items = load_scene(scene, max_points)
+            except SCENE_ERRORS as exc:
+                line = f"{scene_problem(exc, scene)}; scene {scene.scene_id} skipped"
+                _warn(line)
+                skipped.append(line)
+            else:
+                for path, archetypes in items:
+                    rec.log(path, *archetypes, static=True)
+                recorded.append(scene)
+            progress.update(1)
+    return recorded, skipped
+
+
+def write_view(scenes: list[Scene], out: Path, spawn: bool = False,
+               max_points: int = DEFAULT_MAX_POINTS) -> tuple[Path, list[Scene], list[str]]:
+    """Log ``scenes`` into ``out`` (an ``.rrd``, written to a new temporary file beside it then moved into
+    place; removed on any failure, an earlier ``out`` is then left as it was); with ``spawn`` then also
+    start a Rerun viewer (``rr.spawn``) and stream the same scenes to it. A scene that cannot be read
+    is skipped with one warning line; NothingRecorded (and nothing written) when none could be.
+    Returns (out, the recorded scenes, one line per skipped scene)."""
+    import secrets
+
+    from parcel3d.core.io.atomic import WriteError, clear_stale_temps, temp_suffix
+
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    partial = out.with_name(out.name + ".partial")
-    rid, bp = recording_id(scenes), blueprint(scenes)
+    # a new file of its own (O_EXCL: never a FIFO, link or file that was there), beside ``out``; one
+    # left by a killed run of this host is removed first
+    prefix = f".{out.name}.partial-"
+    partial = out.with_name(f"{prefix}{temp_suffix()}.{secrets.token_hex(4)}")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        clear_stale_temps(out.parent, prefix)
+        os.close(os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+    except OSError as exc:
+        raise WriteError(exc.filename or partial, f"cannot write the recording: {exc.strerror or exc}") from None
+    rid = recording_id(scenes)
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=rid, send_properties=False)
-    rec.set_sinks(rr.FileSink(partial), default_blueprint=bp)
-    _record(rec, scenes, max_points, "view")
-    os.replace(partial, out)
+    try:
+        try:
+            rec.set_sinks(rr.FileSink(partial))
+            recorded, skipped = _record(rec, scenes, max_points, "view")
+            if recorded:
+                rec.send_blueprint(blueprint(recorded), make_active=False, make_default=True)
+            rec.flush()
+        finally:
+            rec.disconnect()
+        if not recorded:
+            raise NothingRecorded(out, f"not written: none of the {len(scenes)} chosen scene(s) could be recorded "
+                                       "(see the warnings above)")
+        try:
+            os.replace(partial, out)
+        except OSError as exc:
+            raise WriteError(out, f"cannot write the recording: {exc.strerror or exc}") from None
+    except BaseException as exc:
+        partial.unlink(missing_ok=True)
+        if isinstance(exc, Exception) and not isinstance(exc, (Parcel3DError, OSError)):  # from the SDK
+            why = " ".join(str(exc).split()) or type(exc).__name__
+            raise WriteError(out, f"not written: Rerun failed ({type(exc).__name__}: {why[:300]})") from None
+        raise
     if spawn:
         live = rr.RecordingStream(APPLICATION_ID, recording_id=rid, send_properties=False)
         try:
             rr.spawn(port=VIEWER_PORT, connect=False, executable_path=viewer_executable(), recording=live)
-            live.set_sinks(rr.GrpcSink(f"rerun+http://127.0.0.1:{VIEWER_PORT}/relay"), default_blueprint=bp)
-            _record(live, scenes, max_points, "viewer")
+            live.set_sinks(rr.GrpcSink(f"rerun+http://127.0.0.1:{VIEWER_PORT}/relay"),
+                           default_blueprint=blueprint(recorded))
+            try:
+                _record(live, recorded, max_points, "viewer")
+                live.flush()
+            finally:
+                live.disconnect()
         except RuntimeError as exc:
             raise ViewerError(out, f"--spawn: the Rerun viewer did not start or take the data (no display?); "
                                    f"the recording is written, open it with 'rerun {out}' ({exc})") from None
-    return out
+    return out, recorded, skipped

@@ -47,6 +47,22 @@ class Scene:
         return spec if isinstance(spec, dict) else None
 
 
+#: What reading one scene may raise (a missing or unreadable file, a record the loader cannot use): that
+#: scene is skipped with one warning by ``view`` and ``export``, the others go on.
+SCENE_ERRORS = (Parcel3DError, OSError, ValueError, TypeError, KeyError, IndexError, ArithmeticError)
+
+
+def scene_problem(exc: BaseException, scene: Scene) -> str:
+    """One line naming the file (or, when the error names none, the scene's folder) and the problem."""
+    if isinstance(exc, Parcel3DError):
+        return str(exc) if exc.path else f"{scene.folder}: {exc}"
+    if isinstance(exc, OSError):
+        from .output import os_error_line
+
+        return os_error_line(exc, scene.folder)
+    return f"{scene.folder}: {' '.join(str(exc).split()) or type(exc).__name__}"
+
+
 def scene_id_of(sample: Sample) -> str:
     """``<split>_<index>``: the name of the folder holding the sample's image."""
     for obj in sample.objects:
