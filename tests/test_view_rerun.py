@@ -241,9 +241,17 @@ def test_a_headless_viewer_shows_every_view_without_errors(release, rerun_sdk, t
                 break
             time.sleep(0.5)
         assert {"image + mask", "depth (m)", "info", f"{ann['scene_id']} 3D"} <= set(views), sorted(views)
+        # while the recording streams in, a view may report a passing error (an image before its pinhole):
+        # wait until every view is clean, up to a minute on a loaded machine; an error that stays fails
+        deadline = time.monotonic() + 60
+        while True:
+            views = {v.name: v for v in viewer.get_state().views}
+            reports = {name: view.reports for name, view in views.items() if view.reports}
+            if not reports or time.monotonic() > deadline:
+                break
+            time.sleep(1)
+        assert not reports, reports
         time.sleep(2)  # let it paint what it loaded
-        for name, view in views.items():
-            assert not view.reports, (name, view.reports)
         shot = tmp_path / "image.png"
         viewer.save_screenshot(str(shot), view_id=views["image + mask"].view_id)
         pixels = np.asarray(Image.open(shot).convert("RGB")).astype(int)

@@ -111,7 +111,7 @@ def read_sha256sums(release: Path) -> tuple[dict[str, str], list[str]]:
         return {}, []
     listed, problems = {}, []
     try:  # a FIFO, a folder or a huge file where SHA256SUMS should be is a problem, never "not published"
-        text = read_text(path, what="SHA256SUMS")
+        text = read_text(path, what=layout.SHA256SUMS)
     except Parcel3DError as exc:
         return {}, [exc.one_line()]
     for n, line in enumerate(text.splitlines(), 1):
