@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import traceback
 from pathlib import Path
 
@@ -9,12 +10,22 @@ from parcel3d.core.errors import Parcel3DError
 from parcel3d.core.layout import LOGS
 
 
+def os_error_line(exc: OSError, fallback=None) -> str:
+    """``<file>: <reason>`` of an OSError on one line, naming ``fallback`` (the file the command was
+    working on) when the error names none, and both files of a failed rename."""
+    name = exc.filename if exc.filename not in (None, "") else fallback
+    if name is not None and exc.filename2 not in (None, ""):
+        name = f"{os.fspath(name)} -> {os.fspath(exc.filename2)}"
+    reason = exc.strerror or " ".join(str(exc).split()) or type(exc).__name__
+    return Parcel3DError(name, reason).one_line()  # its escaping keeps a path with a newline on one line
+
+
 def error_line(item, exc: BaseException) -> str:
     """``file: problem`` on one line, whatever raised."""
     if isinstance(exc, Parcel3DError):
         return str(exc)
     if isinstance(exc, OSError) and exc.filename:
-        return f"{exc.filename}: {exc.strerror or exc}"
+        return os_error_line(exc)
     text = " ".join(str(exc).split()) or type(exc).__name__
     return f"{item}: {type(exc).__name__}: {text}"
 

@@ -132,7 +132,9 @@ def dispatch(args) -> int | None:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     except OSError as exc:
-        print(f"error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+        from ..report import os_error_line
+
+        print(f"error: {os_error_line(exc)}", file=sys.stderr)
         return 1
 
 

@@ -42,7 +42,9 @@ def main(argv: list[str] | None = None) -> int:
         print("interrupted; finished items are kept and the next run resumes", file=sys.stderr)
         return 130
     except OSError as exc:  # a file system refusal the command did not word itself: still one line
-        print(f"error: {exc.filename or ''}{': ' if exc.filename else ''}{exc.strerror or exc}", file=sys.stderr)
+        from ..report import os_error_line
+
+        print(f"error: {os_error_line(exc)}", file=sys.stderr)
         return 1
     except Exception as exc:  # a bug or an input no check foresaw: one line, the traceback kept aside
         return _unexpected(exc)

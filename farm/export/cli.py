@@ -68,7 +68,7 @@ def run(args) -> int:
     """Export; 0 when at least one image was exported (skipped images are warnings), 1 otherwise."""
     from parcel3d.core.errors import Parcel3DError
 
-    from ..view.output import os_error_line
+    from ..report import os_error_line
     from ..view.scenes import open_release, select_scenes
 
     out = args.dir

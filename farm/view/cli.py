@@ -75,7 +75,8 @@ def run(args) -> int:
     a bad argument or when none could be."""
     from parcel3d.core.errors import Parcel3DError
 
-    from .output import check_recording, os_error_line
+    from ..report import os_error_line
+    from .output import check_recording
     from .scenes import open_release, select_scenes
 
     out = args.out

@@ -19,17 +19,6 @@ class OutputError(Parcel3DError):
     """``--out`` names something the command must not write."""
 
 
-def os_error_line(exc: OSError, fallback) -> str:
-    """``<file>: <reason>`` of an OSError, naming ``fallback`` (the file the command was working on) when
-    the error names none, and both files of a failed rename."""
-    name = exc.filename if exc.filename not in (None, "") else fallback
-    if exc.filename2 not in (None, ""):
-        name = f"{name} -> {exc.filename2}"
-    shown = "".join(ch if ch.isprintable() else ch.encode("unicode_escape").decode("ascii") for ch in os.fspath(name))
-    reason = exc.strerror or " ".join(str(exc).split()) or type(exc).__name__
-    return f"{shown}: {reason}"
-
-
 def nearest_existing(path: Path) -> Path:
     """The nearest of ``path``'s parents that exists (``path`` itself excluded)."""
     parent = Path(os.path.abspath(path)).parent

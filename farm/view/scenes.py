@@ -57,7 +57,7 @@ def scene_problem(exc: BaseException, scene: Scene) -> str:
     if isinstance(exc, Parcel3DError):
         return str(exc) if exc.path else f"{scene.folder}: {exc}"
     if isinstance(exc, OSError):
-        from .output import os_error_line
+        from ..report import os_error_line
 
         return os_error_line(exc, scene.folder)
     return f"{scene.folder}: {' '.join(str(exc).split()) or type(exc).__name__}"

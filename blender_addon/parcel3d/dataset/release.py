@@ -142,7 +142,9 @@ class Sample:
 
         path = self._path("depth_file", layout.DEPTH)
         check_regular(path, what="depth map")  # a FIFO would block OpenEXR forever
-        return self._sized(read_depth(path), path, "depth map")
+        depth = read_depth(path)
+        self._check_size(depth.shape, path, "depth map")
+        return depth
 
     def instance_ids(self) -> np.ndarray:
         """(h, w) int: mask.png's instance ids (0 background; :attr:`instances` says which is which)."""
@@ -161,15 +163,14 @@ class Sample:
                     picture = im.copy()
             except (OSError, ValueError, Image.DecompressionBombError) as exc:
                 raise ReleaseError(path, picture_problem(exc).replace("the image", f"the {what}")) from None
-        self._sized(np.empty((picture.height, picture.width)), path, what)
+        self._check_size((picture.height, picture.width), path, what)
         return picture
 
-    def _sized(self, array: np.ndarray, path: Path, what: str) -> np.ndarray:
+    def _check_size(self, shape: tuple, path: Path, what: str) -> None:
+        """ReleaseError unless ``shape`` (height, width, ...) is the image record's size."""
         width, height = self.size
-        if array.shape[:2] != (height, width):
-            raise ReleaseError(path, f"the {what} is {array.shape[1]}x{array.shape[0]}, its image record says "
-                                     f"{width}x{height}")
-        return array
+        if tuple(shape[:2]) != (height, width):
+            raise ReleaseError(path, f"the {what} is {shape[1]}x{shape[0]}, its image record says {width}x{height}")
 
     @property
     def instances(self) -> list[dict]:
