@@ -10,6 +10,7 @@ SIGINT (the add-on's Cancel) stops the farm between items, as Ctrl-C does (farm/
 farm's handler replaces Blender's background one, which only sets a render-break flag.
 """
 
+import signal
 import sys
 from pathlib import Path
 
@@ -25,5 +26,6 @@ if in_blender and argv[:1] == ["render"] and "--blender" not in argv:
 engine = f"Blender {sys.modules['bpy'].app.version_string}" if in_blender else sys.executable
 print(f"parcel3d farm from {farm.paths.REPO_ROOT} ({engine})", file=sys.stderr, flush=True)
 code = main(argv)
+signal.signal(signal.SIGINT, signal.SIG_IGN)  # finished: a late cancel must not kill the shutdown (exit -2)
 if code:
     sys.exit(code)

@@ -59,9 +59,17 @@ def bar(total: int, desc: str, unit: str = "model"):
 
     Each step is also where a requested stop (:func:`check_stop`) takes effect.
     """
-    tty = sys.stderr.isatty()
     return _Bar(total=total, desc=desc, unit=unit, file=sys.stderr, dynamic_ncols=True,
-                mininterval=0.2 if tty else 5.0, disable=os.environ.get("PARCEL3D_NO_PROGRESS") == "1")
+                mininterval=_redraw_interval(), disable=os.environ.get("PARCEL3D_NO_PROGRESS") == "1")
+
+
+def _redraw_interval() -> float:
+    """Seconds between redraws: 0.2 on a terminal, 5 into a log file, unless ``PARCEL3D_PROGRESS_INTERVAL``
+    says otherwise (the add-on's jobs read their progress from the log, and ask for 0.5)."""
+    try:
+        return max(0.05, float(os.environ["PARCEL3D_PROGRESS_INTERVAL"]))
+    except (KeyError, ValueError):
+        return 0.2 if sys.stderr.isatty() else 5.0
 
 
 def default_workers() -> int:

@@ -101,7 +101,7 @@ job.start(Path(cancel_out).parent)
 deadline = time.time() + 600
 while time.time() < deadline:
     done, fraction = job.poll()
-    if done or fraction > 0:
+    if done or 0 < fraction < 1:  # mid-bake: the bar moved and boards remain
         break
     time.sleep(0.2)
 report["progress_seen"] = fraction
@@ -168,6 +168,6 @@ def test_zip_alone_plans_renders_and_bakes_from_the_farm_panel(sample_pack, tmp_
     index = json.loads((out / "assets" / "textures" / "textures.json").read_text())
     assert [i["file"] for i in index["items"]] == ["board_0000.png", "board_0001.png"]
     # cancel stops the job (SIGINT: KeyboardInterrupt, exit 130) after progress showed; the rerun resumes
-    assert report["progress_seen"] > 0 and report["cancel_code"] == 130, report
+    assert 0 < report["progress_seen"] < 1 and report["cancel_code"] == 130, report
     assert 0 < len(report["kept"]) < 30
     assert report["rerun"][0] == 0 and f"{len(report['kept'])} unchanged" in report["rerun"][1], report

@@ -109,6 +109,32 @@ def test_the_cli_says_one_line_about_a_malformed_lock(tmp_path, kind, payload, p
     assert os.path.lexists(path)
 
 
+@pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="zombies are told apart through procfs")
+def test_a_zombie_is_not_alive_and_its_temp_folder_is_cleared(tmp_path):
+    """A killed worker nobody reaps stays a zombie: its pid answers os.kill, yet it holds nothing."""
+    from parcel3d.core.io.atomic import clear_stale_temps
+
+    child = subprocess.Popen([sys.executable, "-c", "import sys; sys.stdin.read()"], stdin=subprocess.PIPE)
+    try:
+        assert pid_alive(child.pid)  # running
+        (tmp_path / f".scene.partial-{host()}-{child.pid}").mkdir()
+        assert clear_stale_temps(tmp_path, ".scene.partial-") == 0  # a live writer's folder stays
+        child.stdin.close()
+        deadline = time.time() + 30
+        while time.time() < deadline:  # exited, not yet waited for: a zombie (its stat state is Z)
+            state = Path(f"/proc/{child.pid}/stat").read_bytes().rsplit(b")", 1)[1].split()[0]
+            if state == b"Z":
+                break
+            time.sleep(0.02)
+        assert state == b"Z"
+        os.kill(child.pid, 0)  # still answers signals...
+        assert not pid_alive(child.pid)  # ...but is not alive
+        assert clear_stale_temps(tmp_path, ".scene.partial-") == 1
+        assert not list(tmp_path.iterdir())
+    finally:
+        child.wait()
+
+
 def test_stale_live_and_foreign_locks(tmp_path):
     path = lock_path(tmp_path, "render-shard-00000-of-00001")
     assert not pid_alive(DEAD_PID)

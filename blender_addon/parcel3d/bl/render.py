@@ -10,10 +10,9 @@ import bpy
 import numpy as np
 
 from ..core.io import exr
-from ..core.io.atomic import replace_dir, temp_suffix
+from ..core.io.atomic import clear_stale_temps, replace_dir, temp_suffix
 from ..core.errors import Parcel3DError
 from ..core.layout import RGB, scene_dir_rel
-from ..core.io.procs import host, pid_alive
 from ..core.assets.registry import Registry
 from ..core.scenes.outputs import finalize_rgb, finish_scene, write_complete_marker
 from ..core.assets.spec_files import resolve
@@ -45,15 +44,6 @@ def _save_passes(folder: Path, scene: bpy.types.Scene) -> tuple[np.ndarray, np.n
     return full, alone, pass_channel(ch, FULL_LAYER, ("Depth",), "Z").astype(np.float32)
 
 
-def _clear_stale_partials(final: Path) -> None:
-    """Remove temp folders of killed renders of this scene (never those of a live process)."""
-    me = host()
-    for stale in final.parent.glob(f".{final.name}.partial-*"):
-        owner, _, pid = stale.name.split(".partial-", 1)[1].rpartition("-")
-        if owner == me and pid.isdigit() and not pid_alive(int(pid)):
-            shutil.rmtree(stale, ignore_errors=True)
-
-
 def render_spec(spec: dict, release_root: Path, in_file: bool = False, source=None, folder: Path | None = None
                 ) -> tuple[dict, dict]:
     """Render ``spec`` into ``release_root/scenes/<split>/<scene_id>/``; return (record, timings).
@@ -70,7 +60,7 @@ def render_spec(spec: dict, release_root: Path, in_file: bool = False, source=No
     files = resolve(spec, Registry.load(release_root), source)
     final = Path(folder) if folder is not None else Path(release_root) / scene_dir_rel(spec)
     final.parent.mkdir(parents=True, exist_ok=True)
-    _clear_stale_partials(final)
+    clear_stale_temps(final.parent, f".{final.name}.partial-")  # of killed renders of this scene, never a live one's
     tmp = final.with_name(f".{final.name}.partial-{temp_suffix()}")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()

@@ -103,6 +103,7 @@ class Job:
         handle = open(self.log, "wb")
         env = {**os.environ, **self.env}
         env.pop("PARCEL3D_NO_PROGRESS", None)  # the progress bar is how we measure progress
+        env.setdefault("PARCEL3D_PROGRESS_INTERVAL", "0.5")  # redrawn into the log often enough for the panel
         group = {"creationflags": subprocess.CREATE_NEW_PROCESS_GROUP} if os.name == "nt" else \
             {"start_new_session": True}  # its own process group: cancel reaches the farm's workers too
         self.process = subprocess.Popen(self.argv, cwd=str(cwd), stdout=handle, stderr=subprocess.STDOUT, env=env,
@@ -140,7 +141,9 @@ class Job:
                 self.process.wait(timeout=20)
             except (subprocess.TimeoutExpired, ProcessLookupError):
                 os.killpg(self.process.pid, signal.SIGKILL)
-            self.returncode = self.process.wait()
+            code = self.process.wait()
+            # killed by our SIGINT itself (it came before the farm's handler was in place): the same cancel
+            self.returncode = 130 if code == -signal.SIGINT else code
 
     def last_line(self) -> str:
         try:

@@ -11,7 +11,10 @@ def host() -> str:
 
 
 def pid_alive(pid: int) -> bool:
-    """Whether a process of this host is running (Windows: without os.kill, which would kill it)."""
+    """Whether a process of this host is running (Windows: without os.kill, which would kill it).
+
+    A zombie is not running: a killed worker whose parent died too stays one where nothing reaps
+    orphans (a container whose pid 1 is not an init), and its temp folders must still be cleared."""
     if pid <= 0:
         return False
     if os.name == "nt":
@@ -30,4 +33,14 @@ def pid_alive(pid: int) -> bool:
         return False
     except PermissionError:
         return True
-    return True
+    return not _zombie(pid)
+
+
+def _zombie(pid: int) -> bool:
+    """Linux: the state field of ``/proc/<pid>/stat`` (after the parenthesised name) is ``Z``."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            stat = fh.read()
+    except OSError:
+        return False  # no procfs (macOS, BSD): os.kill's answer stands
+    return stat[stat.rfind(b")") + 1:].split()[:1] == [b"Z"]
