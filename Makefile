@@ -10,7 +10,7 @@ NUM_SHARDS ?= 1
 SET     ?=
 SET_ARGS := $(foreach kv,$(SET),--set $(kv))
 
-.PHONY: help venv system-parts demo test test-fast bench catalog variants plan render sample-pack envmaps addon compat clean
+.PHONY: help venv system-parts demo demo-envmaps test test-fast bench catalog variants plan render sample-pack envmaps addon compat clean
 
 help:
 	@echo "make demo    - set up .venv and run the main job on the shipped sample pack (out/demo)"
@@ -70,14 +70,19 @@ plan: sample-pack
 envmaps: $(STAMP)
 	$(PY) -m farm envmaps --out out/envmaps
 
-# The demo lights its scenes with the project's authored environment maps.
-DEMO_SET := --set 'assets.hdri=["out/envmaps"]'
+# The demo lights its scenes with the project's authored environment maps, at the size its 540-pixel-wide
+# renders need: 1024x512 gives them the texels per pixel that 2048x1024 gives a 1080-wide render (and
+# takes a quarter of the time).
+DEMO_ENVMAPS := out/demo_envmaps
+demo-envmaps: $(STAMP)
+	$(PY) -m farm envmaps --out $(DEMO_ENVMAPS) --size 1024 512
+DEMO_SET := --set 'assets.hdri=["$(DEMO_ENVMAPS)"]'
 
 # One shard of the release, headless (CI / cluster arrays). SHARD may come from the scheduler.
 render: plan
 	$(PY) -m farm render --out $(OUT) $(if $(SHARD),--shard $(SHARD)) --num-shards $(NUM_SHARDS)
 
-demo: sample-pack envmaps
+demo: sample-pack demo-envmaps
 	$(PY) -m farm plan --manifest $(MANIFEST) $(DEMO_SET) $(SET_ARGS) --out $(OUT)
 	$(PY) -m farm render --out $(OUT)
 	$(PY) -m farm release --out $(OUT)

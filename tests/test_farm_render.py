@@ -212,6 +212,8 @@ def test_release_files(spec_file, tmp_path):
     listed = (tmp_path / "SHA256SUMS").read_text()
     assert "Parcel3D_train.json" in listed and "stats/elevation.png" in listed and "logs/" not in listed
     assert "ignored 2 scene folders not in the current plan" in proc.stdout
+    costs = proc.stdout[proc.stdout.index("cost by stage"):]  # the release ends with what each stage cost
+    assert re.search(r"render +render shard 0/1 +\d+\.\d s", costs) and re.search(r"release +\(total\) +\d+\.\d s", costs)
     assert sum(json.loads(p.read_text())["images"].__len__() for p in tmp_path.glob("Parcel3D_*.json")) == 4
     assert not any(s["scene_id"] in listed for s in specs[4:])  # scenes of no plan are not part of the release
     sheet = (tmp_path / "DATASHEET.md").read_text()

@@ -245,6 +245,12 @@ def _render(args) -> int:
 
             summary = run_local(todo, args.out, args.workers, args.retries, desc, args.blender, device,
                                 pre_failed=refused, cores_per_worker=settings.cores_per_worker)
+    from ..stage_times import StageClock, recorded
+
+    clock = StageClock(args.out, "render")  # one entry per shard: each shard's latest run
+    clock.stages = [[k, v] for k, v in sorted(recorded(args.out, "render").items()) if k != desc]
+    clock.stages.append([desc, round(summary["elapsed_s"], 2)])
+    clock.save()
     if summary["failed"]:
         print(f"full tracebacks: {args.out / LOGS / 'render-failures.log'}")
     return 1 if summary["failed"] else 0

@@ -202,7 +202,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="panorama size, 2:1 (default: %(default)s)")
     p.add_argument("--samples", type=_int_in(1, 4096), default=4, help="Cycles samples, OIDN-denoised (default: %(default)s)")
     p.add_argument("--sheet", action="store_true", help="also write OUT/contact_sheet.png (all maps, tone-mapped)")
-    _workers_arg(p)
+    p.add_argument("--workers", type=_int_in(1, 1024), default=1,
+                   help="Blender processes, each with its share of the cores (default: %(default)s, with every core: "
+                        "Cycles is threaded, and one process was faster here than two)")
 
     p = sub.add_parser("init", help="write a commented recipe to edit (DIR/recipe.json)",
                        description="Write DIR/recipe.json: every recipe key with its value from a template and, "

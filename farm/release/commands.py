@@ -15,6 +15,7 @@ import os
 import shutil
 import stat
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,7 @@ from parcel3d.core.release.omni3d import merge
 from parcel3d.core.release.preview import annotated_scene, contact_sheet
 from parcel3d.core.release.validate import validate_release
 
+from ..stage_times import StageClock, table as stage_table
 from .verify import read_sha256sums, verify_checksums, verify_inputs, verify_sha256sums
 from ..render.worker import is_complete, parse_line, read_specs
 
@@ -350,6 +352,7 @@ def run_release(release: Path) -> int:
     from .datasheet import write_datasheet
 
     release = Path(release)
+    started = time.perf_counter()
     plan = Plan(release)
     if plan.missing or plan.bad:
         print(f"error: {release}: {plan.report()}; render the missing scenes first "
@@ -391,8 +394,12 @@ def run_release(release: Path) -> int:
             staging.rmdir()  # only if empty: another release may be staging beside this one
     sums = release / layout.SHA256SUMS
     page = _browse_page(release)
+    clock = StageClock(release, "release")
+    clock.stages.append(["verify, merge, publish", round(time.perf_counter() - started, 2)])
+    clock.save()
+    costs = stage_table(release)
     print(f"release: {release}\n  preview:   {release / layout.PREVIEW}\n  datasheet: {release / layout.DATASHEET}"
-          f"\n  checksums: {sums}" + (f"\n  browse:    {page}" if page else ""))
+          f"\n  checksums: {sums}" + (f"\n  browse:    {page}" if page else "") + (f"\n{costs}" if costs else ""))
     return 0
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import os
 import time
 from importlib import metadata
 from pathlib import Path
@@ -73,7 +74,7 @@ def is_current(out: Path, name: str, key: str) -> bool:
     return isinstance(record, dict) and record.get("key") == key and record.get("exr_sha256") == sha256_file(exr)
 
 
-def _one(name: str, *, out: str, size: tuple[int, int], samples: int, code: str) -> dict:
+def _one(name: str, *, out: str, size: tuple[int, int], samples: int, code: str, threads: int = 0) -> dict:
     from parcel3d.bl.envmaps import render_envmap
     from parcel3d.core.io.objio import write_text_atomic
 
@@ -82,7 +83,7 @@ def _one(name: str, *, out: str, size: tuple[int, int], samples: int, code: str)
     if is_current(out_dir, name, key):
         return {"name": name, "status": "skipped", "seconds": 0.0}
     t0 = time.perf_counter()
-    path = render_envmap(name, out_dir / f"{name}.exr", size=size, samples=samples)
+    path = render_envmap(name, out_dir / f"{name}.exr", size=size, samples=samples, threads=threads)
     seconds = time.perf_counter() - t0
     record = {"key": key, "exr_sha256": sha256_file(path), "recipe": recipe, "render_seconds": round(seconds, 1)}
     write_text_atomic(out_dir / f"{name}.json", json.dumps(record, indent=1, sort_keys=True) + "\n")
@@ -107,13 +108,17 @@ def remove_stale(out: Path) -> list[str]:
     return removed
 
 
-def run_envmaps(out: Path, workers: int, size=DEFAULT_SIZE, samples: int = DEFAULT_SAMPLES,
+def run_envmaps(out: Path, workers: int = 1, size=DEFAULT_SIZE, samples: int = DEFAULT_SAMPLES,
                 sheet: bool = False) -> list[str]:
-    """Render every map of ``ROOMS`` that is not current into ``out``; return the paths of all maps."""
+    """Render every map of ``ROOMS`` that is not current into ``out``; return the paths of all maps.
+
+    Each of the ``workers`` Blender processes renders with its share of the cores (one process with
+    every core is the default: 12 maps at 1024x512 took 97 s so, 109 s as two processes of one thread)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     removed = remove_stale(out)
-    fn = functools.partial(_one, out=str(out), size=tuple(size), samples=samples, code=code_version())
+    threads = max(1, (os.cpu_count() or 1) // max(1, int(workers)))
+    fn = functools.partial(_one, out=str(out), size=tuple(size), samples=samples, code=code_version(), threads=threads)
     made, errors, rendered, skipped = [], [], [], 0
     t0 = time.perf_counter()
     for name, result, err in parallel_map(fn, sorted(_rooms()), workers=workers, desc="envmaps", unit="map"):

@@ -26,6 +26,7 @@ from parcel3d.core.scenes.spec import spec_line
 
 from ..locks import exclusive, live_holders
 from ..progress import bar
+from ..stage_times import StageClock
 
 #: Bump when the planning logic changes the specs for the same registry and recipe.
 PLAN_STAGE = 2
@@ -65,20 +66,22 @@ def _check_failures(stage: str, failed: list[str], total: int, recipe: Recipe) -
                                   f"{limit:g}); first: {failed[0]}")
 
 
-def _assets(recipe: Recipe, out: Path, workers: int) -> tuple[dict, dict]:
-    """Run every asset stage; returns (registry document, per-stage counts)."""
+def _assets(recipe: Recipe, out: Path, workers: int, clock: StageClock) -> tuple[dict, dict]:
+    """Run every asset stage (each timed by ``clock``); returns (registry document, per-stage counts)."""
     from .catalog import run_catalog
     from .imports import import_envmaps, import_models
     from .variants import run_variants
 
     stats = {}
-    catalog = run_catalog(recipe.assets.gso, out / layout.CATALOG, recipe, workers)
+    with clock.stage("catalog"):
+        catalog = run_catalog(recipe.assets.gso, out / layout.CATALOG, recipe, workers)
     stats["catalog"] = catalog.pop("_stats")
     if not catalog["models"]:
         raise ConfigError("assets.gso", f"no usable model in the GSO roots ({len(catalog['skipped'])} skipped)")
     if not catalog["summary"]["classes"]["picked"]:
         raise ConfigError("assets.gso", "no model is box-like enough to be picked (see the catalog table)")
-    variants = run_variants(out / layout.CATALOG, out / layout.SCALED, recipe, workers, logs=out)
+    with clock.stage("variants"):
+        variants = run_variants(out / layout.CATALOG, out / layout.SCALED, recipe, workers, logs=out)
     _check_failures("variants", variants["failed"], variants["total"], recipe)
     stats["variants"] = {"built": variants["built"], "reused": variants["reused"], "failed": len(variants["failed"])}
     damaged = []
@@ -86,33 +89,37 @@ def _assets(recipe: Recipe, out: Path, workers: int) -> tuple[dict, dict]:
         from .damage import run_damage
 
         count = recipe.damage.per_model * catalog["summary"]["classes"]["picked"]
-        summary = run_damage(out / layout.CATALOG, out / layout.SCALED, out / layout.DAMAGED,
-                             recipe.damage.preset, count, recipe.seed, recipe, workers, logs=out)
+        with clock.stage("damage (drops)"):
+            summary = run_damage(out / layout.CATALOG, out / layout.SCALED, out / layout.DAMAGED,
+                                 recipe.damage.preset, count, recipe.seed, recipe, workers, logs=out)
         _check_failures("damage", summary["failed"], summary["total"], recipe)
         damaged = [{k: v for k, v in r.items() if k not in ("skipped", "timing_s")} for r in summary["records"]]
         stats["damage"] = {"built": summary["built"], "reused": summary["skipped"], "failed": len(summary["failed"])}
     roots = Roots(recipe.assets.gso, out)
-    models, failed = import_models(catalog, roots, out / layout.MODELS)
-    _check_failures("distractor import", failed, catalog["summary"]["classes"]["distractor"], recipe)
-    envmaps, failed = import_envmaps(recipe.assets.hdri, out / layout.ENVMAPS)
+    with clock.stage("imports"):
+        models, failed = import_models(catalog, roots, out / layout.MODELS)
+        _check_failures("distractor import", failed, catalog["summary"]["classes"]["distractor"], recipe)
+        envmaps, failed = import_envmaps(recipe.assets.hdri, out / layout.ENVMAPS)
     if failed:  # a broken map is never skipped quietly: the split it was meant for would lose it
         raise ConfigError("assets.hdri", f"{len(failed)} environment map(s) cannot be used: {failed[0]}")
-    boards, labels = _look_assets(recipe, out, workers, stats)
+    boards, labels = _look_assets(recipe, out, workers, stats, clock)
     doc = reg.build(catalog=catalog, variants=variants["records"], damaged=damaged, models=models, boards=boards,
                     labels=labels, envmaps=envmaps, seed=recipe.seed,
                     fractions=recipe.catalog.splits.as_dict(), shared=list(recipe.assets.shared_across_splits))
     return doc, stats
 
 
-def _look_assets(recipe: Recipe, out: Path, workers: int, stats: dict) -> tuple[list[dict], dict | None]:
+def _look_assets(recipe: Recipe, out: Path, workers: int, stats: dict, clock: StageClock
+                 ) -> tuple[list[dict], dict | None]:
     """Bake the cardboard set and draw the decal artwork where the recipe asks for them."""
     t, d = recipe.textures, recipe.decals
     boards, labels = [], None
     if t.count > 0 and t.cardboard_p > 0:
         from .textures import run_textures
 
-        summary = run_textures(out / layout.TEXTURES, t.count, recipe.seed, t.size, t.samples, list(t.presets),
-                               workers, logs=out)
+        with clock.stage("textures (boards)"):
+            summary = run_textures(out / layout.TEXTURES, t.count, recipe.seed, t.size, t.samples, list(t.presets),
+                                   workers, logs=out)
         _check_failures("textures", summary["failed"], summary["total"], recipe)
         boards = summary["items"]
         stats["textures"] = {"built": summary["baked"], "reused": summary["done"] - summary["baked"],
@@ -120,7 +127,8 @@ def _look_assets(recipe: Recipe, out: Path, workers: int, stats: dict) -> tuple[
     from .labels import run_labels, wanted
 
     if wanted(d):
-        labels = run_labels(out / layout.LABELS, recipe.seed)
+        with clock.stage("labels"):
+            labels = run_labels(out / layout.LABELS, recipe.seed)
     return boards, labels
 
 
@@ -189,7 +197,8 @@ def run_plan(recipe: Recipe, out: Path, workers: int, num_shards: int = 1) -> di
             name, holder = renders[0]
             raise ConfigError(out, f"{len(renders)} render(s) running here ({name}: pid {holder.get('pid')} on "
                                    f"{holder.get('host')}); plan after they finish")
-        doc, stats = _assets(recipe, out, workers)
+        clock = StageClock(out, "plan")
+        doc, stats = _assets(recipe, out, workers, clock)
         registry = reg.Registry(out, doc, out / layout.REGISTRY)
         stored = release_manifest(recipe)
         planner = ScenePlanner(registry, recipe, preset)  # checks every split's pools before anything is written
@@ -202,8 +211,10 @@ def run_plan(recipe: Recipe, out: Path, workers: int, num_shards: int = 1) -> di
         if path.is_file() and old.get("stamp") == stamp and old.get("scenes_sha256") == sha256_file(path):
             print(f"plan: up to date ({path})")
             stats["specs"] = {"built": 0, "reused": len(planner)}
+            clock.save()
             return stats
-        specs = plan_specs(planner)
+        with clock.stage("scene specs"):
+            specs = plan_specs(planner)
         write_specs(specs, path)
         write_shards(specs, out, num_shards)
         write_json_atomic(out / layout.RESOLVED_MANIFEST, stored)
@@ -212,6 +223,7 @@ def run_plan(recipe: Recipe, out: Path, workers: int, num_shards: int = 1) -> di
         per_split = {s: sum(x["split"] == s for x in specs) for s in SPLITS}
         print(f"plan: {len(specs)} scenes ({', '.join(f'{k} {v}' for k, v in per_split.items())}) -> {path}")
         stats["specs"] = {"built": len(specs), "reused": 0}
+        clock.save()
         return stats
 
 

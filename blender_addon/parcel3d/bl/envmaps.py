@@ -239,8 +239,10 @@ def build_room(name: str) -> int:
     return room.count
 
 
-def render_envmap(name: str, path: Path, size=(2048, 1024), samples: int = 4) -> Path:
-    """Render map ``name`` (a key of :data:`ROOMS`) as an equirectangular float EXR at ``path``, atomically."""
+def render_envmap(name: str, path: Path, size=(2048, 1024), samples: int = 4, threads: int = 0) -> Path:
+    """Render map ``name`` (a key of :data:`ROOMS`) as an equirectangular float EXR at ``path``, atomically.
+
+    ``threads``: Cycles threads (0: every core); never changes the pixels."""
     if name not in ROOMS:
         raise KeyError(f"unknown environment map {name!r} (known: {', '.join(sorted(ROOMS))})")
     bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -268,6 +270,10 @@ def render_envmap(name: str, path: Path, size=(2048, 1024), samples: int = 4) ->
     scene.cycles.sample_clamp_indirect = 10.0  # no fireflies from the small bright lamps
     scene.render.resolution_x, scene.render.resolution_y = size
     scene.render.resolution_percentage = 100
+    # the farm splits the cores between its workers: oversubscribed ones (each taking every core) cost 1.7x
+    scene.render.threads_mode = "FIXED" if threads else "AUTO"
+    if threads:
+        scene.render.threads = threads
     scene.view_settings.view_transform = "Standard"
     settings = scene.render.image_settings
     set_output_format(settings, "OPEN_EXR", "IMAGE")

@@ -167,22 +167,44 @@ class OcclusionCheck:
         self.silhouette = ids == 1
         ys, xs = np.nonzero(self.silhouette)
         self.box = (xs.min(), ys.min(), xs.max() + 1, ys.max() + 1) if len(xs) else None
+        self._depths: dict[tuple, np.ndarray | None] = {}
 
     def visible(self, distractors: list[tuple]) -> float:
         """``distractors``: (mesh path, (4, 4) file -> world matrix) each."""
         total = int(self.silhouette.sum())
         if not total or not distractors:
             return 1.0 if total else 0.0
-        tris = np.concatenate([_camera_triangles(p, m, self.R, self.t) for p, m in distractors])
-        uv = tris[..., :2] / tris[..., 2:3] @ np.diag([self.K[0, 0], self.K[1, 1]]) + self.K[:2, 2]
-        x0, y0, x1, y1 = self.box
-        hit = (uv[..., 0].max(1) >= x0) & (uv[..., 0].min(1) <= x1) & (uv[..., 1].max(1) >= y0) & \
-            (uv[..., 1].min(1) <= y1)
-        if not hit.any():
+        depths = [d for d in (self._depth_of(p, m) for p, m in distractors) if d is not None]
+        if not depths:
             return 1.0
-        depth, _ = raster.rasterize(tris[hit], np.ones(int(hit.sum()), int), self.K, *self.size)
+        # the nearest surface of several distractors is the minimum of each one's own z-buffer: the
+        # same pixels as rasterising them together, and a layout growing by one rasterises only the new one
+        depth = depths[0] if len(depths) == 1 else np.minimum.reduce(depths)
         hidden = self.silhouette & (depth < self.depth)
         return 1.0 - float(hidden.sum()) / total
+
+    def _depth_of(self, path: str, matrix) -> np.ndarray | None:
+        """One distractor's z-buffer over the image (None when no triangle's screen box meets the
+        target's), cached by pose: layouts are re-checked as they grow."""
+        key = (path, np.asarray(matrix, float).tobytes())
+        if key in self._depths:
+            return self._depths[key]
+        v, f = _mesh(path)
+        matrix = np.asarray(matrix, float)
+        cam = (v @ matrix[:3, :3].T + matrix[:3, 3]) @ np.asarray(self.R, float).T + np.asarray(self.t, float)
+        with np.errstate(divide="ignore", invalid="ignore"):  # vertices behind the camera: never rasterised
+            uv = cam[:, :2] / cam[:, 2:3] @ np.diag([self.K[0, 0], self.K[1, 1]]) + self.K[:2, 2]
+        x0, y0, x1, y1 = self.box
+        depth = None
+        # the whole mesh's screen box first (a NaN of a vertex behind the camera fails every comparison: no skip)
+        if not (uv[:, 0].max() < x0 or uv[:, 0].min() > x1 or uv[:, 1].max() < y0 or uv[:, 1].min() > y1):
+            tri_uv = uv[f]
+            hit = (tri_uv[..., 0].max(1) >= x0) & (tri_uv[..., 0].min(1) <= x1) & (tri_uv[..., 1].max(1) >= y0) & \
+                (tri_uv[..., 1].min(1) <= y1)
+            if hit.any():
+                depth, _ = raster.rasterize(cam[f[hit]], np.ones(int(hit.sum()), int), self.K, *self.size)
+        self._depths[key] = depth
+        return depth
 
 
 def _rest(rng, target: Asset, preset: dict, damaged: bool) -> tuple[np.ndarray, tuple[int, float], np.ndarray | None]:
