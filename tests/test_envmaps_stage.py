@@ -1,5 +1,6 @@
 """``farm envmaps`` re-renders a map exactly when its recipe or its EXR changed (the renderer is a stub here)."""
 
+import os
 import sys
 import types
 
@@ -18,7 +19,8 @@ def renders(monkeypatch):
 
     done = []
 
-    def render_envmap(name, path, size, samples):
+    def render_envmap(name, path, size, samples, threads):
+        assert threads == (os.cpu_count() or 1)  # the one process every call below asks for has every core
         done.append(name)
         with OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage},
                           {"RGB": np.full((4, 8, 3), len(done), np.float32)}) as f:
