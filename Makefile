@@ -72,10 +72,10 @@ envmaps: $(STAMP)
 
 # The demo lights its scenes with the project's authored environment maps, at the size its 540-pixel-wide
 # renders need: 1024x512 gives them the texels per pixel that 2048x1024 gives a 1080-wide render (and
-# takes a quarter of the time).
+# takes a quarter of the time); 2 samples + OIDN instead of 4 lose 2 dB and no sharpness (bench rooms).
 DEMO_ENVMAPS := out/demo_envmaps
 demo-envmaps: $(STAMP)
-	$(PY) -m farm envmaps --out $(DEMO_ENVMAPS) --size 1024 512
+	$(PY) -m farm envmaps --out $(DEMO_ENVMAPS) --size 1024 512 --samples 2
 DEMO_SET := --set 'assets.hdri=["$(DEMO_ENVMAPS)"]'
 
 # One shard of the release, headless (CI / cluster arrays). SHARD may come from the scheduler.
@@ -100,6 +100,7 @@ bench: sample-pack
 	$(PY) -m farm bench damage
 	$(PY) -m farm bench look
 	$(PY) -m farm bench envmap
+	$(PY) -m farm bench rooms
 	$(PY) -m farm bench evaluate
 	$(PY) -m farm bench browse
 

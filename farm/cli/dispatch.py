@@ -76,6 +76,10 @@ def dispatch(args) -> int:
             bench.bench_look(args.out)
         elif args.what == "envmap":
             bench.bench_envmap(args.out)
+        elif args.what == "rooms":
+            from ..tools.bench.rooms import bench_rooms
+
+            bench_rooms(args.out)
         elif args.what == "evaluate":
             bench.bench_evaluate(args.out)
         elif args.what == "browse":

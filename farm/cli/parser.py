@@ -326,7 +326,7 @@ def build_parser() -> argparse.ArgumentParser:
     export_cli.add_parser(sub)
 
     p = sub.add_parser("bench", help="benchmarks (figures, not pass/fail)")
-    p.add_argument("what", choices=["catalog", "render", "farm", "damage", "look", "envmap", "evaluate", "browse"],
+    p.add_argument("what", choices=["catalog", "render", "farm", "damage", "look", "envmap", "rooms", "evaluate", "browse"],
                    help="which benchmark")
     p.add_argument("--models", type=_int_in(1, 1_000_000), default=1030,
                    help="synthetic catalog size (default: %(default)s)")

@@ -239,10 +239,12 @@ def build_room(name: str) -> int:
     return room.count
 
 
-def render_envmap(name: str, path: Path, size=(2048, 1024), samples: int = 4, threads: int = 0) -> Path:
+def render_envmap(name: str, path: Path, size=(2048, 1024), samples: int = 4, threads: int = 0,
+                  noise_seed: int | None = None) -> Path:
     """Render map ``name`` (a key of :data:`ROOMS`) as an equirectangular float EXR at ``path``, atomically.
 
-    ``threads``: Cycles threads (0: every core); never changes the pixels."""
+    ``threads``: Cycles threads (0: every core); never changes the pixels. ``noise_seed``: Cycles'
+    sampling seed instead of the room's (a benchmark's reference must not share the noise it measures)."""
     if name not in ROOMS:
         raise KeyError(f"unknown environment map {name!r} (known: {', '.join(sorted(ROOMS))})")
     bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -259,7 +261,7 @@ def render_envmap(name: str, path: Path, size=(2048, 1024), samples: int = 4, th
     scene.render.engine = "CYCLES"
     scene.cycles.device = "CPU"
     scene.cycles.samples = samples
-    scene.cycles.seed = int(ROOMS[name]["seed"])
+    scene.cycles.seed = int(ROOMS[name]["seed"] if noise_seed is None else noise_seed)
     scene.cycles.use_adaptive_sampling = False
     scene.cycles.use_denoising = True
     scene.cycles.denoiser = "OPENIMAGEDENOISE"

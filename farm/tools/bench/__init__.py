@@ -6,6 +6,7 @@ workers   the render pool: workers vs threads, persistent workers, RSS growth
 damage    seconds per damaged model, first-try success
 look      board bakes and texture painting
 envmap    a large environment map in one worker
+rooms     the authored env maps: samples against time and quality
 """
 
 from .catalog import bench_catalog
