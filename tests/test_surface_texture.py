@@ -202,3 +202,41 @@ def test_malformed_registry_names_the_file(tmp_path):
     path.write_text('{"version": 1, "assets": {"board:0000": {"kind": "board", "files": {"image": "../../etc/x"}}}}')
     with pytest.raises(ConfigError, match="leads outside|must be a relative path inside"):
         Registry.load(tmp_path).path("board:0000", "image")
+
+
+def _rasterize_uv_one_by_one(uvs, face_uvs, size):
+    """The reference: each triangle drawn in turn over its bounding box (later ones win shared texels)."""
+    w, h = size
+    px = np.stack([uvs[face_uvs][..., 0] * w, (1.0 - uvs[face_uvs][..., 1]) * h], axis=-1)
+    triangle, bary = np.full((h, w), -1, np.int64), np.zeros((h, w, 3))
+    for k, ((ax, ay), (bx, by), (cx, cy)) in enumerate(px):
+        area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+        if abs(area) < 1e-12:
+            continue
+        for row in range(h):
+            for col in range(w):
+                gx, gy = col + 0.5, row + 0.5
+                w0 = ((bx - gx) * (cy - gy) - (by - gy) * (cx - gx)) / area
+                w1 = ((cx - gx) * (ay - gy) - (cy - gy) * (ax - gx)) / area
+                w2 = 1.0 - w0 - w1
+                if w0 >= 0 and w1 >= 0 and w2 >= 0:
+                    triangle[row, col], bary[row, col] = k, (w0, w1, w2)
+    return triangle, bary
+
+
+def test_rasterize_uv_equals_drawing_each_triangle_in_turn():
+    rng = np.random.default_rng(3)
+    size = (24, 16)
+    # a grid whose corners sit on texel centres (shared edges through texels: ties), overlapping random
+    # triangles, one degenerate and one outside the texture
+    g = np.array([[(x + 0.5) / 24, 1 - (y + 0.5) / 16] for y in (1, 7, 13) for x in (2, 9, 20)])
+    grid = [(0, 1, 4), (0, 4, 3), (1, 2, 5), (1, 5, 4), (3, 4, 7), (3, 7, 6), (4, 5, 8), (4, 8, 7)]
+    rand = rng.uniform(-0.1, 1.1, (12, 2))
+    uvs = np.concatenate([g, rand, [[0.5, 0.5], [0.6, 0.6], [0.7, 0.7], [1.5, 1.5], [1.6, 1.5], [1.5, 1.7]]])
+    n = len(g)
+    faces = np.array(grid + [(n + i, n + i + 1, n + i + 2) for i in range(0, 12, 3)]
+                     + [(n + 12, n + 13, n + 14), (n + 15, n + 16, n + 17)])
+    tri, bary = rasterize_uv(uvs, faces, size)
+    ref_tri, ref_bary = _rasterize_uv_one_by_one(uvs, faces, size)
+    assert (tri >= 0).sum() > 100 and len(np.unique(tri)) > 8  # not vacuous: most triangles drawn
+    assert np.array_equal(tri, ref_tri) and np.array_equal(bary, ref_bary)  # bit for bit

@@ -59,26 +59,42 @@ def rasterize_uv(uvs: np.ndarray, face_uvs: np.ndarray, size: tuple[int, int]) -
     w, h = size
     tri_uv = np.asarray(uvs, float)[np.asarray(face_uvs)]
     px = np.stack([tri_uv[..., 0] * w, (1.0 - tri_uv[..., 1]) * h], axis=-1)  # texel units, row 0 on top
-    triangle = np.full((h, w), -1, dtype=np.int64)
-    bary = np.zeros((h, w, 3))
+    triangle = np.full(h * w, -1, dtype=np.int64)
+    bary = np.zeros((h * w, 3))
     x0 = np.clip(np.floor(px[..., 0].min(1) - 0.5).astype(int), 0, w)
     x1 = np.clip(np.ceil(px[..., 0].max(1) - 0.5).astype(int) + 1, 0, w)
     y0 = np.clip(np.floor(px[..., 1].min(1) - 0.5).astype(int), 0, h)
     y1 = np.clip(np.ceil(px[..., 1].max(1) - 0.5).astype(int) + 1, 0, h)
-    for k in np.nonzero((x1 > x0) & (y1 > y0))[0]:
-        (ax, ay), (bx, by), (cx, cy) = px[k]
-        area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
-        if abs(area) < 1e-12:
-            continue
-        gx, gy = np.meshgrid(np.arange(x0[k], x1[k]) + 0.5, np.arange(y0[k], y1[k]) + 0.5)
-        w0 = ((bx - gx) * (cy - gy) - (by - gy) * (cx - gx)) / area
-        w1 = ((cx - gx) * (ay - gy) - (cy - gy) * (ax - gx)) / area
+    ax, ay, bx, by, cx, cy = px[:, 0, 0], px[:, 0, 1], px[:, 1, 0], px[:, 1, 1], px[:, 2, 0], px[:, 2, 1]
+    area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+    live = np.nonzero((x1 > x0) & (y1 > y0) & ~(np.abs(area) < 1e-12))[0]
+    counts = (x1[live] - x0[live]) * (y1[live] - y0[live])
+    # every (triangle, texel of its bounding box) pair at once, in chunks; where triangles share a
+    # texel (an edge), the highest index wins, as drawing them in order would
+    start = 0
+    while start < len(live):
+        stop = start + max(1, int(np.searchsorted(np.cumsum(counts[start:]), _UV_CHUNK)))
+        k, n = live[start:stop], counts[start:stop]
+        t = np.repeat(k, n)
+        local = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
+        span = np.repeat(x1[k] - x0[k], n)
+        col, row = np.repeat(x0[k], n) + local % span, np.repeat(y0[k], n) + local // span
+        gx, gy = col + 0.5, row + 0.5
+        w0 = ((bx[t] - gx) * (cy[t] - gy) - (by[t] - gy) * (cx[t] - gx)) / area[t]
+        w1 = ((cx[t] - gx) * (ay[t] - gy) - (cy[t] - gy) * (ax[t] - gx)) / area[t]
         w2 = 1.0 - w0 - w1
         inside = (w0 >= 0) & (w1 >= 0) & (w2 >= 0)
-        if inside.any():
-            triangle[y0[k]:y1[k], x0[k]:x1[k]][inside] = k
-            bary[y0[k]:y1[k], x0[k]:x1[k]][inside] = np.stack([w0, w1, w2], axis=-1)[inside]
-    return triangle, bary
+        texel = row[inside] * w + col[inside]
+        t, w0, w1, w2 = t[inside], w0[inside], w1[inside], w2[inside]
+        np.maximum.at(triangle, texel, t)
+        won = triangle[texel] == t
+        bary[texel[won]] = np.stack([w0[won], w1[won], w2[won]], axis=-1)
+        start = stop
+    return triangle.reshape(h, w), bary.reshape(h, w, 3)
+
+
+#: (triangle, texel) pairs evaluated at once by :func:`rasterize_uv` (bounds its memory, ~200 MB)
+_UV_CHUNK = 2_000_000
 
 
 def sample_bilinear(image: np.ndarray, x: np.ndarray, y: np.ndarray, mirror: bool = False) -> np.ndarray:
