@@ -98,6 +98,7 @@ bench: sample-pack
 	$(PY) -m farm bench render
 	$(PY) -m farm bench farm
 	$(PY) -m farm bench damage
+	$(PY) -m farm bench drops
 	$(PY) -m farm bench look
 	$(PY) -m farm bench envmap
 	$(PY) -m farm bench rooms

@@ -145,6 +145,13 @@ def test_damage_report_on_a_damage_folder(tmp_path):
     for name in ("damage_report.md", "summary.png", "patterns.png", "parcels/Box_A_0000.png"):
         assert (out / name).is_file(), name
     assert sorted(p.name for p in root.iterdir()) == ["Box_A", "Box_B", "analysis"]  # nothing written elsewhere
+    # the diversity summary: a +x and a -y dent of other sizes are two patterns, so a spread above 0
+    summary = report["summary"]
+    assert summary["spread"] > 0.001 and all(len(p["signature"]) == 6 * patterns.SIGNATURE_GRID ** 2
+                                            for p in report["parcels"])
+    assert summary["mechanisms"] == {"drop": 2}  # records without damage_types are the paper's drops
+    assert sum(summary["volume_ratio_histogram"]["counts"]) == 2
+    assert "diversity: spread" in proc.stdout and "## Diversity" in (out / "damage_report.md").read_text()
 
 
 def test_damage_patterns_separate_corner_crushes_from_face_dents():
@@ -160,3 +167,24 @@ def test_damage_patterns_separate_corner_crushes_from_face_dents():
     names = {cl["id"]: cl["name"] for cl in c["clusters"]}
     assert "corner" in names[c["labels"][0]] and "face" in names[c["labels"][3]]
     assert patterns.cluster(records[:2])["k"] == 1  # too few parcels to cluster
+
+
+
+def test_signature_spread_sees_one_pattern_in_mirrored_dents_and_two_in_different_ones(box):
+    import trimesh
+
+    v, f = box
+    # a +x dent and its mirror image, the -x dent: one pattern (the box's mirror symmetry)
+    plus, minus = dent(v, 0, 1.0, EXT, 0.03, 0.08), dent(v, 0, -1.0, EXT, 0.03, 0.08)
+    other = dent(v, 2, 1.0, EXT, 0.05, 0.12)  # a deeper, wider dent on the top
+    sigs = [patterns.signature(m, f, EXT) for m in (plus, minus, other)]
+    # the signature is the distance from the grid on the intact box to the dented surface: check one
+    # point by trimesh's own closest-point query, and that a +x dent reads on the +x face only
+    grid = patterns.SIGNATURE_GRID ** 2
+    centre_px = patterns._signature_points(EXT)[:grid]
+    _, dist, _ = trimesh.proximity.closest_point(trimesh.Trimesh(plus, f, process=False), centre_px)
+    assert np.allclose(sigs[0][:grid], dist / (EXT.mean() / 2), atol=1e-9)
+    assert sigs[0][:grid].max() > 0.05 and np.allclose(sigs[0][grid:], 0.0, atol=1e-9)
+    assert patterns.spread(sigs[:2]) < 1e-9  # mirrored: no spread
+    assert patterns.spread([sigs[0], sigs[2]]) > 0.02
+    assert patterns.spread(sigs[:1]) == 0.0

@@ -49,7 +49,7 @@ for ob in bpy.context.selected_objects: ob.select_set(False)
 tea.select_set(True); bpy.context.view_layer.objects.active = tea
 from parcel3d.core.config.presets import load_preset
 from parcel3d.ui.presets_store import save
-p = load_preset("damage", "paper"); p["template"]["cells_longest"] = 10
+p = load_preset("damage", "paper"); p["template"]["cells_longest"] = 14  # coarser is stiffer: no dent in 5 tries
 save("damage", "quick_reopen", p)
 s.damage_preset = "user:quick_reopen"
 assert bpy.ops.parcel3d.simulate_damage() == {"FINISHED"}

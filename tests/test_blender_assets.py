@@ -134,7 +134,10 @@ def _quick_preset(base: str = "paper") -> str:
     from parcel3d.ui.presets_store import save
 
     preset = load_preset("damage", base)
-    preset["template"]["cells_longest"] = 10
+    # coarse for speed, not coarser: at 10 cells the board is too stiff for corner_drop to dent the
+    # cola 12-pack into the window in 13 tries (at the shipped 20 cells it lands within its tries on
+    # every variant `farm bench drops` runs)
+    preset["template"]["cells_longest"] = 12
     save("damage", f"quick_{base}", preset)
     return f"user:quick_{base}"
 
@@ -174,7 +177,7 @@ def test_gui_damage_is_the_farms_byte_for_byte(blender, sample_pack, sample_cata
         (user_folder("damage") / "quick_paper.json").unlink(missing_ok=True)
 
 
-@pytest.mark.parametrize("preset", ["paper", "corner_drop", "flat_crush", "soft_mailer"])
+@pytest.mark.parametrize("preset", ["paper", "corner_drop", "flat_crush", "soft_mailer", "crush_stack"])
 def test_what_simulate_reports_is_what_apply_keeps(blender, sample_pack, gui_release, preset):
     from parcel3d.core.geometry.volume import manifold_volume
 
@@ -234,3 +237,12 @@ def test_damage_panel_saves_a_preset(blender, sample_pack):
 
     assert check_preset(load_preset("damage", "user:gentle")) == saved
     (user_folder("damage") / "gentle.json").unlink()
+    # an impact preset shows and saves its own values
+    settings.damage_preset = "fork_tine"
+    assert settings.damage_mechanism == "impact" and settings.damage_tool == "tine"
+    settings.damage_depth, settings.damage_face = 0.25, "+z"
+    assert bpy.ops.parcel3d.save_damage_preset(name="tine_top") == {"FINISHED"}
+    saved = load("user:tine_top")
+    assert saved["mechanism"] == "impact" and saved["impact"]["depth_rel"] == [pytest.approx(0.25)] * 2
+    assert saved["impact"]["face"] == "+z" and saved["impact"]["tool"] == "tine"
+    (user_folder("damage") / "tine_top.json").unlink()

@@ -90,8 +90,11 @@ def test_real_drop_lands_in_the_window_and_repeats_bytewise(sample_catalog, samp
     # the deformed mesh sits in its original cuboid's frame: inside the variant's box, loosely
     obb = np.asarray(items[0]["obb"]["transform"])
     local = (obj.vertices - obb[:3, 3]) @ obb[:3, :3]
-    bulge = (np.abs(local) / (np.asarray(record["extents_m"]) / 2)).max(axis=0)
-    assert (bulge <= 1.3).all(), bulge  # crushed board bulges a little past its original box
+    half = np.asarray(record["extents_m"]) / 2
+    # crushed board bulges a little past its original box: at most 30% of the half-edge, a thin
+    # axis's overshoot measured against the mean half-edge (a wall bowing out 2 cm is 2 cm on any box)
+    overshoot = (np.abs(local) - half).max(axis=0) / np.maximum(half, half.mean())
+    assert (overshoot <= 0.3).all(), overshoot
     assert record["inlier_ratio"] >= preset["tracking"]["min_inlier_ratio"]
     assert obj.face_uvs is not None and (obj.uvs >= -1e-6).all() and (obj.uvs <= 1 + 1e-6).all()
     assert record["impact"]["face"] in ("+x", "-x", "+y", "-y", "+z", "-z") and record["inlier_ratio"] > 0.1

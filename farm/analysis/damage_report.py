@@ -29,10 +29,14 @@ def _quantify_item(item, params: DamageParams, pictures: str):
 
     model = item if isinstance(item, DamagedModel) else load_damaged_model(Path(item))
     q = quantify(model.vertices, model.faces, model.extents, params)
+    sig = patterns.signature(model.vertices, model.faces, model.extents)
     picture = save_png(heatmap_picture(model, q), Path(pictures) / f"{_safe(model.name)}.png")
     rec = {"name": model.name, "frame": model.frame, **q.record, "picture": picture.name,
            "source": {k: v for k, v in model.record.items() if k in ("scenes", "model", "volume_ratio", "impact",
-                                                                     "impact_face", "preset", "id", "frame")}}
+                                                                     "impact_face", "preset", "id", "frame")},
+           # a damage folder's record names them damage_types, a release annotation's damage types
+           "damage_types": list(model.record.get("damage_types") or model.record.get("types") or ["drop"]),
+           "signature": [round(float(x), 6) for x in sig]}
     return rec
 
 
@@ -73,6 +77,11 @@ def run_damage_report(release: Path | None, damage: Path | None, splits: list[st
     write_text_atomic(out / "damage_report.md", _markdown(report))
     print(f"damage-report: {len(records)} damaged parcels quantified, {len(failed)} failed, "
           f"{clusters['k']} damage pattern(s) -> {out}")
+    if records:
+        summary = report["summary"]
+        print(f"  diversity: spread {summary['spread']:.3f} (mean pairwise distance of deformation signatures); "
+              f"mechanisms {', '.join(f'{k} {v}' for k, v in summary['mechanisms'].items())}; regions on "
+              f"{', '.join(f'{k} {v}' for k, v in summary['region_locations'].items())}")
     for line in failed:
         print(f"  {line}")
     for line in failed:  # and each on stderr as the one-line error of its input
@@ -92,6 +101,12 @@ def _summary(records: list[dict]) -> dict:
     out["regions"] = {"mean": float(regions.mean()), "min": int(regions.min()), "max": int(regions.max())}
     locations = [reg["location"] for r in records for reg in r["regions"]]
     out["region_locations"] = {k: locations.count(k) for k in ("face", "edge", "corner")}
+    out["spread"] = round(patterns.spread([r["signature"] for r in records]), 6)
+    types = [t for r in records for t in r["damage_types"]]
+    out["mechanisms"] = {t: types.count(t) for t in sorted(set(types))}
+    edges = np.round(np.arange(0.70, 1.0001, 0.025), 3)
+    counts, _ = np.histogram(np.clip(col("volume_ratio"), edges[0], edges[-1]), bins=edges)
+    out["volume_ratio_histogram"] = {"edges": edges.tolist(), "counts": counts.tolist()}
     return out
 
 
@@ -164,6 +179,18 @@ def _markdown(report: dict) -> str:
               ""]
     for c in report["patterns"]["clusters"]:
         lines.append(f"- **{c['name']}** ({c['size']}): " + ", ".join(f"{k} {v:.3g}" for k, v in c["centre"].items()))
+    summary = report["summary"]
+    if summary:
+        hist = summary["volume_ratio_histogram"]
+        lines += ["", "## Diversity", "",
+                  f"- spread **{summary['spread']:.3f}**: the mean pairwise distance between the parcels' deformation "
+                  "signatures (distance to the damaged surface at a 4 x 4 grid on each face of the original box, "
+                  "over the mean half-edge; each pair in the best of the box's 8 mirror poses: "
+                  "`core/analysis/patterns.spread`); larger is more varied",
+                  "- mechanisms: " + ", ".join(f"{k} {v}" for k, v in summary["mechanisms"].items()),
+                  "- regions on " + ", ".join(f"{k} {v}" for k, v in summary["region_locations"].items()),
+                  "- volume ratio: " + ", ".join(f"[{a:.3f}, {b:.3f}) {n}" for a, b, n in
+                                                 zip(hist["edges"], hist["edges"][1:], hist["counts"]) if n)]
     if report["failed"]:
         lines += ["", "## Failed", ""] + [f"- {f}" for f in report["failed"]]
     lines += ["", "![summary](summary.png)", "", "![patterns](patterns.png)", ""]

@@ -72,6 +72,10 @@ def dispatch(args) -> int:
             bench.bench_farm(args.out)
         elif args.what == "damage":
             bench.bench_damage(args.out)
+        elif args.what == "drops":
+            from ..tools.bench.drops import bench_drops
+
+            bench_drops(args.out, args.per_model, args.preset, args.workers, fresh=not args.reuse)
         elif args.what == "look":
             bench.bench_look(args.out)
         elif args.what == "envmap":
@@ -159,7 +163,8 @@ def dispatch(args) -> int:
             return 1
         summary = run_damage(args.catalog, variants, args.out, args.preset or recipe.damage.preset,
                              args.count, recipe.seed if args.seed is None else args.seed, recipe,
-                             args.workers, args.preview, allow_file=bool(args.preset))
+                             args.workers, args.preview, allow_file=bool(args.preset),
+                             mechanisms=None if args.preset else dict(recipe.damage.mechanisms))
         return 1 if summary["failed"] else 0
     if args.command == "lookbook":
         from ..tools.lookbook import run_lookbook

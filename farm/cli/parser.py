@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from parcel3d.core.config.presets import shipped as shipped_presets
 from parcel3d.core.config.recipe import RenderSettings
 from parcel3d.core.look.labels import SET_COUNTS
 
@@ -24,7 +25,7 @@ stages (each idempotent and resumable):
   lookbook    contact sheet of baked boards and decorated parcels under two env maps
   labels      decal artwork: shipping labels with scannable barcodes, fragile labels, logos
   envmaps     twelve authored environment maps (six rooms by day and by night; 2048x1024 EXR)
-  init        a commented recipe to edit (templates: paper, demo, quick)
+  init        a commented recipe to edit (templates: paper, demo, quick, damage_mix)
   keys        every recipe key (manifest / --set): default, type and range, help
   plan        missing asset stages, then every scene spec -> OUT/specs/scenes.jsonl
   render      render a shard of the specs (one persistent Blender session)
@@ -139,15 +140,19 @@ def build_parser() -> argparse.ArgumentParser:
     _manifest_args(p)
     _workers_arg(p)
 
-    p = sub.add_parser("damage", help="damaged variants by simulated drops",
-                       description="Drop scaled variants onto rigid ground (Blender cloth with a pressure-volume "
-                                   "constraint), keep a frame whose volume ratio is in [damage.volume_min, "
-                                   "damage.volume_max], track the pose with RANSAC, find the impact side, smooth, "
-                                   "and write DIR/<model>/<id>/model.obj + damage.json. Resumable.")
+    p = sub.add_parser("damage", help="damaged variants by simulated drops, crushes and impacts",
+                       description="Drop scaled variants onto rigid ground, or crush them under a load, or dent them "
+                                   "with a tool (Blender cloth with a pressure-volume constraint; the preset's "
+                                   "'mechanism'), keep a calm frame in the volume window (damage.volume_min / "
+                                   "volume_max; an impact preset's own), track the pose with RANSAC, find the impact "
+                                   "side, smooth, and write DIR/<model>/<id>/model.obj + damage.json. Without "
+                                   "--preset, damage.mechanisms (weights over presets) draws each model's preset. "
+                                   "Resumable.")
     p.add_argument("--catalog", type=Path, required=True, help="catalog.json")
     p.add_argument("--variants", type=Path, help="scaled variants (default: <catalog dir>/assets/scaled)")
-    p.add_argument("--preset", default=None, help="damage preset name or JSON file (default: damage.preset: paper; "
-                                                   "shipped: paper, corner_drop, flat_crush, soft_mailer)")
+    p.add_argument("--preset", default=None, help="damage preset name or JSON file (default: damage.mechanisms, else "
+                                                   "damage.preset: paper; shipped: " +
+                                                   ", ".join(shipped_presets("damage")) + ")")
     p.add_argument("--count", type=COUNT, required=True, help="damaged models to make")
     p.add_argument("--seed", type=SEED, default=None, help="seed (default: the manifest's)")
     p.add_argument("--out", type=Path, required=True, help="output folder")
@@ -213,7 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "quick (a first look at your own data in minutes). Asset roots are left empty: "
                                    "give them as --gso / --hdri to plan, or edit assets.gso / assets.hdri.")
     p.add_argument("dir", type=Path, help="folder for recipe.json (made if need be)")
-    p.add_argument("--from", dest="template", choices=["paper", "demo", "quick"], default="quick",
+    p.add_argument("--from", dest="template", choices=["paper", "demo", "quick", "damage_mix"], default="quick",
                    help="template (default: %(default)s)")
     p.add_argument("--name", default=None, help="release name (default: the folder's name)")
     p.add_argument("--force", action="store_true", help="overwrite an existing DIR/recipe.json")
@@ -326,8 +331,17 @@ def build_parser() -> argparse.ArgumentParser:
     export_cli.add_parser(sub)
 
     p = sub.add_parser("bench", help="benchmarks (figures, not pass/fail)")
-    p.add_argument("what", choices=["catalog", "render", "farm", "damage", "look", "envmap", "rooms", "evaluate", "browse"],
+    p.add_argument("what", choices=["catalog", "render", "farm", "damage", "drops", "look", "envmap", "rooms", "evaluate",
+                                     "browse"],
                    help="which benchmark")
+    p.add_argument("--per-model", type=_int_in(0, 1000), default=3,
+                   help="bench drops: variants per sample-pack model (smallest, largest, flattest first; "
+                        "0: all; default: %(default)s)")
+    p.add_argument("--preset", action="append", default=None,
+                   help="bench drops: a shipped damage preset (repeatable; default: every one)")
+    p.add_argument("--reuse", action="store_true",
+                   help="bench drops: keep finished results (rates from their recorded tries; wall times then "
+                        "count only what was simulated again)")
     p.add_argument("--models", type=_int_in(1, 1_000_000), default=1030,
                    help="synthetic catalog size (default: %(default)s)")
     p.add_argument("--out", type=Path, default=Path("out/bench"), help="scratch folder (default: %(default)s)")

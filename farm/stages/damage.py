@@ -59,20 +59,33 @@ def damage_one(item: dict, *, out: str, preset: dict, settings: DamageSettings, 
     return {**record, "timing_s": round(seconds, 3)}
 
 
+def _damage_item(pair: tuple, **kw) -> dict:
+    item, preset = pair
+    return damage_one(item, preset=preset, **kw)
+
+
 def run_damage(catalog_path: Path, variants_dir: Path, out: Path, preset_name: str, count: int, seed: int,
                recipe: Recipe, workers: int, preview: bool = False, allow_file: bool = False,
-               logs: Path | None = None) -> dict:
+               logs: Path | None = None, mechanisms: dict[str, float] | None = None) -> dict:
     """Make ``count`` damaged models. Returns ``{"built", "skipped", "failed", "records", ...}``;
-    ``records`` lists the finished items' records in item order."""
+    ``records`` lists the finished items' records in item order.
+
+    ``mechanisms`` ({preset: weight}, the recipe's ``damage.mechanisms``) draws each item's preset;
+    without it every item uses ``preset_name``."""
+    from parcel3d.core.damage.mechanisms import pick_preset
+
     from .catalog import load_catalog
 
     catalog = load_catalog(catalog_path)
-    preset = check_preset(load_preset("damage", preset_name, allow_file=allow_file), preset_name)
+    mechanisms = dict(mechanisms or {})
+    presets = {name: check_preset(load_preset("damage", name, allow_file=allow_file and not mechanisms), name)
+               for name in (sorted(mechanisms) if mechanisms else [preset_name])}
     d = recipe.damage
     items = plan_items(catalog, variants_dir, count, seed)
-    fn = functools.partial(damage_one, out=str(out), preset=preset, settings=d, seed=int(seed), preview=preview)
+    pairs = [(item, presets[pick_preset(mechanisms, preset_name, seed, item["model"], item["k"])]) for item in items]
+    fn = functools.partial(_damage_item, out=str(out), settings=d, seed=int(seed), preview=preview)
     done, failed, first_try, times = [], [], 0, []
-    for item, record, err in parallel_map(fn, items, workers=workers, desc="damage"):
+    for (item, _), record, err in parallel_map(fn, pairs, workers=workers, desc="damage"):
         if err is not None:
             log = log_failure(logs or out, "damage", f"{item['model']}/{item['k']:04d}", err)
             failed.append(f"{error_line(item['model'], err)} (log: {log})")
@@ -84,8 +97,9 @@ def run_damage(catalog_path: Path, variants_dir: Path, out: Path, preset_name: s
     summary = {"built": len(times), "skipped": len(done) - len(times), "failed": failed,
                "first_try": first_try, "seconds": times, "total": len(items),
                "records": sorted(done, key=lambda r: r["k"])}
+    used = ", ".join(f"{n} x{sum(p['_name'] == n for _, p in pairs)}" for n in presets)
     print(f"damage: {summary['built']} built, {summary['skipped']} already done, {len(failed)} failed "
-          f"(preset {preset['_name']}, volume window [{d.volume_min}, {d.volume_max}]) in {out}")
+          f"(preset {used}; volume window [{d.volume_min}, {d.volume_max}] for drops and crushes) in {out}")
     for f in failed:
         print(f"  {f}")
     if preview:

@@ -91,7 +91,8 @@ def _assets(recipe: Recipe, out: Path, workers: int, clock: StageClock) -> tuple
         count = recipe.damage.per_model * catalog["summary"]["classes"]["picked"]
         with clock.stage("damage (drops)"):
             summary = run_damage(out / layout.CATALOG, out / layout.SCALED, out / layout.DAMAGED,
-                                 recipe.damage.preset, count, recipe.seed, recipe, workers, logs=out)
+                                 recipe.damage.preset, count, recipe.seed, recipe, workers, logs=out,
+                                 mechanisms=dict(recipe.damage.mechanisms))
         _check_failures("damage", summary["failed"], summary["total"], recipe)
         damaged = [{k: v for k, v in r.items() if k not in ("skipped", "timing_s")} for r in summary["records"]]
         stats["damage"] = {"built": summary["built"], "reused": summary["skipped"], "failed": len(summary["failed"])}
@@ -176,7 +177,8 @@ def check_presets(recipe: Recipe) -> dict:
 
     preset = load_preset("scenes", recipe.scenes.preset)
     if recipe.scenes.damaged_fraction > 0 and recipe.damage.per_model > 0:
-        check_damage_preset(load_preset("damage", recipe.damage.preset), recipe.damage.preset)
+        for name in [recipe.damage.preset, *dict(recipe.damage.mechanisms)]:
+            check_damage_preset(load_preset("damage", name), name)
     if recipe.textures.count > 0 and recipe.textures.cardboard_p > 0:
         load_presets(list(recipe.textures.presets))
     return preset

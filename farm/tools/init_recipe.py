@@ -17,7 +17,7 @@ from parcel3d.core.io.atomic import write_text_atomic
 
 from ..paths import RECIPES_DIR
 
-TEMPLATES = ("paper", "demo", "quick")
+TEMPLATES = ("paper", "demo", "quick", "damage_mix")
 RECIPE_FILE = "recipe.json"
 
 

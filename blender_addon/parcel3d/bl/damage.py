@@ -64,11 +64,16 @@ def _vertices_at(scene: bpy.types.Scene, ob: bpy.types.Object, frame: int) -> np
 
 
 def drop_frames(template: np.ndarray, faces: np.ndarray, params: dict, rest_volume: float, fps: int):
-    """Drop the template (box frame, (n, 3)) and yield every frame's world vertices (n, 3), frame 1 first.
+    """Simulate the template (box frame, (n, 3)) and yield every frame's world vertices (n, 3), frame 1
+    first: a drop, or for ``params["mechanism"]`` ``crush`` / ``impact`` the box resting on the ground
+    pressed by a load or a tool (:mod:`parcel3d.bl.damage_press`).
 
-    The drop runs in a scene of its own (frame rate and gravity stated), removed afterwards, so
-    the farm and an artist's open file simulate bit for bit the same and the file is left as it was.
+    The simulation runs in a scene of its own (frame rate and gravity stated), removed afterwards,
+    so the farm and an artist's open file simulate bit for bit the same and the file is left as it was.
     """
+    from . import damage_press
+
+    mechanism = params.get("mechanism", "drop")
     scene = bpy.data.scenes.new("Parcel3D drop")
     objects = []
     try:
@@ -80,12 +85,18 @@ def drop_frames(template: np.ndarray, faces: np.ndarray, params: dict, rest_volu
         scene.collection.objects.link(box)
         objects.append(box)
         setup_drop(box, params, rest_volume)
+        if mechanism == "crush":
+            objects += damage_press.crush_colliders(scene, box, template, params)
+        elif mechanism == "impact":
+            objects += damage_press.impact_colliders(scene, box, template, params)
         for frame in range(1, params["frames"] + 1):
             yield _vertices_at(scene, box, frame)
     finally:
         for ob in objects:
-            data = ob.data
+            data, action = ob.data, ob.animation_data.action if ob.animation_data else None
             bpy.data.objects.remove(ob, do_unlink=True)
+            if action is not None and action.users == 0:
+                bpy.data.actions.remove(action)
             if data is not None and data.users == 0:
                 bpy.data.meshes.remove(data)
         bpy.data.scenes.remove(scene)

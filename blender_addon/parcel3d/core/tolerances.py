@@ -59,7 +59,7 @@ CORNER_BLOCK = 0.06         # image-corner blocks (fraction of the width) where 
 VOXEL_IOU_MIN = 0.9         # binvox vs our own voxelisation of the GT mesh
 VOXEL_SUBRAYS = (-0.45, 0.0, 0.45)  # ray offsets within a voxel column (fractions of the pitch)
 INTACT_FILL_TOL = 0.03      # intact GT mesh extents vs box dimensions (relative)
-DAMAGED_INSIDE_TOL = 0.30   # crushed board bulges past its original box (measured up to ~1.2x)
+DAMAGED_INSIDE_TOL = 0.30   # crushed board bulges past its original box (core.geometry.cuboid.bulge; ~1.2x seen)
 
 # === analysis: evaluation protocols, damage quantification, side views ==========================================
 # --- Omni3D evaluation protocol (cubercnn/evaluation/omni3d_evaluation.py, Omni3DParams) --------------

@@ -26,4 +26,12 @@ def with_overrides(preset: dict, settings) -> dict:
     out["drop"]["frames"] = settings.damage_frames
     out["template"]["cells_longest"] = settings.damage_cells
     out["smoothing"]["iterations"] = settings.damage_smoothing
+    if out["mechanism"] == "crush":
+        out["crush"]["face"] = settings.damage_face
+        out["crush"]["compression"] = [settings.damage_compression] * 2
+    elif out["mechanism"] == "impact":
+        out["impact"]["face"] = settings.damage_face
+        out["impact"]["tool"] = settings.damage_tool
+        out["impact"]["depth_rel"] = [settings.damage_depth] * 2
+        out["impact"]["size_rel"] = [settings.damage_tool_size] * 2
     return check_preset(out, "the Damage panel")

@@ -84,11 +84,15 @@ class PARCEL3D_PT_damage(_SidebarPanel, bpy.types.Panel):
         layout = self.layout
         settings = context.scene.parcel3d
         _preset_row(layout, settings, "damage_preset", "damage", "parcel3d.save_damage_preset")
+        layout.label(text=f"Mechanism: {settings.damage_mechanism}")
         layout.prop(settings, "damage_override")
         col = layout.column(align=True)
         col.enabled = settings.damage_override
-        for name in ("damage_orientation", "damage_height", "damage_mass", "damage_pressure", "damage_bending",
-                     "damage_stiffness", "damage_frames", "damage_cells", "damage_smoothing"):
+        own = {"drop": ("damage_orientation", "damage_height", "damage_frames"),
+               "crush": ("damage_face", "damage_compression"),
+               "impact": ("damage_face", "damage_tool", "damage_depth", "damage_tool_size")}
+        for name in own.get(settings.damage_mechanism, ()) + ("damage_mass", "damage_pressure", "damage_bending",
+                                                              "damage_stiffness", "damage_cells", "damage_smoothing"):
             col.prop(settings, name)
         layout.operator("parcel3d.simulate_damage", icon="PHYSICS")
         ob = context.active_object

@@ -50,6 +50,16 @@ def _load_preset_values(self, context):
     self.damage_frames = preset["drop"]["frames"]
     self.damage_cells = preset["template"]["cells_longest"]
     self.damage_smoothing = preset["smoothing"]["iterations"]
+    self.damage_mechanism = preset["mechanism"]
+    section = preset.get(preset["mechanism"], {})
+    if preset["mechanism"] == "crush":
+        self.damage_face = section["face"]
+        self.damage_compression = mid(section["compression"])
+    elif preset["mechanism"] == "impact":
+        self.damage_face = section["face"]
+        self.damage_tool = section["tool"]
+        self.damage_depth = mid(section["depth_rel"])
+        self.damage_tool_size = mid(section["size_rel"])
 
 
 class PARCEL3D_PG_settings(bpy.types.PropertyGroup):
@@ -82,6 +92,23 @@ class PARCEL3D_PG_settings(bpy.types.PropertyGroup):
                               description="Template cells along the box's longest edge")
     damage_smoothing: IntProperty(name="Smoothing", default=1, **_limits("smoothing.iterations"),
                                   description="Taubin smoothing passes")
+    # crush and impact presets (the panel shows the chosen preset's mechanism)
+    damage_mechanism: StringProperty(name="Mechanism", default="drop",
+                                     description="How the preset damages: drop, crush or impact (set by the preset)")
+    damage_face: EnumProperty(name="Face", default="any", description="The loaded or hit face (box frame)",
+                              items=[("any", "Any", "One of the six, at random"),
+                                     ("largest", "Largest", "One of the two largest faces")] +
+                                    [(f, f, f"The {f} face") for f in ("+x", "-x", "+y", "-y", "+z", "-z")])
+    damage_compression: FloatProperty(name="Compression", default=0.275, **_limits("crush.compression"),
+                                      subtype="FACTOR", description="How far the load comes down, as a fraction "
+                                                                    "of the box's height under it")
+    damage_tool: EnumProperty(name="Tool", default="rod", description="What hits the face",
+                              items=[("rod", "Rod", "A rod end"), ("tine", "Fork Tine", "A fork-lift tine"),
+                                     ("corner", "Box Corner", "Another box's corner")])
+    damage_depth: FloatProperty(name="Depth", default=0.3, **_limits("impact.depth_rel"), subtype="FACTOR",
+                                description="How far the tool goes in, as a fraction of the box's shortest edge")
+    damage_tool_size: FloatProperty(name="Tool Size", default=0.045, **_limits("impact.size_rel"),
+                                    description="The tool's radius as a fraction of the box's longest edge")
 
     # Material panel
     cardboard_preset: EnumProperty(name="Board", items=_preset_items("cardboard"),

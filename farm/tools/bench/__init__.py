@@ -4,6 +4,7 @@ catalog   the catalog stage over a synthetic GSO root
 render    the paper's setting vs the fast profile at 1080x720 (time and PSNR against a reference)
 workers   the render pool: workers vs threads, persistent workers, RSS growth
 damage    seconds per damaged model, first-try success
+drops     every damage preset on the sample pack's variants: success by size class
 look      board bakes and texture painting
 envmap    a large environment map in one worker
 rooms     the authored env maps: samples against time and quality

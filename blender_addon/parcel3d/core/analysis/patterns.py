@@ -35,6 +35,66 @@ def features(record: dict) -> np.ndarray:
     ])
 
 
+#: Grid cells per face edge of a deformation signature (6 x GRID x GRID points on the box).
+SIGNATURE_GRID = 4
+
+
+def _signature_points(extents) -> np.ndarray:
+    """(6 * g * g, 3) points on the box surface: a g x g grid of cell centres on each face, faces in
+    the order +x, -x, +y, -y, +z, -z, each grid in (u, v) order of the face's two other axes."""
+    e = np.asarray(extents, float)
+    g = SIGNATURE_GRID
+    uv = (np.arange(g) + 0.5) / g - 0.5
+    out = []
+    for axis in range(3):
+        for sign in (1.0, -1.0):
+            b, c = (axis + 1) % 3, (axis + 2) % 3
+            for u in uv:
+                for v in uv:
+                    p = np.zeros(3)
+                    p[axis], p[b], p[c] = sign * e[axis] / 2, u * e[b], v * e[c]
+                    out.append(p)
+    return np.asarray(out)
+
+
+def _reflections() -> list[np.ndarray]:
+    """For each of the box's 8 mirror symmetries (axis sign flips), the permutation of the signature
+    points it maps onto each other (a dented +x corner and a dented -x corner are one pattern)."""
+    pts = _signature_points([1.0, 1.3, 1.7])
+    out = []
+    for flips in np.ndindex(2, 2, 2):
+        mirrored = pts * np.where(np.array(flips) == 1, -1.0, 1.0)
+        d = np.linalg.norm(mirrored[:, None, :] - pts[None, :, :], axis=-1)
+        out.append(np.argmin(d, axis=1))
+    return out
+
+
+def signature(vertices: np.ndarray, faces: np.ndarray, extents) -> np.ndarray:
+    """(6 * g * g,) the deformation signature of a damaged mesh in its box frame: at a grid of points
+    on the original box's surface, the distance to the damaged surface over the mean half-edge.
+    Where and how much the box is dented, comparable across box sizes."""
+    from .proximity import closest_points
+
+    e = np.asarray(extents, float)
+    dist, _, _ = closest_points(_signature_points(e), np.asarray(vertices, float), np.asarray(faces))
+    return dist / float(e.mean() / 2)
+
+
+def spread(signatures: list) -> float:
+    """The diversity of a set of damaged parcels: the mean pairwise distance between their
+    :func:`signature` vectors, each pair compared in the best of the box's 8 mirror poses (RMS over
+    the points); 0.0 for fewer than two. One dent family stays tight however many it holds."""
+    if len(signatures) < 2:
+        return 0.0
+    S = np.asarray(signatures, float)
+    best = None
+    for perm in _reflections():
+        d = np.sqrt(((S[:, None, :] - S[None, :, perm]) ** 2).mean(-1))
+        best = d if best is None else np.minimum(best, d)
+    n = len(S)
+    return float(best.sum() / (n * (n - 1)))
+
+
 def _name(centre: np.ndarray, overall: np.ndarray, spread: np.ndarray) -> str:
     z = (centre - overall) / np.where(spread > 0, spread, 1.0)
     location = ("face", "edge", "corner")[int(np.argmax(centre[4:7]))]

@@ -18,7 +18,7 @@ from typing import Any
 from ..errors import ConfigError
 from ..io.jsonfile import loads_strict, read_json_object
 from .recipe import Recipe, build, declared
-from .values import Bool, Int, Num, Range, Str, StrList, show_value
+from .values import Bool, Int, Num, Range, Str, StrList, Weights, show_value
 
 #: The defaults as plain JSON (``Recipe().to_dict()``).
 DEFAULTS: dict[str, Any] = Recipe().to_dict()
@@ -47,7 +47,7 @@ def merge_checked(base: dict, update: dict, source: str | None, schema: dict | N
             known = ", ".join(sorted(k for k in base if not k.startswith("_")))
             raise ConfigError(source, f"unknown key {path!r} (known here: {known})")
         default = base[key]
-        if isinstance(default, dict):
+        if isinstance(default, dict) and not isinstance((schema or {}).get(path), Weights):
             if not isinstance(value, dict):
                 raise ConfigError(source, f"{path!r} must be an object, got {show_value(value)}")
             merge_checked(default, value, source, schema, origins, path)

@@ -8,7 +8,9 @@ from .values import PROB, Bool, Int, Num, Range, Str
 
 _POS = Num(0.0, 1e6, lo_open=True)
 
+_FACE_CHOICES = ("any", "largest", "+x", "-x", "+y", "-y", "+z", "-z")
 DAMAGE = {
+    "mechanism": Str("text", ("drop", "crush", "impact")),
     "template.cells_longest": Int(2, 80),
     "drop.orientation": Str("text", ("corner", "edge", "face", "any")),
     "drop.height_m": Range(Num(0.05, 10.0)),
@@ -17,9 +19,25 @@ DAMAGE = {
     "material.mass": Range(Num(0.001, 1.0)),
     "material.pressure_factor": Range(Num(0.0, 5.0)),
     "material.bending_stiffness": Range(Num(0.0, 100.0)),
+    "material.flat_stiffening": Num(0.0, 3.0),
     "material.stiffness": Range(Num(0.1, 100.0)),
     "material.quality": Int(1, 50),
     "material.ground_friction": Num(0.0, 100.0),
+    "crush.face": Str("text", _FACE_CHOICES),
+    "crush.load": Str("text", ("plate", "weight")),
+    "crush.footprint": Range(Num(0.1, 1.0)),
+    "crush.compression": Range(Num(0.01, 0.6)),
+    "crush.approach_frames": Int(2, 400),
+    "crush.frames": Int(10, 500),
+    "impact.face": Str("text", _FACE_CHOICES),
+    "impact.tool": Str("text", ("rod", "tine", "corner")),
+    "impact.size_rel": Range(Num(0.005, 0.25)),
+    "impact.depth_rel": Range(Num(0.01, 0.6)),
+    "impact.approach_frames": Int(2, 400),
+    "impact.point_rel": Num(0.0, 0.45),
+    "impact.frames": Int(10, 500),
+    "impact.volume_min": Num(0.0, 1.0, lo_open=True),
+    "impact.volume_max": Num(0.0, 1.0, lo_open=True),
     "tracking.inlier_threshold_rel": Num(0.0, 1.0, lo_open=True),
     "tracking.iterations": Int(1, 100_000),
     "tracking.min_inlier_ratio": PROB,
@@ -115,4 +133,6 @@ def check_pairs(kind: str, preset: dict, source=None) -> dict:
 
 
 #: Separate keys that form a range: the first may not exceed the second.
-PAIRS = {"scenes": (("distractors.min", "distractors.max"),)}
+PAIRS = {"scenes": (("distractors.min", "distractors.max"),),
+         "damage": (("impact.volume_min", "impact.volume_max"), ("crush.approach_frames", "crush.frames"),
+                    ("impact.approach_frames", "impact.frames"))}

@@ -17,7 +17,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
-from .values import PROB, Bool, Int, Num, Range, Str, StrList
+from .values import PROB, Bool, Int, Num, Range, Str, StrList, Weights
 
 #: Asset kinds that ``assets.shared_across_splits`` may name.
 SHAREABLE = ("envmaps", "boards", "labels", "distractors")
@@ -29,6 +29,8 @@ def setting(default, check, help: str):
     """A recipe key: its default, its value type (with bounds) and one line of help."""
     if isinstance(default, list):
         default = tuple(default)
+    elif isinstance(default, dict):  # Weights: sorted (name, weight) pairs, hashable like the rest
+        default = tuple(sorted(default.items()))
     return field(default=default, metadata={"check": check, "help": help})
 
 
@@ -108,6 +110,11 @@ class DamageSettings:
     max_bulge: float = setting(MAX_BULGE_LIMIT, Num(1.0, MAX_BULGE_LIMIT),
                                "reject a drop whose mesh bulges past this multiple of its original box")
     sim_fps: int = setting(24, Int(1, 1000), "simulation frames per second (the drop's time step)")
+    mechanisms: tuple = setting({}, Weights(), "damage presets (drops, crushes, impacts) and the share of damaged "
+                                "models each makes, e.g. {\"paper\": 0.5, \"crush_stack\": 0.25, "
+                                "\"impact_rod\": 0.25}; {}: damage.preset alone")
+    sim_size_m: float = setting(0.35, Num(0.0, 5.0), "simulate every drop with the box's longest edge at this "
+                                "size, scaled back after (0: at its true size)")
 
     @property
     def window(self) -> tuple[float, float]:
@@ -217,7 +224,7 @@ class Recipe:
         node = self
         for part in dotted.split("."):
             node = getattr(node, part)
-        return list(node) if isinstance(node, tuple) else node
+        return _plain(node, declared().get(dotted))
 
     def with_values(self, values: dict[str, Any], source: str = "the panels") -> "Recipe":
         """A copy with ``{dotted key: value}`` changed, each value checked as ``--set`` checks it."""
@@ -229,11 +236,18 @@ class Recipe:
             node = doc
             for p in parts[:-1]:
                 node = node[p]
-            node[parts[-1]] = list(value) if isinstance(value, tuple) else value
+            node[parts[-1]] = _plain(value, declared().get(key))
         return recipe_from_dict(doc, source)
 
     def with_seed(self, seed: int) -> "Recipe":
         return self.with_values({"seed": int(seed)}) if int(seed) != self.seed else self
+
+
+def _plain(value, f=None):
+    """A stored value as plain JSON: Weights pairs as an object, other tuples as lists."""
+    if f is not None and isinstance(f.metadata.get("check"), Weights):
+        return dict(value)
+    return list(value) if isinstance(value, tuple) else value
 
 
 def _to_dict(obj) -> dict:
@@ -242,11 +256,7 @@ def _to_dict(obj) -> dict:
         if f.metadata.get("private"):
             continue
         value = getattr(obj, f.name)
-        if dataclasses.is_dataclass(value):
-            value = _to_dict(value)
-        elif isinstance(value, tuple):
-            value = list(value)
-        out[f.name] = value
+        out[f.name] = _to_dict(value) if dataclasses.is_dataclass(value) else _plain(value, f)
     return out
 
 
@@ -275,6 +285,8 @@ def build(cls, doc: dict, source: str | None = None):
             value = build(f.default_factory, value)
         elif isinstance(value, list):
             value = tuple(value)
+        elif isinstance(value, dict):
+            value = tuple(sorted(value.items()))
         kwargs[f.name] = value
     if cls is Recipe:
         kwargs["source"] = source

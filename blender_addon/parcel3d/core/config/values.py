@@ -151,3 +151,30 @@ def check_preset_ref(value: str) -> str:
     name = value[len("user:"):] if value.startswith("user:") else value
     check_preset_name(name, "preset")
     return value
+
+
+@dataclass(frozen=True)
+class Weights:
+    """``{preset: weight}``: named presets (shipped or ``user:NAME``) with weights >= 0 that add up
+    to 1; ``{}`` names none. Stored in a recipe as sorted ``(name, weight)`` pairs (hashable)."""
+
+    def check(self, v):
+        if isinstance(v, tuple):  # the recipe's own stored form
+            v = dict(v)
+        if not isinstance(v, dict):
+            return None, f"must be an object {{preset: weight}}, got {show_value(v)}"
+        out = {}
+        for name, w in v.items():
+            try:
+                check_preset_ref(name)
+            except ConfigError as exc:
+                return None, f"names {name!r}: {exc.problem}"
+            if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w < 0:
+                return None, f"weight of {name!r} must be a number >= 0, got {show_value(w)}"
+            out[name] = float(w)
+        if out and abs(sum(out.values()) - 1.0) > 1e-6:
+            return None, f"weights must add up to 1, got {sum(out.values()):g}"
+        return dict(sorted(out.items())), None
+
+    def describe(self) -> str:
+        return "an object {preset: weight}, weights >= 0 adding up to 1"

@@ -12,6 +12,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..errors import Parcel3DError
+from ..geometry.cuboid import bulge
 from ..geometry.rigid import ransac_rigid, rotation_angle_deg
 from .sim_mesh import impact_side, laplacian_smooth
 from ..geometry.volume import manifold_volume, signed_volume
@@ -33,7 +34,7 @@ class DamageError(Parcel3DError):
 
 
 #: Bump when a damaged model's files change for the same inputs.
-DAMAGE_STAGE = 3
+DAMAGE_STAGE = 4
 
 
 def damage_key(item: dict, preset: dict, settings, seed: int) -> str:
@@ -46,7 +47,7 @@ def damage_key(item: dict, preset: dict, settings, seed: int) -> str:
                         "variant": item["variant"]["file"], "variant_sha256": item["variant_sha256"],
                         "texture_sha256": item["texture_sha256"], "obb": item["obb"], "preset": body,
                         "window": [float(w) for w in settings.window], "max_bulge": settings.max_bulge,
-                        "sim_fps": settings.sim_fps})
+                        "sim_fps": settings.sim_fps, "sim_size_m": settings.sim_size_m})
 
 
 def damage_item(model: str, k: int, obb: dict, record: dict, folder, variant_index: int) -> dict:
@@ -66,8 +67,32 @@ def check_preset(preset: dict, source=None) -> dict:
     return check("damage", preset, source or preset.get("_name"))
 
 
-def drop_parameters(preset: dict, seed: int, attempt: int = 0) -> dict:
-    """The sampled drop: start rotation (box frame -> world), height, cloth parameters."""
+def flat_stiffening(extents, exponent: float) -> float:
+    """The bending-stiffness factor of a flat box: (longest edge / shortest edge) ** exponent.
+
+    Why: a flat box's walls are short, so its slab bends and twists as a whole under the same
+    per-edge bending stiffness that only dents a cube; its board must be stiffer for the drop to
+    dent it rather than fold it (which bulged 1.5-3.6x out of its box on the thin axis).
+    """
+    e = np.asarray(extents, float)
+    return float((e.max() / e.min()) ** float(exponent))
+
+
+#: The template resolution the presets' bending stiffness is stated for (the shipped presets' cells).
+REFERENCE_CELLS = 20
+
+
+def resolution_factor(preset: dict) -> float:
+    """cells_longest / :data:`REFERENCE_CELLS`: the bending stiffness per hinge that keeps a board as
+    stiff at another resolution. A bent shell's energy over its hinges grows with the hinge spacing
+    (n hinges of angle kappa * h: n * k * (kappa * h)^2 ~ k * h), so at 10 cells the same stiffness made
+    the board twice as stiff and a small box would not dent in five tries."""
+    return int(preset["template"]["cells_longest"]) / REFERENCE_CELLS
+
+
+def drop_parameters(preset: dict, seed: int, attempt: int = 0, extents=None) -> dict:
+    """The sampled drop: start rotation (box frame -> world), height, cloth parameters
+    (bending stiffness times :func:`flat_stiffening` of ``extents`` when given)."""
     rng = np.random.default_rng([int(seed), int(attempt)])
     drop = preset["drop"]
     orientation = drop["orientation"]
@@ -88,7 +113,8 @@ def drop_parameters(preset: dict, seed: int, attempt: int = 0) -> dict:
         "frames": int(drop["frames"]),
         "mass": _u(rng, m["mass"]),
         "pressure_factor": _u(rng, m["pressure_factor"]),
-        "bending_stiffness": _u(rng, m["bending_stiffness"]),
+        "bending_stiffness": _u(rng, m["bending_stiffness"]) * resolution_factor(preset) * (
+            1.0 if extents is None else flat_stiffening(extents, m.get("flat_stiffening", 0.0))),
         "stiffness": _u(rng, m["stiffness"]),
         "quality": int(m["quality"]),
         "ground_friction": float(m["ground_friction"]),
@@ -109,27 +135,61 @@ class Selection:
     frame: int
     ratio: float
     ratios: list[float]
+    #: every frame in the window, calmest first (``frame`` is the first)
+    candidates: list[int]
 
 
-def select_frame(frames: list[np.ndarray], faces: np.ndarray, rest_volume: float, lo: float, hi: float
-                 ) -> Selection | None:
-    """Among frames with volume ratio in [lo, hi], the calmest one (least vertex motion): a settled
-    dent rather than a mid-bounce shape. None when no frame is in the window."""
-    ratios = [abs(signed_volume(f, faces)) / rest_volume for f in frames]
-    window = [i for i in range(1, len(frames)) if lo <= ratios[i] <= hi]
+def volume_ratios(frames: list[np.ndarray], faces: np.ndarray, rest_volume: float) -> list[float]:
+    """Each frame's enclosed volume over the rest volume (the signed-volume formula: fast, per frame)."""
+    return [abs(signed_volume(f, faces)) / rest_volume for f in frames]
+
+
+def select_frame(frames: list[np.ndarray], faces: np.ndarray, rest_volume: float, lo: float, hi: float,
+                 first: int = 1) -> Selection | None:
+    """Among frames from index ``first`` on with volume ratio in [lo, hi], the calmest one (least
+    vertex motion): a settled dent rather than a mid-bounce shape. None when no frame is in the window."""
+    ratios = volume_ratios(frames, faces, rest_volume)
+    window = [i for i in range(max(1, first), len(frames)) if lo <= ratios[i] <= hi]
     if not window:
         return None
     speed = {i: float(np.linalg.norm(frames[i] - frames[i - 1], axis=1).mean()) for i in window}
-    best = min(window, key=lambda i: (speed[i], i))
-    return Selection(frame=best, ratio=float(volume(frames[best], faces) / rest_volume), ratios=ratios)
+    order = sorted(window, key=lambda i: (speed[i], i))
+    best = order[0]
+    return Selection(frame=best, ratio=float(volume(frames[best], faces) / rest_volume), ratios=ratios,
+                     candidates=order)
+
+
+def crossed_between_frames(ratios: list[float], lo: float, hi: float) -> bool:
+    """True when the volume ratio jumps over the whole window [lo, hi] between two frames: the
+    dent happened faster than one frame, so a finer time step can find frames inside it."""
+    return any(a > hi and b < lo for a, b in zip(ratios, ratios[1:]))
+
+
+def sim_scale(extents, size_m: float) -> float:
+    """The factor that makes the box's longest edge ``size_m`` for the simulation (1.0 when
+    ``size_m`` is 0: simulate at the true size).
+
+    Why: the cloth's per-vertex mass, stiffness and pressure are absolute numbers, so the same
+    preset crushes a 7 cm tea box flat (pressure force ~ area falls with size², mass does not)
+    and balloons a 70 cm one. A drop simulated at one reference size and scaled back gives every
+    box the dent a reference box gets from the preset's heights, and the template's cells (a fixed
+    count along the longest edge) keep the size the collision distance was tuned for.
+    """
+    return 1.0 if not size_m else float(size_m) / float(np.max(np.asarray(extents, float)))
 
 
 def analyse(template: np.ndarray, faces: np.ndarray, deformed_world: np.ndarray, extents, tracking: dict,
-            smoothing: dict, seed: int) -> dict:
+            smoothing: dict, seed: int, anchor: np.ndarray | None = None) -> dict:
     """Pose tracking (template in box frame -> deformed in world), the deformed mesh back in the
-    original box's frame, impact side, smoothing and volumes."""
+    original box's frame, impact side, smoothing and volumes.
+
+    ``anchor`` ((n,) bool), when given, limits the tracking to those template vertices: a box
+    pressed on the ground is tracked by the face it rests on, since its top may move as a whole
+    under a load (tracked on every vertex, a crushed box could read as crushed from below).
+    """
     size = float(np.max(extents))
-    fit = ransac_rigid(template, deformed_world, threshold=tracking["inlier_threshold_rel"] * size,
+    src, dst = (template, deformed_world) if anchor is None else (template[anchor], deformed_world[anchor])
+    fit = ransac_rigid(src, dst, threshold=tracking["inlier_threshold_rel"] * size,
                        iterations=int(tracking["iterations"]), seed=seed)
     in_box = (deformed_world - fit.t) @ fit.R  # R^T (p - t)
     side = impact_side(template, in_box)
@@ -137,7 +197,7 @@ def analyse(template: np.ndarray, faces: np.ndarray, deformed_world: np.ndarray,
     rest = volume(template, faces)
     half = np.asarray(extents, float) / 2
     return {
-        "max_bulge": round(float((np.abs(smooth) / half).max()), 6),  # 1.0 = stays inside its original box
+        "max_bulge": round(bulge(smooth, half), 6),  # 1.0 = stays inside its original box
         "vertices": smooth,
         "pose": {"R": (np.round(fit.R, 9) + 0.0).tolist(), "t": (np.round(fit.t, 9) + 0.0).tolist(),
                  "rotation_deg": round(rotation_angle_deg(fit.R), 6)},

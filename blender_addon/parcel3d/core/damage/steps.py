@@ -19,12 +19,13 @@ from .. import layout
 from ..assets.records import current_record, write_record
 from ..config.recipe import DamageSettings
 from ..geometry.mesh import checked_trimesh
-from ..geometry.volume import signed_volume
 from ..io.atomic import link_or_copy, write_json_atomic, write_text_atomic
 from ..io.hashing import stable_int
 from ..io.objio import read_obj, write_obj
 from ..io.rounding import MEASURE, rounded
-from .drop import DamageError, analyse, damage_key, drop_parameters, select_frame, volume
+from .drop import (DamageError, analyse, crossed_between_frames, damage_key, select_frame, sim_scale, volume,
+                   volume_ratios)
+from .mechanisms import mechanism_parameters, mechanism_window
 from .sim_mesh import box_template, map_to_surface, transfer_uvs
 
 
@@ -43,7 +44,7 @@ def damage_steps(item: dict, *, out, preset: dict, settings: DamageSettings, see
     (``StopIteration.value``) the record written to ``damage.json``, or the existing one with
     ``"skipped": True`` when that folder is already done for this key.
     """
-    window, preview = settings.window, render_preview is not None
+    window, preview = mechanism_window(preset, settings), render_preview is not None
     folder = item_folder(out, item)
     key = damage_key(item, preset, settings, seed)
     record_path = folder / layout.DAMAGE_RECORD
@@ -54,33 +55,24 @@ def damage_steps(item: dict, *, out, preset: dict, settings: DamageSettings, see
     obb = np.asarray(item["obb"]["transform"], float)
     template, faces = box_template(extents, int(preset["template"]["cells_longest"]))
     rest = volume(template, faces)
+    scale = sim_scale(extents, settings.sim_size_m)
     item_seed = stable_int(f"{seed}:{item['model']}:{item['k']}")
-    attempts, result, params, selection = [], None, None, None
+    attempts, result, params, chosen = [], None, None, None
     for attempt in range(settings.max_retries + 1):
-        params = drop_parameters(preset, item_seed, attempt)
-        frames = []
-        for vertices in simulate(template, faces, params, rest, settings.sim_fps):
-            frames.append(vertices)
-            yield attempt, len(frames), params["frames"]
-        selection = select_frame(frames, faces, rest, *window)
+        params = mechanism_parameters(preset, item_seed, attempt, extents)
+        frames, selection, refine = yield from _simulate_attempt(simulate, template, faces, rest, params, scale,
+                                                                 settings, window, attempt)
         if selection is None:
-            ratios = [abs(signed_volume(f, faces)) / rest for f in frames]
+            ratios = volume_ratios(frames, faces, rest)
             attempts.append({"attempt": attempt, "rejected": "no frame in the volume window",
-                             "min_ratio": round(min(ratios), 4), "final_ratio": round(ratios[-1], 4)})
+                             "min_ratio": round(min(ratios), 4), "final_ratio": round(ratios[-1], 4),
+                             "time_refine": refine})
             continue
-        result = analyse(template, faces, frames[selection.frame], extents, preset["tracking"], preset["smoothing"],
-                         item_seed)
-        if result["max_bulge"] > settings.max_bulge:
-            attempts.append({"attempt": attempt, "rejected": f"bulges {result['max_bulge']:.2f}x out of its box"})
-            result = None
-            continue
-        if result["inlier_ratio"] < preset["tracking"]["min_inlier_ratio"]:
-            # too little of the box moved rigidly to trust the tracked pose (a crumpled shell)
-            attempts.append({"attempt": attempt, "rejected": f"inlier ratio {result['inlier_ratio']:.2f}"})
-            result = None
-            continue
-        attempts.append({"attempt": attempt, "rejected": None})
-        break
+        result, chosen, reason = _first_frame_passing_gates(template, faces, frames, selection, extents, preset,
+                                                            settings, item_seed, params)
+        attempts.append({"attempt": attempt, "rejected": reason, "time_refine": refine})
+        if result is not None:
+            break
     variant_path = Path(item["folder"]) / item["variant"]["file"]
     if result is None:
         reasons = "; ".join(a["rejected"] + (f" (min {a['min_ratio']:g}, final {a['final_ratio']:g})"
@@ -107,15 +99,76 @@ def damage_steps(item: dict, *, out, preset: dict, settings: DamageSettings, see
     if preview:
         render_preview(result["vertices"], faces, str(folder / "preview.png"))
     record = {"key": key, "model": item["model"], "variant": item["variant"]["index"], "k": item["k"], "seed": seed,
-              "preset": preset["_name"], "window": list(window), "variant_file": item["variant"]["file"],
+              "preset": preset["_name"], "mechanism": preset.get("mechanism", "drop"),
+              "damage_types": [preset.get("mechanism", "drop")], "window": list(window), "variant_file": item["variant"]["file"],
               # the Blender frame number (frame 1 is the first simulated frame)
-              "frame": selection.frame + 1, "volume_ratio_frame": rounded(selection.ratio, MEASURE),
+              "frame": chosen["frame"] + 1, "volume_ratio_frame": rounded(chosen["ratio"], MEASURE),
               "volume_ratio": result["volume_ratio"], "pose": result["pose"], "inlier_ratio": result["inlier_ratio"],
               "residual_m": result["residual_m"], "impact": result["impact"], "max_bulge": result["max_bulge"],
               "params": params, "attempts": attempts, "extents_m": extents.tolist(), "obb": item["obb"],
+              # the drop ran with the longest edge at sim_size_m (scale), at fps frames per second
+              "sim": {"scale": rounded(scale, MEASURE), "fps": settings.sim_fps * attempts[-1]["time_refine"]},
               "template": {"vertices": len(template), "faces": len(faces)}}
     outputs = ["model.obj", "model.mtl"] + ([texture] if texture else [])
     return write_record(record_path, record, outputs)
+
+
+#: How many of an attempt's in-window frames (calmest first) the gates may look at.
+MAX_GATED_FRAMES = 6
+#: The finest time step a drop is re-run at when it crossed the window between frames: sim_fps x this.
+MAX_TIME_REFINE = 4
+
+
+def _simulate_attempt(simulate, template, faces, rest, params, scale, settings, window, attempt):
+    """One drop at ``scale`` (frames scaled back to the true size); re-run at 2x, then 4x the frame
+    rate when its volume jumped over the whole window between two frames. A generator yielding
+    progress; returns ``(frames, selection or None, time_refine)``."""
+    lo, hi = window
+    refine = 1
+    while True:
+        run = {**params, "frames": params["frames"] * refine, "time_refine": refine}
+        frames = []
+        for vertices in simulate(template * scale, faces, run, rest * scale ** 3, settings.sim_fps * refine):
+            frames.append(np.asarray(vertices, float) / scale)
+            yield attempt, len(frames), run["frames"]
+        # Blender frame numbers count from 1, frame indices from 0
+        selection = select_frame(frames, faces, rest, lo, hi, first=(params.get("keep_from_frame", 2) - 1) * refine)
+        if selection is not None or refine >= MAX_TIME_REFINE or not crossed_between_frames(
+                volume_ratios(frames, faces, rest), lo, hi):
+            return frames, selection, refine
+        refine *= 2
+
+
+def resting_face_vertices(template: np.ndarray, extents, params: dict) -> np.ndarray | None:
+    """(n,) bool: the template vertices of the face a pressed box rests on (opposite the loaded or
+    hit face), which tracking uses; None for a drop (tracked on every vertex)."""
+    if params.get("mechanism", "drop") == "drop":
+        return None
+    face = params["face"]
+    axis, sign = "xyz".index(face[1]), -1.0 if face[0] == "+" else 1.0
+    return np.isclose(template[:, axis] * sign, np.asarray(extents, float)[axis] / 2)
+
+
+def _first_frame_passing_gates(template, faces, frames, selection, extents, preset, settings, item_seed, params):
+    """The calmest in-window frame whose tracked mesh passes the bulge and inlier gates.
+
+    Returns ``(result, {"frame", "ratio"}, None)``, or ``(None, None, reason)`` naming the best
+    frame's failure when none of the first :data:`MAX_GATED_FRAMES` passes.
+    """
+    failures = []
+    anchor = resting_face_vertices(template, extents, params)
+    for frame in selection.candidates[:MAX_GATED_FRAMES]:
+        result = analyse(template, faces, frames[frame], extents, preset["tracking"], preset["smoothing"],
+                         item_seed, anchor)
+        if result["max_bulge"] > settings.max_bulge:
+            failures.append((0, result["max_bulge"], f"bulges {result['max_bulge']:.2f}x out of its box"))
+        elif result["inlier_ratio"] < preset["tracking"]["min_inlier_ratio"]:
+            # too little of the box moved rigidly to trust the tracked pose (a crumpled shell)
+            failures.append((1, -result["inlier_ratio"], f"inlier ratio {result['inlier_ratio']:.2f}"))
+        else:
+            return result, {"frame": frame, "ratio": float(volume(frames[frame], faces) / volume(template, faces))}, None
+    tried = min(len(selection.candidates), MAX_GATED_FRAMES)
+    return None, None, f"{min(failures)[2]} (best of {tried} frame{'s' * (tried > 1)} in the window)"
 
 
 def run_to_end(steps) -> dict:

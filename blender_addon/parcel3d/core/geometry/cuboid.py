@@ -145,3 +145,22 @@ def classify(chamfer: float, normal_consistency: float, params: CuboidSettings) 
     if chamfer <= params.removed_chamfer_max and normal_consistency >= params.removed_nc_min:
         return REMOVED
     return DISTRACTOR
+
+
+def bulge(vertices: np.ndarray, half_extents) -> float:
+    """How far a mesh reaches out of its box centred at the origin, as ``1 + overshoot``; 1.0 (or
+    less) means inside.
+
+    Per axis the overshoot ``|v| - h`` is measured against ``max(h, mean(h))``: a wall bowing out
+    by 2 cm is the same damage on a flat box as on a cube, while measured against a 3 cm
+    half-thickness alone it read as 1.6x. For a cube this is ``max(|v| / h)``.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float, in the box's frame
+    half_extents : (3,) float
+    """
+    h = np.asarray(half_extents, float)
+    scale = np.maximum(h, h.mean())
+    over = (np.abs(np.asarray(vertices, float)) - h) / scale
+    return float(1.0 + max(0.0, over.max())) if len(over) else 1.0

@@ -176,6 +176,8 @@ RECORDS: dict[str, Record] = {r.kind: r for r in (
         _k("distractors", "array", "", "model names of the spec's distractors in instance-id order (2, 3, ..), "
            "removed ones included", items="string"),
         _k("damage", "object|null", "", "the damage of a damaged box; null for a normal box", items="damage"),
+        _k("damage_types", "array", "", "the damage mechanisms of the target: `drop`, `crush`, `impact`; empty for a "
+           "normal box", items="string"),
         _k("texture", "object", "", "the target's look", items="texture"),
         _k("decals", "array", "", "labels and logos painted on the target", items="decal"),
         _k("occlusion_resamples", "array", "", "the renders redone because the target was too hidden, in order "
@@ -195,7 +197,8 @@ RECORDS: dict[str, Record] = {r.kind: r for r in (
     Record("damage", "How a damaged target was dented (an annotation's `damage`).", (
         _k("volume_ratio", "number", "fraction", "watertight volume of the dented mesh / the intact box's"),
         _k("impact_face", "string", _BOX, "the box face nearest the impact: `+x`, `-x`, `+y`, `-y`, `+z` or `-z`"),
-        _k("preset", "string", "", "the damage preset of the drop (`presets/damage/`)"),
+        _k("preset", "string", "", "the damage preset (`presets/damage/`)"),
+        _k("types", "array", "", "the mechanisms that made the damage: `drop`, `crush` or `impact`", items="string"),
         _k("impact_direction_world", "array", "unit vector, world (Z up)", "direction from the box centre to the "
            "impact side", shape=(3,), items="number"),
         _k("impact_azimuth_deg", "number", "degrees [0, 360), world", "azimuth of that direction (from +X towards "

@@ -176,6 +176,7 @@ def finish_scene(spec: dict, files, folder: Path, full_ids: np.ndarray, target_i
                    "target_asset": spec["target"]["asset"],
                    "source_model": spec["target"]["model"], "variant": spec["target"]["variant"],
                    "distractors": [d["model"] for d in spec["distractors"]], "damage": spec["target"]["damage"],
+                   "damage_types": list((spec["target"]["damage"] or {}).get("types", [])),
                    "texture": spec["texture"], "decals": spec["decals"], "occlusion_resamples": resamples,
                    "depth_unit": "metres", "visible_pixels_unoccluded": unoccluded,
                    "render_device": device or {"kind": "cpu"},

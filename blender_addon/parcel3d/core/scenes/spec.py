@@ -33,7 +33,7 @@ RESTING = {"face": str, "size": str}
 DISTRACTOR = {"asset": _ID, "model": str, "matrix": list, "instance_id": int}
 BOX = {"R_world": list, "center_world": list, "dimensions": list}
 DAMAGE = {"volume_ratio": _NUM, "impact_face": str, "preset": str, "impact_direction_world": list,
-          "impact_azimuth_deg": _NUM, "impact_visible": bool}
+          "impact_azimuth_deg": _NUM, "impact_visible": bool, "types": list}
 CAMERA = {"elevation_deg": _NUM, "azimuth_deg": _NUM, "distance_m": _NUM, "focal_mm": _NUM, "sensor_mm": _NUM,
           "fill": _NUM, "roll_deg": _NUM, "truncation_target": _OPT_NUM, "look_at": list, "jitter_m": list,
           "matrix": list}
