@@ -45,6 +45,7 @@ def damage_steps(item: dict, *, out, preset: dict, settings: DamageSettings, see
     ``"skipped": True`` when that folder is already done for this key.
     """
     window, preview = mechanism_window(preset, settings), render_preview is not None
+    mechanism = preset.get("mechanism", "drop")
     folder = item_folder(out, item)
     key = damage_key(item, preset, settings, seed)
     record_path = folder / layout.DAMAGE_RECORD
@@ -77,8 +78,8 @@ def damage_steps(item: dict, *, out, preset: dict, settings: DamageSettings, see
     if result is None:
         reasons = "; ".join(a["rejected"] + (f" (min {a['min_ratio']:g}, final {a['final_ratio']:g})"
                                              if "min_ratio" in a else "") for a in attempts)
-        raise DamageError(variant_path, f"no usable drop after {len(attempts)} tries ({reasons}); volume window "
-                                        f"[{window[0]}, {window[1]}]")
+        raise DamageError(variant_path, f"no usable {mechanism} after {len(attempts)} tries ({reasons}); volume "
+                                        f"window [{window[0]}, {window[1]}]")
     # back to the variant's file frame, where its OBB is the original cuboid
     verts_file = result["vertices"] @ obb[:3, :3].T + obb[:3, 3]
     variant_obj = read_obj(variant_path)
@@ -99,8 +100,8 @@ def damage_steps(item: dict, *, out, preset: dict, settings: DamageSettings, see
     if preview:
         render_preview(result["vertices"], faces, str(folder / "preview.png"))
     record = {"key": key, "model": item["model"], "variant": item["variant"]["index"], "k": item["k"], "seed": seed,
-              "preset": preset["_name"], "mechanism": preset.get("mechanism", "drop"),
-              "damage_types": [preset.get("mechanism", "drop")], "window": list(window), "variant_file": item["variant"]["file"],
+              "preset": preset["_name"], "mechanism": mechanism, "damage_types": [mechanism], "window": list(window),
+              "variant_file": item["variant"]["file"],
               # the Blender frame number (frame 1 is the first simulated frame)
               "frame": chosen["frame"] + 1, "volume_ratio_frame": rounded(chosen["ratio"], MEASURE),
               "volume_ratio": result["volume_ratio"], "pose": result["pose"], "inlier_ratio": result["inlier_ratio"],
