@@ -92,8 +92,8 @@ def test_real_drop_lands_in_the_window_and_repeats_bytewise(sample_catalog, samp
     local = (obj.vertices - obb[:3, 3]) @ obb[:3, :3]
     half = np.asarray(record["extents_m"]) / 2
     # crushed board bulges a little past its original box: at most 30% of the half-edge, a thin
-    # axis's overshoot measured against the mean half-edge (a wall bowing out 2 cm is 2 cm on any box)
-    overshoot = (np.abs(local) - half).max(axis=0) / np.maximum(half, half.mean())
+    # axis's overshoot measured against the mean half-edge, at most twice its own
+    overshoot = (np.abs(local) - half).max(axis=0) / np.clip(half.mean(), half, 2 * half)
     assert (overshoot <= 0.3).all(), overshoot
     assert record["inlier_ratio"] >= preset["tracking"]["min_inlier_ratio"]
     assert obj.face_uvs is not None and (obj.uvs >= -1e-6).all() and (obj.uvs <= 1 + 1e-6).all()

@@ -242,8 +242,12 @@ def test_mechanism_presets_and_weights_fail_in_one_line(tmp_path, monkeypatch):
     from farm.stages.plan import check_presets
 
     recipe = recipe_from_dict({"damage": {"mechanisms": {"paper": 0.5, "no_such_preset": 0.5}}}, "m.json")
-    with pytest.raises(ConfigError, match=r"unknown damage preset 'no_such_preset'"):
+    with pytest.raises(ConfigError, match=r"m\.json: 'damage\.mechanisms' names 'no_such_preset': unknown damage "
+                                          r"preset 'no_such_preset'"):
         check_presets(recipe)
+    bad.write_text(json.dumps({"mechanism": "impact", "impact": {"approach_frames": 36, "frames": 36}}))
+    with pytest.raises(ConfigError, match=r"melt: 'impact\.approach_frames' \(36\) must be below 'impact\.frames'"):
+        check_preset(load_preset("damage", "user:melt"))
 
 
 def test_mechanism_weights_draw_each_preset_in_its_share():

@@ -177,8 +177,14 @@ def check_presets(recipe: Recipe) -> dict:
 
     preset = load_preset("scenes", recipe.scenes.preset)
     if recipe.scenes.damaged_fraction > 0 and recipe.damage.per_model > 0:
-        for name in [recipe.damage.preset, *dict(recipe.damage.mechanisms)]:
-            check_damage_preset(load_preset("damage", name), name)
+        check_damage_preset(load_preset("damage", recipe.damage.preset), recipe.damage.preset)
+        for name in dict(recipe.damage.mechanisms):
+            try:
+                check_damage_preset(load_preset("damage", name), name)
+            except ConfigError as exc:
+                if exc.path is not None:  # the preset file itself is wrong: its own line says where
+                    raise
+                raise ConfigError(recipe.source, f"'damage.mechanisms' names {name!r}: {exc.problem}") from None
     if recipe.textures.count > 0 and recipe.textures.cardboard_p > 0:
         load_presets(list(recipe.textures.presets))
     return preset

@@ -20,6 +20,10 @@ from .mesh import evaluated_arrays, new_mesh, to_world
 
 #: Stated, not inherited: the cloth's time step follows the scene's frame rate and gravity.
 SIM_GRAVITY = (0.0, 0.0, -9.81)
+#: The ground's collision shell (Blender's default, stated) and the cloth's collision distance: a
+#: box rests this high above the ground plane.
+GROUND_THICKNESS_M = 0.02
+CLOTH_DISTANCE_MIN_M = 0.003
 
 
 def _ground(scene: bpy.types.Scene, friction: float) -> bpy.types.Object:
@@ -28,6 +32,7 @@ def _ground(scene: bpy.types.Scene, friction: float) -> bpy.types.Object:
     scene.collection.objects.link(ob)
     ob.modifiers.new("Collision", "COLLISION")
     ob.collision.cloth_friction = friction
+    ob.collision.thickness_outer = GROUND_THICKNESS_M
     return ob
 
 
@@ -49,7 +54,7 @@ def setup_drop(box: bpy.types.Object, params: dict, rest_volume: float) -> bpy.t
     cs.target_volume = rest_volume
     cs.pressure_factor = params["pressure_factor"]
     cs.uniform_pressure_force = 0.0
-    mod.collision_settings.distance_min = 0.003
+    mod.collision_settings.distance_min = CLOTH_DISTANCE_MIN_M
     mod.point_cache.frame_start = 1
     mod.point_cache.frame_end = params["frames"]
     return mod

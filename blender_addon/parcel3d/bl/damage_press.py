@@ -22,6 +22,14 @@ START_GAP_REL = 0.08
 COLLIDER_THICKNESS_M = 0.002
 
 
+def _settle_fall(params: dict) -> float:
+    """How far the box falls from its start onto the ground's collision shell before the load or tool
+    moves: the collider's travel includes it, so the asked compression or depth is what the box gets."""
+    from .damage import CLOTH_DISTANCE_MIN_M, GROUND_THICKNESS_M
+
+    return max(0.0, float(params["height_m"]) - GROUND_THICKNESS_M - CLOTH_DISTANCE_MIN_M)
+
+
 def _collider(scene, name: str, vertices: np.ndarray, faces: np.ndarray, friction: float) -> bpy.types.Object:
     ob = bpy.data.objects.new(name, new_mesh(name, np.asarray(vertices, float), np.asarray(faces)))
     scene.collection.objects.link(ob)
@@ -95,8 +103,9 @@ def crush_colliders(scene, box, template: np.ndarray, params: dict) -> list:
     hull = trimesh.convex.convex_hull(_to_world(m, slab))
     plate = _collider(scene, "Parcel3D load", hull.vertices, hull.faces, params["ground_friction"])
     refine = int(params.get("time_refine", 1))
-    start = params["settle_frames"] * refine
-    _move_down(plate, start, start + params["approach_frames"] * refine, gap + params["compression"] * height)
+    start = 1 + (params["settle_frames"] - 1) * refine  # the same moment at any time step
+    travel = _settle_fall(params) + gap + params["compression"] * height
+    _move_down(plate, start, start + params["approach_frames"] * refine, travel)
     return [plate]
 
 
@@ -146,8 +155,8 @@ def impact_colliders(scene, box, template: np.ndarray, params: dict) -> list:
     cell = longest / int(params["cells_longest"])
     tool = _tool_mesh(params["tool"], params["size_rel"] * longest, 0.5 * longest, cell)
     ob = _collider(scene, "Parcel3D tool", tool.vertices + tip, tool.faces, params["ground_friction"])
-    travel = gap + params["depth_rel"] * float(e.min())
+    travel = _settle_fall(params) + gap + params["depth_rel"] * float(e.min())
     refine = int(params.get("time_refine", 1))
-    start = params["settle_frames"] * refine
+    start = 1 + (params["settle_frames"] - 1) * refine  # the same moment at any time step
     _move_down(ob, start, start + params["approach_frames"] * refine, travel)
     return [ob]

@@ -87,12 +87,12 @@ def spread(signatures: list) -> float:
     if len(signatures) < 2:
         return 0.0
     S = np.asarray(signatures, float)
-    best = None
-    for perm in _reflections():
-        d = np.sqrt(((S[:, None, :] - S[None, :, perm]) ** 2).mean(-1))
-        best = d if best is None else np.minimum(best, d)
+    mirrored = [S[:, perm] for perm in _reflections()]
+    total = 0.0
+    for i in range(len(S)):  # a row at a time: (n, points) per pose, not (n, n, points)
+        total += np.min([np.sqrt(((m - S[i]) ** 2).mean(-1)) for m in mirrored], axis=0).sum()
     n = len(S)
-    return float(best.sum() / (n * (n - 1)))
+    return float(total / (n * (n - 1)))
 
 
 def _name(centre: np.ndarray, overall: np.ndarray, spread: np.ndarray) -> str:

@@ -134,5 +134,4 @@ def check_pairs(kind: str, preset: dict, source=None) -> dict:
 
 #: Separate keys that form a range: the first may not exceed the second.
 PAIRS = {"scenes": (("distractors.min", "distractors.max"),),
-         "damage": (("impact.volume_min", "impact.volume_max"), ("crush.approach_frames", "crush.frames"),
-                    ("impact.approach_frames", "impact.frames"))}
+         "damage": (("impact.volume_min", "impact.volume_max"),)}

@@ -245,8 +245,8 @@ class Recipe:
 
 def _plain(value, f=None):
     """A stored value as plain JSON: Weights pairs as an object, other tuples as lists."""
-    if f is not None and isinstance(f.metadata.get("check"), Weights):
-        return dict(value)
+    if f is not None and isinstance(f.metadata.get("check"), Weights) and isinstance(value, tuple):
+        return dict(value)  # anything else is left for Weights.check to accept or refuse
     return list(value) if isinstance(value, tuple) else value
 
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..errors import Parcel3DError
+from ..errors import ConfigError, Parcel3DError
 from ..geometry.cuboid import bulge
 from ..geometry.rigid import ransac_rigid, rotation_angle_deg
 from .sim_mesh import impact_side, laplacian_smooth
@@ -64,7 +64,13 @@ def check_preset(preset: dict, source=None) -> dict:
     """Every value within its limits (:data:`preset_limits.DAMAGE`, the panel's limits too)."""
     from ..config.preset_limits import check
 
-    return check("damage", preset, source or preset.get("_name"))
+    checked = check("damage", preset, source or preset.get("_name"))
+    for section in ("crush", "impact"):
+        if checked[section]["approach_frames"] >= checked[section]["frames"]:
+            raise ConfigError(source or preset.get("_name"), f"'{section}.approach_frames' "
+                                f"({checked[section]['approach_frames']}) must be below '{section}.frames' "
+                                f"({checked[section]['frames']}): the kept frames come after the approach")
+    return checked
 
 
 def flat_stiffening(extents, exponent: float) -> float:

@@ -147,20 +147,22 @@ def classify(chamfer: float, normal_consistency: float, params: CuboidSettings) 
     return DISTRACTOR
 
 
-def bulge(vertices: np.ndarray, half_extents) -> float:
-    """How far a mesh reaches out of its box centred at the origin, as ``1 + overshoot``; 1.0 (or
-    less) means inside.
+def bulge(vertices: np.ndarray, half_extents, slack_m: float = 0.0) -> float:
+    """How far a mesh reaches out of its box centred at the origin, as ``1 + overshoot``; 1.0 means
+    inside.
 
-    Per axis the overshoot ``|v| - h`` is measured against ``max(h, mean(h))``: a wall bowing out
-    by 2 cm is the same damage on a flat box as on a cube, while measured against a 3 cm
-    half-thickness alone it read as 1.6x. For a cube this is ``max(|v| / h)``.
+    Per axis the overshoot ``|v| - h - slack_m`` is measured against ``clip(mean(h), h, 2 h)``: a
+    wall bowing out by 2 cm is the same damage on a flat box as on a cube (against a 3 cm
+    half-thickness alone it read as 1.6x), but a thin axis's allowance is at most twice its own, so
+    the mesh stays near its 3D box. For a cube this is ``max(|v| / h)``.
 
     Parameters
     ----------
     vertices : (n, 3) float, in the box's frame
     half_extents : (3,) float
+    slack_m : float, metres of numerical slack before anything counts as outside
     """
     h = np.asarray(half_extents, float)
-    scale = np.maximum(h, h.mean())
-    over = (np.abs(np.asarray(vertices, float)) - h) / scale
+    scale = np.clip(h.mean(), h, 2 * h)
+    over = (np.abs(np.asarray(vertices, float)) - h - slack_m) / scale
     return float(1.0 + max(0.0, over.max())) if len(over) else 1.0

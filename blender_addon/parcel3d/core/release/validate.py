@@ -20,6 +20,7 @@ from .. import layout
 from ..errors import Parcel3DError
 from ..geometry import raster
 from ..geometry.camera import OMNI_TO_PIX3D, project, world_to_omni
+from ..damage.mechanisms import MECHANISMS
 from ..geometry.cuboid import bulge
 from ..geometry.cuboid_frame import corners_object
 from ..io import binvox, exr
@@ -55,7 +56,8 @@ def check_record(release: Path, image: dict, ann: dict, where: str | None = None
     w, h = int(image["width"]), int(image["height"])
     _check_K(K, ann, bad)
     types = list((ann.get("damage") or {}).get("types", []))
-    if ann.get("damage_types") != types or bool(types) != (ann["category_name"] == "damaged box"):
+    if ann.get("damage_types") != types or bool(types) != (ann["category_name"] == "damaged box") or \
+            not set(types) <= set(MECHANISMS):
         bad(f"damage_types {ann.get('damage_types')} disagree with the category {ann['category_name']!r} and "
             f"damage.types {types}")
     if abs(np.linalg.det(R) - 1) > RECORD_ROTATION_TOL or np.abs(R.T @ R - np.eye(3)).max() > RECORD_ROTATION_TOL:
@@ -140,7 +142,7 @@ def _check_mesh_depth_voxels(release, image, ann, ids, K, R, c, where) -> list[s
         if np.abs((hi - lo) / (2 * half) - 1).max() > INTACT_FILL_TOL:
             problems.append(f"{ann['model']}: model: intact GT mesh extents {np.round(hi - lo, 4).tolist()} do not "
                             f"fill the box {np.round(2 * half, 4).tolist()}")
-    if bulge(v, half) > 1 + DAMAGED_INSIDE_TOL + 1e-4 / half.min():
+    if bulge(v, half, slack_m=1e-4) > 1 + DAMAGED_INSIDE_TOL:
         problems.append(f"{ann['model']}: model: GT mesh pokes out of its box")
     mask = ids == 1
     ref = _gt_zbuffer(v, faces, K, R, c, int(image["width"]), int(image["height"]))

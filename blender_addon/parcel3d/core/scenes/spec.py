@@ -17,7 +17,7 @@ from ..io.hashing import canonical_json, content_key
 from ..io.jsonfile import loads_strict
 from ..names import SPLITS, check_scene_id
 
-SPEC_VERSION = 3  # 3: render.voxel_res
+SPEC_VERSION = 4  # 3: render.voxel_res; 4: target.damage.types
 
 _NUM = (int, float)
 _ID = str
