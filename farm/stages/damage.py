@@ -97,7 +97,7 @@ def run_damage(catalog_path: Path, variants_dir: Path, out: Path, preset_name: s
     summary = {"built": len(times), "skipped": len(done) - len(times), "failed": failed,
                "first_try": first_try, "seconds": times, "total": len(items),
                "records": sorted(done, key=lambda r: r["k"])}
-    used = ", ".join(f"{n} x{sum(p['_name'] == n for _, p in pairs)}" for n in presets)
+    used = ", ".join(f"{n} x{sum(p is presets[n] for _, p in pairs)}" for n in presets)
     print(f"damage: {summary['built']} built, {summary['skipped']} already done, {len(failed)} failed "
           f"(preset {used}; volume window [{d.volume_min}, {d.volume_max}] for drops and crushes) in {out}")
     for f in failed:
