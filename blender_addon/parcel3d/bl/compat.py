@@ -47,3 +47,15 @@ def pass_channel(channels: dict, layer: str, names: tuple[str, ...], component: 
             return channels[key]
     raise KeyError(f"{layer}: none of the passes {', '.join(names)} in the render's EXR "
                    f"(channels: {', '.join(sorted(channels))})")
+
+
+def fcurves(action: bpy.types.Action) -> list:
+    """An action's F-curves: ``action.fcurves`` before Blender 5.0, its layered channelbags after."""
+    if hasattr(action, "fcurves"):
+        return list(action.fcurves)
+    curves = []
+    for layer in action.layers:
+        for strip in layer.strips:
+            for bag in strip.channelbags:
+                curves += list(bag.fcurves)
+    return curves

@@ -13,7 +13,8 @@ import bpy
 import numpy as np
 import trimesh
 
-from ..core.damage.mechanisms import face_point
+from ..core.damage.mechanisms import face_normal, face_point
+from .compat import fcurves
 from .mesh import new_mesh
 
 #: Gap between a collider and the face before it moves, as a fraction of the face's height.
@@ -47,21 +48,9 @@ def _move_down(ob: bpy.types.Object, start_frame: int, end_frame: int, depth: fl
     ob.location = (0.0, 0.0, -float(depth))
     ob.keyframe_insert("location", frame=end_frame)
     action = ob.animation_data.action
-    for fcurve in _fcurves(action):
+    for fcurve in fcurves(action):
         for key in fcurve.keyframe_points:
             key.interpolation = "LINEAR"
-
-
-def _fcurves(action):
-    """An action's F-curves: ``action.fcurves`` before Blender 5.0, its layered channelbags after."""
-    if hasattr(action, "fcurves"):
-        return list(action.fcurves)
-    curves = []
-    for layer in action.layers:
-        for strip in layer.strips:
-            for bag in strip.channelbags:
-                curves += list(bag.fcurves)
-    return curves
 
 
 def _face_frame(box: bpy.types.Object, template: np.ndarray):
@@ -73,19 +62,10 @@ def _face_frame(box: bpy.types.Object, template: np.ndarray):
 def _slab(extents, face: str, centre_uv, size_uv, lift: float, thickness: float) -> np.ndarray:
     """(8, 3) corners of a slab over ``face`` in the box frame: centred at ``centre_uv`` (fractions of
     the face's edges), ``size_uv`` wide, from ``lift`` to ``lift + thickness`` above the face."""
-    e = np.asarray(extents, float)
-    axis, sign = "xyz".index(face[1]), 1.0 if face[0] == "+" else -1.0
-    b, c = (axis + 1) % 3, (axis + 2) % 3
-    corners = []
-    for db in (-0.5, 0.5):
-        for dc in (-0.5, 0.5):
-            for h in (lift, lift + thickness):
-                p = np.zeros(3)
-                p[axis] = sign * (e[axis] / 2 + h)
-                p[b] = (centre_uv[0] + db * size_uv[0]) * e[b]
-                p[c] = (centre_uv[1] + dc * size_uv[1]) * e[c]
-                corners.append(p)
-    return np.asarray(corners)
+    n = face_normal(face)
+    (u, v), (du, dv) = centre_uv, size_uv
+    return np.asarray([face_point(face, u + a * du, v + b * dv, extents) + n * h
+                       for a in (-0.5, 0.5) for b in (-0.5, 0.5) for h in (lift, lift + thickness)])
 
 
 def _to_world(m: np.ndarray, points: np.ndarray) -> np.ndarray:

@@ -151,10 +151,11 @@ def volume_ratios(frames: list[np.ndarray], faces: np.ndarray, rest_volume: floa
 
 
 def select_frame(frames: list[np.ndarray], faces: np.ndarray, rest_volume: float, lo: float, hi: float,
-                 first: int = 1) -> Selection | None:
+                 first: int = 1, ratios: list[float] | None = None) -> Selection | None:
     """Among frames from index ``first`` on with volume ratio in [lo, hi], the calmest one (least
-    vertex motion): a settled dent rather than a mid-bounce shape. None when no frame is in the window."""
-    ratios = volume_ratios(frames, faces, rest_volume)
+    vertex motion): a settled dent rather than a mid-bounce shape. None when no frame is in the window.
+    ``ratios``: the frames' :func:`volume_ratios`, when the caller has them already."""
+    ratios = volume_ratios(frames, faces, rest_volume) if ratios is None else ratios
     window = [i for i in range(max(1, first), len(frames)) if lo <= ratios[i] <= hi]
     if not window:
         return None

@@ -83,7 +83,8 @@ def mechanism_parameters(preset: dict, seed: int, attempt: int, extents) -> dict
         footprint = 1.25 if c["load"] == "plate" else _u(rng, c["footprint"])
         room = max(0.0, (1.0 - footprint) / 2)  # a weight stays on the face
         u, v = (float(rng.uniform(-room, room)), float(rng.uniform(-room, room))) if room else (0.0, 0.0)
-        extra = {"face": face, "load": c["load"], "footprint": round(footprint, 6), "offset": [round(u, 6), round(v, 6)],
+        extra = {"face": face, "load": c["load"], "footprint": round(footprint, 6),
+                 "offset": [round(u, 6), round(v, 6)],
                  "compression": _u(rng, c["compression"]), "settle_frames": SETTLE_FRAMES,
                  "approach_frames": int(c["approach_frames"]), "frames": SETTLE_FRAMES + int(c["frames"]),
                  # a crushed frame may come from the approach: loading is slow, every step a state

@@ -25,7 +25,7 @@ from ..io.objio import read_obj, write_obj
 from ..io.rounding import MEASURE, rounded
 from .drop import (DamageError, analyse, crossed_between_frames, damage_key, select_frame, sim_scale, volume,
                    volume_ratios)
-from .mechanisms import mechanism_parameters, mechanism_window
+from .mechanisms import face_normal, mechanism_parameters, mechanism_window
 from .sim_mesh import box_template, map_to_surface, transfer_uvs
 
 
@@ -61,16 +61,15 @@ def damage_steps(item: dict, *, out, preset: dict, settings: DamageSettings, see
     attempts, result, params, chosen = [], None, None, None
     for attempt in range(settings.max_retries + 1):
         params = mechanism_parameters(preset, item_seed, attempt, extents)
-        frames, selection, refine = yield from _simulate_attempt(simulate, template, faces, rest, params, scale,
-                                                                 settings, window, attempt)
+        frames, ratios, selection, refine = yield from _simulate_attempt(simulate, template, faces, rest, params,
+                                                                         scale, settings, window, attempt)
         if selection is None:
-            ratios = volume_ratios(frames, faces, rest)
             attempts.append({"attempt": attempt, "rejected": "no frame in the volume window",
                              "min_ratio": round(min(ratios), 4), "final_ratio": round(ratios[-1], 4),
                              "time_refine": refine})
             continue
-        result, chosen, reason = _first_frame_passing_gates(template, faces, frames, selection, extents, preset,
-                                                            settings, item_seed, params)
+        result, chosen, reason = _first_frame_passing_gates(template, faces, rest, frames, selection, extents,
+                                                            preset, settings, item_seed, params)
         attempts.append({"attempt": attempt, "rejected": reason, "time_refine": refine})
         if result is not None:
             break
@@ -123,7 +122,7 @@ MAX_TIME_REFINE = 4
 def _simulate_attempt(simulate, template, faces, rest, params, scale, settings, window, attempt):
     """One drop at ``scale`` (frames scaled back to the true size); re-run at 2x, then 4x the frame
     rate when its volume jumped over the whole window between two frames. A generator yielding
-    progress; returns ``(frames, selection or None, time_refine)``."""
+    progress; returns ``(frames, their volume ratios, selection or None, time_refine)``."""
     lo, hi = window
     refine = 1
     while True:
@@ -132,11 +131,12 @@ def _simulate_attempt(simulate, template, faces, rest, params, scale, settings, 
         for vertices in simulate(template * scale, faces, run, rest * scale ** 3, settings.sim_fps * refine):
             frames.append(np.asarray(vertices, float) / scale)
             yield attempt, len(frames), run["frames"]
+        ratios = volume_ratios(frames, faces, rest)
         # Blender frame numbers count from 1, frame indices from 0
-        selection = select_frame(frames, faces, rest, lo, hi, first=(params.get("keep_from_frame", 2) - 1) * refine)
-        if selection is not None or refine >= MAX_TIME_REFINE or not crossed_between_frames(
-                volume_ratios(frames, faces, rest), lo, hi):
-            return frames, selection, refine
+        selection = select_frame(frames, faces, rest, lo, hi, first=(params.get("keep_from_frame", 2) - 1) * refine,
+                                 ratios=ratios)
+        if selection is not None or refine >= MAX_TIME_REFINE or not crossed_between_frames(ratios, lo, hi):
+            return frames, ratios, selection, refine
         refine *= 2
 
 
@@ -145,12 +145,12 @@ def resting_face_vertices(template: np.ndarray, extents, params: dict) -> np.nda
     hit face), which tracking uses; None for a drop (tracked on every vertex)."""
     if params.get("mechanism", "drop") == "drop":
         return None
-    face = params["face"]
-    axis, sign = "xyz".index(face[1]), -1.0 if face[0] == "+" else 1.0
-    return np.isclose(template[:, axis] * sign, np.asarray(extents, float)[axis] / 2)
+    down = -face_normal(params["face"])
+    return np.isclose(template @ down, np.asarray(extents, float) @ np.abs(down) / 2)
 
 
-def _first_frame_passing_gates(template, faces, frames, selection, extents, preset, settings, item_seed, params):
+def _first_frame_passing_gates(template, faces, rest, frames, selection, extents, preset, settings, item_seed,
+                               params):
     """The calmest in-window frame whose tracked mesh passes the bulge and inlier gates.
 
     Returns ``(result, {"frame", "ratio"}, None)``, or ``(None, None, reason)`` naming the best
@@ -167,7 +167,7 @@ def _first_frame_passing_gates(template, faces, frames, selection, extents, pres
             # too little of the box moved rigidly to trust the tracked pose (a crumpled shell)
             failures.append((1, -result["inlier_ratio"], f"inlier ratio {result['inlier_ratio']:.2f}"))
         else:
-            return result, {"frame": frame, "ratio": float(volume(frames[frame], faces) / volume(template, faces))}, None
+            return result, {"frame": frame, "ratio": float(volume(frames[frame], faces) / rest)}, None
     tried = min(len(selection.candidates), MAX_GATED_FRAMES)
     return None, None, f"{min(failures)[2]} (best of {tried} frame{'s' * (tried > 1)} in the window)"
 
