@@ -57,6 +57,8 @@ ANNOTATIONS = "annotations.json"
 RGB = "rgb.png"
 DEPTH = "depth.exr"
 MASK = "mask.png"
+#: Damaged target pixels (1) and the rest (0); written when the spec's ``render.damage_mask`` is on.
+DAMAGE_MASK = "damage_mask.png"
 
 
 def scene_dir_rel(spec: dict) -> str:

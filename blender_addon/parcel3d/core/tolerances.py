@@ -60,6 +60,11 @@ VOXEL_IOU_MIN = 0.9         # binvox vs our own voxelisation of the GT mesh
 VOXEL_SUBRAYS = (-0.45, 0.0, 0.45)  # ray offsets within a voxel column (fractions of the pitch)
 INTACT_FILL_TOL = 0.03      # intact GT mesh extents vs box dimensions (relative)
 DAMAGED_INSIDE_TOL = 0.30   # crushed board bulges past its original box (core.geometry.cuboid.bulge; ~1.2x seen)
+#: damage_mask.png: a damaged target's pixel is damaged where its surface lies farther than this from its cuboid.
+DAMAGE_MASK_M = 0.003
+DAMAGE_MASK_SAMPLES = 400    # damaged and undamaged mask pixels each that validate ray-casts on the GT mesh
+DAMAGE_MASK_SLACK_M = 0.0005  # ... a pixel whose ray-cast distance is this near DAMAGE_MASK_M may go either way
+DAMAGE_MASK_MAX_WRONG = 0.01  # ... the share of the others that may disagree (rays through triangle edges)
 
 # === analysis: evaluation protocols, damage quantification, side views ==========================================
 # --- Omni3D evaluation protocol (cubercnn/evaluation/omni3d_evaluation.py, Omni3DParams) --------------

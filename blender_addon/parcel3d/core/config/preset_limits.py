@@ -38,6 +38,8 @@ DAMAGE = {
     "impact.frames": Int(10, 500),
     "impact.volume_min": Num(0.0, 1.0, lo_open=True),
     "impact.volume_max": Num(0.0, 1.0, lo_open=True),
+    "impact.puncture_p": PROB,
+    "impact.puncture_radius_rel": Range(Num(0.01, 0.5)),
     "tracking.inlier_threshold_rel": Num(0.0, 1.0, lo_open=True),
     "tracking.iterations": Int(1, 100_000),
     "tracking.min_inlier_ratio": PROB,

@@ -70,6 +70,13 @@ def check_preset(preset: dict, source=None) -> dict:
             raise ConfigError(source or preset.get("_name"), f"'{section}.approach_frames' "
                                 f"({checked[section]['approach_frames']}) must be below '{section}.frames' "
                                 f"({checked[section]['frames']}): the kept frames come after the approach")
+    from .mechanisms import FACE_MARGIN_REL, hole_reach
+
+    i = checked["impact"]
+    if i["puncture_p"] > 0 and i["point_rel"] + hole_reach(i["puncture_radius_rel"][1]) > 0.5 - FACE_MARGIN_REL:
+        raise ConfigError(source or preset.get("_name"), f"'impact.puncture_radius_rel' ({i['puncture_radius_rel'][1]}) "
+                                f"with 'impact.point_rel' ({i['point_rel']}): the hole, its ragged edge and flaps "
+                                f"({hole_reach(i['puncture_radius_rel'][1]):.2f} of the face) reach past its face")
     return checked
 
 

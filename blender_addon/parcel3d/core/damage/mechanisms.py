@@ -18,6 +18,8 @@ from scipy.spatial.transform import Rotation
 from .drop import drop_parameters
 
 MECHANISMS = ("drop", "crush", "impact")
+#: What a damaged model's ``damage_types`` may name: its mechanism, and ``puncture`` when an impact tore through.
+DAMAGE_TYPES = MECHANISMS + ("puncture",)
 FACES = ("+x", "-x", "+y", "-y", "+z", "-z")
 LOADS = ("plate", "weight")
 TOOLS = ("rod", "tine", "corner")
@@ -105,8 +107,45 @@ def mechanism_parameters(preset: dict, seed: int, attempt: int, extents) -> dict
                  # a dent is kept from the frames the tool holds at its depth, never on its way
                  "keep_from_frame": SETTLE_FRAMES + int(i["approach_frames"]) + 1}
     rotation = face_up_rotation(face, spin)
+    if mechanism == "impact" and float(i.get("puncture_p", 0.0)) > 0:  # drawn last: other draws stay as they were
+        extra["puncture"] = _puncture(rng, i, face, (u, v), rotation, extents) \
+            if rng.uniform() < float(i["puncture_p"]) else None
     base.update(extra, rotation=(np.round(rotation, 12) + 0.0).tolist(), height_m=REST_DROP_M, orientation=None)
     return base
+
+
+#: A tine tears a slot this many times longer than wide; a rod or a corner a round hole.
+SLOT_ASPECT = {"rod": 1.0, "tine": 3.0, "corner": 1.0}
+#: A hole's reach (outline, ragged edge and folded flaps) stays this far inside its face's edges,
+#: as a fraction of the face's shorter edge.
+FACE_MARGIN_REL = 0.05
+
+
+def hole_reach(radius_rel: float, aspect: float = 1.0) -> float:
+    """How far a hole of ``radius_rel`` (of the face's shorter edge) reaches from its centre, ragged
+    edge and folded flaps included, in the same unit."""
+    from .puncture import FLAP_REACH, RAGGED_AMPLITUDE
+
+    return float(radius_rel) * aspect * (1.0 + RAGGED_AMPLITUDE) * FLAP_REACH
+
+
+def _puncture(rng, section: dict, face: str, offset, rotation: np.ndarray, extents) -> dict:
+    """A puncture's outline: radius (m), aspect, angle of its long axis in the face's plane (the
+    tine's blade, which lies along world X) and the seed of its ragged edge. The radius is clipped so
+    the hole's reach stays on its face (``clipped`` says so)."""
+    e = np.asarray(extents, float)
+    axis = "xyz".index(face[1])
+    b, c = (axis + 1) % 3, (axis + 2) % 3
+    short = float(min(e[b], e[c]))
+    aspect = SLOT_ASPECT[section["tool"]]
+    radius_rel = _u(rng, section["puncture_radius_rel"])
+    blade = np.asarray(rotation).T @ np.array([1.0, 0.0, 0.0])  # world X in the box frame
+    angle = float(np.arctan2(blade[c], blade[b])) if aspect > 1 else 0.0
+    # room from the hole's centre to the nearest edge of the face, in units of the shorter edge
+    room = min((0.5 - abs(offset[0])) * e[b], (0.5 - abs(offset[1])) * e[c]) / short - FACE_MARGIN_REL
+    fit = room / hole_reach(1.0, aspect)
+    return {"radius_m": round(min(radius_rel, fit) * short, 9), "aspect": aspect, "angle": round(angle, 9),
+            "seed": int(rng.integers(2 ** 31)), "clipped": bool(fit < radius_rel)}
 
 
 def pick_preset(weights: dict[str, float], fallback: str, seed: int, model: str, k: int) -> str:

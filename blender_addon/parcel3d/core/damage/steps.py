@@ -26,6 +26,7 @@ from ..io.rounding import MEASURE, rounded
 from .drop import (DamageError, analyse, crossed_between_frames, damage_key, select_frame, sim_scale, volume,
                    volume_ratios)
 from .mechanisms import face_normal, mechanism_parameters, mechanism_window
+from .puncture import puncture
 from .sim_mesh import box_template, map_to_surface, transfer_uvs
 
 
@@ -79,6 +80,11 @@ def damage_steps(item: dict, *, out, preset: dict, settings: DamageSettings, see
                                              if "min_ratio" in a else "") for a in attempts)
         raise DamageError(variant_path, f"no usable {mechanism} after {len(attempts)} tries ({reasons}); volume "
                                         f"window [{window[0]}, {window[1]}]")
+    cells = {"vertices": len(template), "faces": len(faces)}
+    holes = []
+    if params.get("puncture"):
+        template, faces, result, hole = _tear(template, faces, rest, result, params)
+        holes.append(hole)
     # back to the variant's file frame, where its OBB is the original cuboid
     verts_file = result["vertices"] @ obb[:3, :3].T + obb[:3, 3]
     variant_obj = read_obj(variant_path)
@@ -99,7 +105,8 @@ def damage_steps(item: dict, *, out, preset: dict, settings: DamageSettings, see
     if preview:
         render_preview(result["vertices"], faces, str(folder / "preview.png"))
     record = {"key": key, "model": item["model"], "variant": item["variant"]["index"], "k": item["k"], "seed": seed,
-              "preset": preset["_name"], "mechanism": mechanism, "damage_types": [mechanism], "window": list(window),
+              "preset": preset["_name"], "mechanism": mechanism,
+              "damage_types": [mechanism] + (["puncture"] if holes else []), "window": list(window),
               "variant_file": item["variant"]["file"],
               # the Blender frame number (frame 1 is the first simulated frame)
               "frame": chosen["frame"] + 1, "volume_ratio_frame": rounded(chosen["ratio"], MEASURE),
@@ -108,9 +115,23 @@ def damage_steps(item: dict, *, out, preset: dict, settings: DamageSettings, see
               "params": params, "attempts": attempts, "extents_m": extents.tolist(), "obb": item["obb"],
               # the drop ran with the longest edge at sim_size_m (scale), at fps frames per second
               "sim": {"scale": rounded(scale, MEASURE), "fps": settings.sim_fps * attempts[-1]["time_refine"]},
-              "template": {"vertices": len(template), "faces": len(faces)}}
+              "template": cells, "punctures": holes}
     outputs = ["model.obj", "model.mtl"] + ([texture] if texture else [])
     return write_record(record_path, record, outputs)
+
+
+def _tear(template, faces, rest, result, params):
+    """The kept dent with its puncture torn in (:func:`.puncture.puncture`): the refined template
+    and faces, the result with the punctured vertices and volume ratio, and the puncture's record
+    (with ``volume_ratio_dent``, the dent's before the tear, which the window was applied to)."""
+    p = params["puncture"]
+    torn = puncture(template, result["vertices"], faces, None, face=params["face"], point=params["point_box_m"],
+                    radius=p["radius_m"], aspect=p["aspect"], angle=p["angle"], seed=p["seed"])
+    ratio = rounded(volume(torn["vertices"], torn["faces"]) / rest, MEASURE)
+    hole = {**torn["record"], "clipped": p["clipped"], "volume_ratio_dent": result["volume_ratio"],
+            "pocket_volume_m3": rounded(volume(result["vertices"], faces) - volume(torn["vertices"], torn["faces"]), 9)}
+    result = {**result, "vertices": torn["vertices"], "volume_ratio": ratio}
+    return torn["rest"], torn["faces"], result, hole
 
 
 #: How many of an attempt's in-window frames (calmest first) the gates may look at.

@@ -166,3 +166,20 @@ def bulge(vertices: np.ndarray, half_extents, slack_m: float = 0.0) -> float:
     scale = np.clip(h.mean(), h, 2 * h)
     over = (np.abs(np.asarray(vertices, float)) - h - slack_m) / scale
     return float(1.0 + max(0.0, over.max())) if len(over) else 1.0
+
+
+def surface_distance(points: np.ndarray, half_extents) -> np.ndarray:
+    """Distance of each point to the surface of the box ``[-h, h]`` centred at the origin.
+
+    Parameters
+    ----------
+    points : (n, 3) float, in the box's frame
+    half_extents : (3,) float
+
+    Returns
+    -------
+    (n,) float, metres: to the nearest face from inside, to the nearest surface point from outside
+    """
+    q = np.abs(np.asarray(points, float)) - np.asarray(half_extents, float)  # > 0 past a face
+    outside = np.linalg.norm(np.maximum(q, 0.0), axis=1)
+    return np.where((q > 0).any(axis=1), outside, -q.max(axis=1))

@@ -119,13 +119,14 @@ def sample_look(rng: np.random.Generator, *, has_uvs: bool, box_to_world, extent
 
 
 def finish_look(look: dict, *, damaged: bool, texture: str | None, rest: str, box_to_file, extents,
-                pools: LookPools) -> dict:
+                pools: LookPools, holes: bool = False) -> dict:
     """Complete the texture record: the rest surface painted on (asset ``rest``), its box, the size
     (that of the model's own ``texture`` file, if any).
 
-    A damaged parcel is always painted (its texture must be filled beyond the UV islands).
+    A damaged parcel is always painted when it has a texture (which must be filled beyond the UV
+    islands) or ``holes`` (punctures, whose insides are painted dark).
     """
-    if not (look["compose"] or (damaged and texture)):
+    if not (look["compose"] or (damaged and (texture or holes))):
         return look
     size = list(image_size(texture)) if texture else [pools.size, pools.size]
     return {**look, "compose": True, "uv_mesh": rest, "box_to_file": rounded(box_to_file), "extents": rounded(extents),
@@ -157,5 +158,6 @@ def compose(spec: dict, files) -> np.ndarray:
                     image=read_rgba(path)) for d, path in zip(spec["decals"], files.decals)]
     texture, _ = paint(rest.vertices, rest.faces, rest.uvs, rest.face_uvs, np.asarray(look["box_to_file"], float),
                        look["extents"], tuple(look["size"]), base=base, cardboard=board,
-                       tile_m=look.get("cardboard", {}).get("tile_m", 0.6), decals=decals)
+                       tile_m=look.get("cardboard", {}).get("tile_m", 0.6), decals=decals,
+                       holes=(spec["target"]["damage"] or {}).get("punctures", []))
     return np.rint(texture * 255).astype(np.uint8)

@@ -133,10 +133,32 @@ def triangle_faces(vertices_box: np.ndarray, faces: np.ndarray, extents) -> np.n
     return out
 
 
+#: A torn hole's colours: the box's inside seen through it, and the raw board of its torn rim (the
+#: outline's outer TORN_BAND, in units of its radius).
+HOLE_INSIDE_RGB = (0.06, 0.045, 0.03)
+TORN_BOARD_RGB = (0.72, 0.6, 0.43)
+TORN_BAND = 0.12
+
+
+def _paint_holes(values: np.ndarray, points: np.ndarray, face_index: np.ndarray, holes) -> None:
+    """In place: texels of ``values`` ((k, 3)) whose rest point ((k, 3), box frame) lies inside a hole."""
+    from ..damage.puncture import outline_coordinates
+
+    names = list(FACES)
+    for hole in holes:
+        sel = np.flatnonzero(face_index == names.index(hole["face"]))
+        if not len(sel):
+            continue
+        t, _, _ = outline_coordinates(points[sel], hole["face"], hole["point_box_m"], hole["radius_m"],
+                                      hole["aspect"], np.radians(hole["angle_deg"]), hole["seed"])
+        values[sel[t < 1.0]] = TORN_BOARD_RGB
+        values[sel[t < 1.0 - TORN_BAND]] = HOLE_INSIDE_RGB
+
+
 def paint(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, face_uvs: np.ndarray, box_to_file: np.ndarray,
           extents, size: tuple[int, int], base: np.ndarray | None = None, cardboard: np.ndarray | None = None,
-          tile_m: float = 0.6, decals: list[Decal] = (), fill: bool = True, transparent: bool = False
-          ) -> tuple[np.ndarray, np.ndarray]:
+          tile_m: float = 0.6, decals: list[Decal] = (), fill: bool = True, transparent: bool = False,
+          holes: list[dict] = ()) -> tuple[np.ndarray, np.ndarray]:
     """The parcel's texture.
 
     Parameters
@@ -148,6 +170,8 @@ def paint(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, face_uvs: np
     base : (h, w, 3) float original texture in [0, 1] (resampled to ``size``) or None
     cardboard : (H, W, 3) float baked board covering ``tile_m`` metres, or None
     transparent : no base at all: return the decals alone, as RGBA (a layer over a live material)
+    holes : punctures (``damage.punctures`` records): the texels inside each torn outline become the
+        box's dark inside, with a light band of torn board at the rim
 
     Returns
     -------
@@ -207,6 +231,8 @@ def paint(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, face_uvs: np
         values[idx] = (rgba[:, :3] * alpha[:, None] + values[idx] * (opacity[idx] * (1 - alpha))[:, None]) / \
             np.maximum(over, 1e-12)[:, None]
         opacity[idx] = over
+    if holes:
+        _paint_holes(values, points, which if cardboard is not None else tri_face, holes)
     texture[covered] = values
     if transparent:
         layer = np.zeros((h, w, 4))

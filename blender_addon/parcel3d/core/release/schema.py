@@ -176,8 +176,12 @@ RECORDS: dict[str, Record] = {r.kind: r for r in (
         _k("distractors", "array", "", "model names of the spec's distractors in instance-id order (2, 3, ..), "
            "removed ones included", items="string"),
         _k("damage", "object|null", "", "the damage of a damaged box; null for a normal box", items="damage"),
-        _k("damage_types", "array", "", "the damage mechanisms of the target: `drop`, `crush`, `impact`; empty for a "
+        _k("damage_types", "array", "", "the damage types of the target: `drop`, `crush`, `impact`, `puncture`; empty for a "
            "normal box", items="string"),
+        _k("damage_mask_path", "string|null", "release-relative POSIX path", f"the scene's `{layout.DAMAGE_MASK}`: "
+           "1 where the visible target's surface lies more than 3 mm from its cuboid (dents, bulges, punctures), "
+           "0 elsewhere; all 0 for a normal box. null when the recipe's `render.damage_mask` is off"),
+        _k("damaged_pixels", "integer|null", "pixels", "the damage mask's damaged pixels; null without a mask"),
         _k("texture", "object", "", "the target's look", items="texture"),
         _k("decals", "array", "", "labels and logos painted on the target", items="decal"),
         _k("occlusion_resamples", "array", "", "the renders redone because the target was too hidden, in order "
@@ -198,13 +202,33 @@ RECORDS: dict[str, Record] = {r.kind: r for r in (
         _k("volume_ratio", "number", "fraction", "watertight volume of the dented mesh / the intact box's"),
         _k("impact_face", "string", _BOX, "the box face nearest the impact: `+x`, `-x`, `+y`, `-y`, `+z` or `-z`"),
         _k("preset", "string", "", "the damage preset (`presets/damage/`)"),
-        _k("types", "array", "", "the mechanisms that made the damage: `drop`, `crush` or `impact`", items="string"),
+        _k("types", "array", "", "what made the damage: the mechanism (`drop`, `crush` or `impact`), and "
+           "`puncture` when an impact tore through the board", items="string"),
+        _k("punctures", "array", "", "the holes torn into the box, empty for none", items="puncture"),
         _k("impact_direction_world", "array", "unit vector, world (Z up)", "direction from the box centre to the "
            "impact side", shape=(3,), items="number"),
         _k("impact_azimuth_deg", "number", "degrees [0, 360), world", "azimuth of that direction (from +X towards "
            "+Y)"),
         _k("impact_visible", "boolean", "", "the impact side faces sideways, so the camera was turned within "
            "+-30 degrees of it"),
+    )),
+    Record("puncture", "A hole torn into the target (a `damage.punctures` item). The GT mesh stays closed: the "
+           "board inside the torn outline is a pocket pushed into the box, and the ring around it folds in "
+           "([damage](damage.md#punctures)).", (
+        _k("face", "string", _BOX, "the torn face: `+x`, `-x`, `+y`, `-y`, `+z` or `-z`"),
+        _k("point_box_m", "array", "metres, " + _BOX, "the hole's centre on that face (undamaged position)",
+           shape=(3,), items="number"),
+        _k("radius_m", "number", "metres", "the outline's radius across (before its ragged edge)"),
+        _k("aspect", "number", "", "the outline's length / width (a tine's slot is longer)"),
+        _k("angle_deg", "number", "degrees", "the outline's long axis in the face's plane, from its first other "
+           "box axis (x -> y -> z -> x)"),
+        _k("seed", "integer", "", "the seed of the outline's ragged edge"),
+        _k("depth_m", "number", "metres", "how deep the pocket goes into the box"),
+        _k("refine_levels", "integer", "", "times the surface around the hole was refined (red-green)"),
+        _k("clipped", "boolean", "", "the asked radius was reduced so the hole stays on its face"),
+        _k("volume_ratio_dent", "number", "fraction", "the dent's volume ratio before the tear (what the volume "
+           "window was applied to)"),
+        _k("pocket_volume_m3", "number", "cubic metres", "the volume the pocket takes from the box"),
     )),
     Record("texture", "The target's look (an annotation's `texture`).", (
         _k("kind", "string", "", "`original` (the model's own texture) or `cardboard` (a baked board)"),
@@ -293,6 +317,9 @@ SCENE_FILES = (
          "ray length), +inf where no surface was hit; single part, scanlines, ZIP compression ([depth](#depth))"),
     File(layout.MASK, "PNG, 8-bit grey (16-bit if an id reached 256)", "instance ids: 0 background (and the floor), "
          "1 the target, 2.. distractors: the image's `mask_instances`"),
+    File(layout.DAMAGE_MASK, "PNG, 8-bit grey", "1 where the visible target's surface lies more than 3 mm from its "
+         "cuboid, 0 elsewhere (all 0 for a normal box); written when the recipe's `render.damage_mask` is on "
+         "([damage masks](damage.md#damage-masks))"),
     File("model/model.obj", "Wavefront OBJ (+ `model.mtl`, `texture.<ext>`)", "the GT mesh in the object (box) "
          "frame, metres, with UVs"),
     File("model/model.binvox", "binvox", "GT voxels of the mesh on a `render.voxel_res`^3 grid around the box "

@@ -20,7 +20,7 @@ from .. import layout
 from ..errors import Parcel3DError
 from ..geometry import raster
 from ..geometry.camera import OMNI_TO_PIX3D, project, world_to_omni
-from ..damage.mechanisms import MECHANISMS
+from ..damage.mechanisms import DAMAGE_TYPES
 from ..geometry.cuboid import bulge
 from ..geometry.cuboid_frame import corners_object
 from ..io import binvox, exr
@@ -32,6 +32,7 @@ from ..tolerances import (CORNER_BLOCK, CORNER_TOL_M, DAMAGED_INSIDE_TOL, DEPTH_
                           OFF_AXIS_MIN_STRETCH, OFF_AXIS_QUANTILE, PROJ_TOL_PX, RECORD_ROTATION_TOL,
                           UNOCCLUDED_PERIMETER_PX, UNOCCLUDED_REL_TOL, VOXEL_IOU_MIN, VOXEL_SUBRAYS)
 from . import rle, schema_check
+from .damage_mask_check import check_damage_mask
 
 EDGE_NAMES = ("x0", "y0", "x1", "y1")
 
@@ -57,7 +58,7 @@ def check_record(release: Path, image: dict, ann: dict, where: str | None = None
     _check_K(K, ann, bad)
     types = list((ann.get("damage") or {}).get("types", []))
     if ann.get("damage_types") != types or bool(types) != (ann["category_name"] == "damaged box") or \
-            not set(types) <= set(MECHANISMS):
+            not set(types) <= set(DAMAGE_TYPES):
         bad(f"damage_types {ann.get('damage_types')} disagree with the category {ann['category_name']!r} and "
             f"damage.types {types}")
     if abs(np.linalg.det(R) - 1) > RECORD_ROTATION_TOL or np.abs(R.T @ R - np.eye(3)).max() > RECORD_ROTATION_TOL:
@@ -149,6 +150,7 @@ def _check_mesh_depth_voxels(release, image, ann, ids, K, R, c, where) -> list[s
     problems += _check_visibility(ann, mask, ref, where)
     problems += _check_depth(release, scene, image, ann, mask, ids, ref, K, where)
     problems += _check_voxels(release, ann, v, faces)
+    problems += check_damage_mask(release, ann, mask, v, faces, K, R, c, where)
     return problems
 
 

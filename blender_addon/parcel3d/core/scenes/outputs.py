@@ -20,9 +20,10 @@ from ..geometry import raster
 from ..geometry.camera import intrinsics, world_to_omni
 from ..io.atomic import link_or_copy, write_bytes_atomic, write_json_atomic, write_text_atomic
 from ..io.hashing import sha256_file
-from ..layout import ANNOTATIONS, COMPLETE, DEPTH, MASK, scene_dir_rel
+from ..layout import ANNOTATIONS, COMPLETE, DAMAGE_MASK, DEPTH, MASK, scene_dir_rel
 from ..io.objio import read_obj, write_obj
 from ..release.omni3d import annotation_record, image_record
+from . import damage_mask
 
 
 def camera_of(spec: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -141,7 +142,8 @@ def gt_depth(spec: dict, vertices_obj: np.ndarray, faces: np.ndarray) -> np.ndar
 
 def finish_scene(spec: dict, files, folder: Path, full_ids: np.ndarray, target_ids: np.ndarray, depth: np.ndarray,
                  resamples: list[dict], device: dict | None = None, clipped: float | None = None) -> dict:
-    """Write mask.png, depth.exr, model/ and annotations.json into ``folder``; return the record.
+    """Write mask.png, depth.exr, model/, damage_mask.png (when asked) and annotations.json into
+    ``folder``; return the record.
 
     Parameters
     ----------
@@ -163,6 +165,11 @@ def finish_scene(spec: dict, files, folder: Path, full_ids: np.ndarray, target_i
     K, _, _ = camera_of(spec)
     R_cam, center_cam, dims = object_pose(spec)
     rel = scene_dir_rel(spec)  # paths in records are relative to the release
+    damaged_pixels, damage_mask_path = None, None
+    if spec["render"]["damage_mask"]:
+        dmask = damage_mask.damage_mask(visible, ref, K, R_cam, center_cam, dims, spec["target"]["damage"] is not None)
+        write_bytes_atomic(folder / DAMAGE_MASK, damage_mask.mask_png(dmask))
+        damaged_pixels, damage_mask_path = int(dmask.sum()), f"{rel}/{DAMAGE_MASK}"
     r = spec["render"]
     record = {
         "image": image_record(spec["index"] + 1, f"{rel}/rgb.png", r["width"], r["height"], K),
@@ -177,6 +184,7 @@ def finish_scene(spec: dict, files, folder: Path, full_ids: np.ndarray, target_i
                    "source_model": spec["target"]["model"], "variant": spec["target"]["variant"],
                    "distractors": [d["model"] for d in spec["distractors"]], "damage": spec["target"]["damage"],
                    "damage_types": list((spec["target"]["damage"] or {}).get("types", [])),
+                   "damage_mask_path": damage_mask_path, "damaged_pixels": damaged_pixels,
                    "texture": spec["texture"], "decals": spec["decals"], "occlusion_resamples": resamples,
                    "depth_unit": "metres", "visible_pixels_unoccluded": unoccluded,
                    "render_device": device or {"kind": "cpu"},

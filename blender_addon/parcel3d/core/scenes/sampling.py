@@ -312,7 +312,8 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
     texture, decals = sample_look(np.random.default_rng([int(seed), int(index), LOOK_STREAM]), has_uvs=_has_uvs(rest),
                                   box_to_world=t_matrix @ target.obb, extents=target.extents, pools=pools)
     texture = finish_look(texture, damaged=is_damaged, texture=target.texture, rest=target.rest or target.id,
-                          box_to_file=target.obb, extents=target.extents, pools=pools)
+                          box_to_file=target.obb, extents=target.extents, pools=pools,
+                          holes=bool(is_damaged and target.damage.get("punctures") and _has_uvs(rest)))
 
     spec = {
         "version": SPEC_VERSION,
@@ -334,7 +335,7 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
         "effects": effects,
         "render": {"width": width, "height": height, "samples": render.samples, "seed": scene_seed % 65536,
                    "adaptive_threshold": float(render.adaptive_threshold), "denoise": render.denoise,
-                   "threads": render.threads, "voxel_res": render.voxel_res},
+                   "threads": render.threads, "voxel_res": render.voxel_res, "damage_mask": render.damage_mask},
         "occlusion": {"max": float(occ_p["max"]), "precheck_visibility": round(vis, 6),
                       "precheck_attempts": attempts, "distractors_dropped": count - len(layout.placed),
                       "render_resamples": int(occ_p["render_resamples"]),

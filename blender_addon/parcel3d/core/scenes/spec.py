@@ -17,7 +17,7 @@ from ..io.hashing import canonical_json, content_key
 from ..io.jsonfile import loads_strict
 from ..names import SPLITS, check_scene_id
 
-SPEC_VERSION = 4  # 3: render.voxel_res; 4: target.damage.types
+SPEC_VERSION = 5  # 3: render.voxel_res; 4: target.damage.types; 5: target.damage.punctures, render.damage_mask
 
 _NUM = (int, float)
 _ID = str
@@ -33,12 +33,12 @@ RESTING = {"face": str, "size": str}
 DISTRACTOR = {"asset": _ID, "model": str, "matrix": list, "instance_id": int}
 BOX = {"R_world": list, "center_world": list, "dimensions": list}
 DAMAGE = {"volume_ratio": _NUM, "impact_face": str, "preset": str, "impact_direction_world": list,
-          "impact_azimuth_deg": _NUM, "impact_visible": bool, "types": list}
+          "impact_azimuth_deg": _NUM, "impact_visible": bool, "types": list, "punctures": list}
 CAMERA = {"elevation_deg": _NUM, "azimuth_deg": _NUM, "distance_m": _NUM, "focal_mm": _NUM, "sensor_mm": _NUM,
           "fill": _NUM, "roll_deg": _NUM, "truncation_target": _OPT_NUM, "look_at": list, "jitter_m": list,
           "matrix": list}
 RENDER = {"width": int, "height": int, "samples": int, "seed": int, "adaptive_threshold": _NUM, "denoise": bool,
-          "threads": int, "voxel_res": int}
+          "threads": int, "voxel_res": int, "damage_mask": bool}
 ENV_MAP = {"kind": str, "asset": _ID, "strength": _NUM, "rotation_deg": _NUM, "normalised_from": _OPT_NUM}
 ENV_SKY = {"kind": str, "sun_elevation_deg": _NUM, "sun_azimuth_deg": _NUM, "strength": _NUM, "rotation_deg": _NUM}
 OCCLUSION = {"max": _NUM, "precheck_visibility": _NUM, "precheck_attempts": int, "distractors_dropped": int,

@@ -1,0 +1,243 @@
+"""Punctures: a torn hole whose rim folds inwards, the GT mesh still closed; and the damage mask.
+
+Geometry is checked by our own reading of the mesh: trimesh's ray casts (not the puncture's own
+coordinates), manifold3d's volumes, and the projection of the asked point. The last test renders
+a punctured parcel and finds the dark hole in the image where the damage mask says.
+"""
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from parcel3d.core.config.presets import load_preset
+from parcel3d.core.config.recipe import Recipe
+from parcel3d.core.damage.drop import check_preset
+from parcel3d.core.damage.mechanisms import face_normal, hole_reach, mechanism_parameters
+from parcel3d.core.damage.puncture import puncture
+from parcel3d.core.damage.sim_mesh import box_template
+from parcel3d.core.errors import ConfigError
+from parcel3d.core.geometry.refine import refine
+from parcel3d.core.geometry.volume import manifold_volume
+
+BOX = np.array([0.3, 0.2, 0.15])
+
+
+def _closed(vertices, faces) -> trimesh.Trimesh:
+    mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
+    assert mesh.is_watertight and mesh.is_winding_consistent and mesh.is_volume
+    return mesh
+
+
+def test_red_green_refinement_keeps_a_closed_surface_closed():
+    v, f = box_template(BOX, 6)
+    rng = np.random.default_rng(0)
+    chosen = rng.uniform(size=len(f)) < 0.3
+    faces, out = refine(f, chosen, v)
+    mesh = _closed(out, faces)
+    assert len(faces) > len(f) + 3 * chosen.sum() - 1  # every chosen face split in four at least
+    assert mesh.euler_number == 2  # still one sphere-like surface
+    assert manifold_volume(out, faces) == pytest.approx(float(np.prod(BOX)), rel=1e-6)  # flat faces: same solid
+    # every new vertex is the midpoint of two old ones on the box surface
+    assert np.abs(np.abs(out[len(v):]) - BOX / 2).min(axis=1).max() < 1e-12
+
+
+@pytest.mark.parametrize("face, point, aspect", [("+z", [0.03, -0.02, 0.075], 1.0), ("-x", [-0.15, 0.01, 0.0], 3.0)])
+def test_a_puncture_is_a_deep_pocket_at_the_asked_point_and_the_mesh_stays_closed(face, point, aspect):
+    v, f = box_template(BOX, 20)
+    radius = 0.012
+    out = puncture(v, v.copy(), f, None, face=face, point=point, radius=radius, aspect=aspect, angle=0.4, seed=5)
+    mesh = _closed(out["vertices"], out["faces"])
+    rec = out["record"]
+    n = face_normal(face)
+    # our own measure: cast rays from outside straight into the face
+    origin = np.asarray(point) + n * 0.05
+    centre_hit = mesh.ray.intersects_location([origin], [-n], multiple_hits=False)[0]
+    assert len(centre_hit) == 1
+    sink = float((np.asarray(point) - centre_hit[0]) @ n)  # how far below the face the ray first meets board
+    assert sink >= 0.9 * rec["depth_m"] and rec["depth_m"] >= 2 * radius
+    # beyond the hole's reach the face is untouched
+    axis = "xyz".index(face[1])
+    side = np.roll(np.eye(3)[axis], 1)
+    far = np.asarray(point) + side * (hole_reach(radius / radius, aspect) * radius + 0.01)
+    far_hit = mesh.ray.intersects_location([far + n * 0.05], [-n], multiple_hits=False)[0]
+    assert abs(float((far - far_hit[0]) @ n)) < 1e-9
+    # the pocket's bottom (vertices sunk 90% of the way, not the far face) sits around the asked point
+    rel = out["vertices"] - np.asarray(point)
+    depth = -(rel @ n)
+    in_plane = np.linalg.norm(rel - np.outer(rel @ n, n), axis=1)
+    bottom = (depth > 0.9 * rec["depth_m"]) & (depth < 1.1 * rec["depth_m"]) & (in_plane < 2 * aspect * radius)
+    assert bottom.sum() >= 10
+    offset = rel[bottom].mean(axis=0)
+    assert np.linalg.norm(offset - n * (offset @ n)) < radius / 4
+    # the pocket takes volume from the box, and no more than a cylinder of the hole's reach could
+    lost = float(np.prod(BOX)) - manifold_volume(out["vertices"], out["faces"])
+    reach = hole_reach(1.0, aspect) * radius
+    assert 0 < lost < np.pi * reach * reach * rec["depth_m"]
+
+
+def test_a_puncture_preset_draws_a_hole_that_fits_its_face():
+    preset = check_preset(load_preset("damage", "puncture"))
+    for seed in range(20):
+        p = mechanism_parameters(preset, seed, 0, BOX)
+        hole = p["puncture"]
+        axis = "xyz".index(p["face"][1])
+        b, c = (axis + 1) % 3, (axis + 2) % 3
+        short = min(BOX[b], BOX[c])
+        reach = hole_reach(hole["radius_m"] / short, hole["aspect"]) * short
+        # the hole's reach from its centre stays inside the face on both in-face axes
+        assert reach <= BOX[b] / 2 - abs(p["point_box_m"][b]) + 1e-9
+        assert reach <= BOX[c] / 2 - abs(p["point_box_m"][c]) + 1e-9
+    tine = check_preset({**preset, "impact": {**preset["impact"], "tool": "tine"}})
+    assert mechanism_parameters(tine, 1, 0, BOX)["puncture"]["aspect"] > 1  # a tine tears a slot
+
+
+def test_a_puncture_larger_than_its_face_is_a_one_line_error_naming_the_preset_and_key():
+    preset = load_preset("damage", "puncture")
+    with pytest.raises(ConfigError) as err:
+        check_preset({**preset, "impact": {**preset["impact"], "puncture_radius_rel": [0.1, 0.3]}})
+    msg = str(err.value)
+    assert "puncture" in msg and "'impact.puncture_radius_rel'" in msg and "reach past its face" in msg
+    assert "\n" not in msg
+    with pytest.raises(ConfigError, match="impact.puncture_radius_rel"):
+        check_preset({**preset, "impact": {**preset["impact"], "puncture_radius_rel": [0.1, 0.9]}})
+    with pytest.raises(ConfigError, match="impact.puncture_p"):
+        check_preset({**preset, "impact": {**preset["impact"], "puncture_p": 1.5}})
+
+
+@pytest.mark.blender
+def test_the_puncture_preset_on_a_real_size_box_tears_where_asked(sample_catalog, sample_variants, tmp_path):
+    pytest.importorskip("bpy", reason="bpy is not installed")
+    from farm.stages.damage import damage_one, plan_items
+
+    from parcel3d.core.io.objio import read_obj
+
+    preset = check_preset(load_preset("damage", "puncture"))
+    items = plan_items(sample_catalog[1], sample_variants, 1, seed=2)
+    record = damage_one(items[0], out=str(tmp_path), preset=preset, settings=Recipe().damage, seed=2, preview=False)
+    assert record["damage_types"] == ["impact", "puncture"]
+    hole = record["punctures"][0]
+    window = preset["impact"]["volume_min"], preset["impact"]["volume_max"]
+    assert window[0] <= hole["volume_ratio_dent"] + 0.02 and hole["volume_ratio_dent"] <= window[1] + 0.02
+    obj = read_obj(tmp_path / items[0]["model"] / "0000" / "model.obj")
+    obb = np.asarray(items[0]["obb"]["transform"])
+    local = (obj.vertices - obb[:3, 3]) @ obb[:3, :3]  # back in the box frame
+    mesh = _closed(local, obj.faces)
+    assert manifold_volume(local, obj.faces) / np.prod(record["extents_m"]) == pytest.approx(record["volume_ratio"],
+                                                                                            rel=1e-3)
+    n = face_normal(hole["face"])
+    point = np.asarray(hole["point_box_m"])
+    hit = mesh.ray.intersects_location([point + n * 0.2], [-n], multiple_hits=False)[0]
+    assert (point - hit[0]) @ n >= 0.8 * hole["depth_m"]  # the ray into the asked point falls into the hole
+    assert obj.face_uvs is not None and len(obj.vertices) > record["template"]["vertices"]  # refined around it
+    json.dumps(record)  # a plain record
+
+
+@pytest.fixture(scope="module")
+def punctured_release(demo_recipe, tmp_path_factory):
+    """A planned release whose damaged models are all punctured (the ``puncture`` preset by weight)."""
+    pytest.importorskip("bpy", reason="bpy is not installed")
+    from conftest import plan_release, tiny_manifest
+
+    m = tiny_manifest(demo_recipe, width=320, height=240, samples=16)
+    m = m.with_values({"scenes.damaged_fraction": 1.0, "scenes.per_group": 2, "damage.per_model": 1,
+                       "damage.mechanisms": {"puncture": 1.0}, "textures.count": 3, "textures.size": 32})
+    return plan_release(tmp_path_factory.mktemp("punctured") / "rel", m)
+
+
+def _hole_world(spec: dict) -> tuple[np.ndarray, np.ndarray]:
+    """The first puncture's centre and its face's outward normal in the world. Its record is in the
+    model's box frame (``texture.box_to_file``: the damaged model's OBB), placed by the target's matrix."""
+    hole = spec["target"]["damage"]["punctures"][0]
+    to_world = np.asarray(spec["target"]["matrix"], float) @ np.asarray(spec["texture"]["box_to_file"], float)
+    centre = to_world[:3, :3] @ np.asarray(hole["point_box_m"]) + to_world[:3, 3]
+    normal = to_world[:3, :3] @ face_normal(hole["face"])
+    return centre, normal / np.linalg.norm(normal)
+
+
+def _looking_into_the_hole(spec: dict) -> dict:
+    """``spec`` without distractors, its camera 0.45 m out along the torn face's normal, 8 degrees off
+    axis, looking at the hole's centre (the planner aims at the whole parcel, rarely into a hole)."""
+    from conftest import rehash
+
+    from parcel3d.core.geometry.camera import look_at
+
+    centre, normal = _hole_world(spec)
+    side = np.cross(normal, [0.0, 0.0, 1.0] if abs(normal[2]) < 0.9 else [1.0, 0.0, 0.0])
+    view = normal * np.cos(np.radians(8)) + side / np.linalg.norm(side) * np.sin(np.radians(8))
+    camera = {**spec["camera"], "matrix": look_at(centre + 0.45 * view, centre).tolist()}
+    return rehash({**spec, "camera": camera, "distractors": []})
+
+
+def _pixels(points_obj, R_cam, center_cam, K):
+    """(n, 2) int pixel and (n,) z of object-frame points."""
+    cam = points_obj @ np.asarray(R_cam).T + np.asarray(center_cam)
+    uv = cam @ np.asarray(K).T
+    return np.floor(uv[:, :2] / uv[:, 2:3]).astype(int), cam[:, 2]
+
+
+@pytest.mark.blender
+def test_a_puncture_is_a_dark_hole_in_the_render_where_the_damage_mask_says(punctured_release):
+    from conftest import read_plan
+    from PIL import Image
+
+    from parcel3d.bl.render import render_spec
+    from parcel3d.core.io import exr
+    from parcel3d.core.io.objio import read_obj
+    from parcel3d.core.layout import DEPTH, MASK, scene_dir_rel
+    from parcel3d.core.release.validate import check_record
+
+    specs = [s for s in read_plan(punctured_release) if s["target"]["damage"]["punctures"]]
+    assert specs and all("puncture" in s["target"]["damage"]["types"] for s in specs)
+
+    def up(s):  # how far the torn face looks up (a hole in the bottom face lies on the floor)
+        return float(_hole_world(s)[1][2])
+
+    spec = _looking_into_the_hole(max(specs, key=up))
+    assert up(spec) > -0.2
+    rec, _ = render_spec(spec, punctured_release)
+    ann = rec["annotations"][0]
+    assert ann["damage_types"] == ["impact", "puncture"]
+    assert check_record(punctured_release, rec["image"], ann) == []  # the mask agrees with a ray cast of the mesh
+    folder = punctured_release / scene_dir_rel(spec)
+    rgb = np.asarray(Image.open(folder / "rgb.png").convert("L"), float)
+    target = np.asarray(Image.open(folder / MASK)) == 1
+    damaged = np.asarray(Image.open(punctured_release / ann["damage_mask_path"])) == 1
+    depth = exr.read_depth(folder / DEPTH)
+    # our own look at the GT mesh: straight rays into the face, at the hole and around it
+    obj = read_obj(folder / "model" / "model.obj")
+    mesh = trimesh.Trimesh(obj.vertices, obj.faces, process=False)
+    hole = spec["target"]["damage"]["punctures"][0]
+    # the hole in the GT mesh's object frame (the annotation's box, whose axes are ordered L, H, W)
+    box = spec["target"]["box"]
+    R_box, c_box = np.asarray(box["R_world"], float), np.asarray(box["center_world"], float)
+    centre, normal = _hole_world(spec)
+    point, n, r = R_box.T @ (centre - c_box), R_box.T @ normal, hole["radius_m"]
+    b = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    b /= np.linalg.norm(b)
+    c = np.cross(n, b)
+    R_cam, center_cam = np.asarray(ann["R_cam"]), np.asarray(ann["center_cam"])
+    K = np.asarray(rec["image"]["K"])
+
+    def seen(offsets):
+        """Pixels of the first hits of rays along -n at in-face offsets, where the render sees that hit."""
+        starts = point + n * 0.2 + offsets[:, :1] * b + offsets[:, 1:] * c
+        hits, index, _ = mesh.ray.intersects_location(starts, np.tile(-n, (len(starts), 1)), multiple_hits=False)
+        px, z = _pixels(hits, R_cam, center_cam, K)
+        h, w = rgb.shape
+        ok = (px[:, 0] >= 0) & (px[:, 0] < w) & (px[:, 1] >= 0) & (px[:, 1] < h)
+        px, z, hits = px[ok], z[ok], hits[ok]
+        visible = np.abs(depth[px[:, 1], px[:, 0]] - z) < 0.003
+        return px[visible], ((point - hits) @ n)[visible]
+
+    grid = np.stack(np.meshgrid(np.linspace(-0.35, 0.35, 7), np.linspace(-0.35, 0.35, 7)), -1).reshape(-1, 2) * r
+    floor, sunk = seen(grid)
+    assert len(floor) >= 10 and (sunk >= 0.8 * hole["depth_m"]).all()  # the rays fall into a deep pocket
+    angles = np.linspace(0, 2 * np.pi, 16, endpoint=False)
+    ring, _ = seen(np.stack([np.cos(angles), np.sin(angles)], 1) * 2.2 * hole_reach(1.0) * r)
+    assert len(ring) >= 8
+    inside, around = rgb[floor[:, 1], floor[:, 0]], rgb[ring[:, 1], ring[:, 0]]
+    assert inside.mean() < 0.5 * np.median(around), (inside.mean(), np.median(around))  # a dark hole
+    assert damaged[floor[:, 1], floor[:, 0]].all() and target[floor[:, 1], floor[:, 0]].all()  # where the mask says
+    assert ann["damaged_pixels"] == int(damaged.sum()) > len(floor)
