@@ -246,3 +246,18 @@ def test_damage_panel_saves_a_preset(blender, sample_pack):
     assert saved["mechanism"] == "impact" and saved["impact"]["depth_rel"] == [pytest.approx(0.25)] * 2
     assert saved["impact"]["face"] == "+z" and saved["impact"]["tool"] == "tine"
     (user_folder("damage") / "tine_top.json").unlink()
+    # a puncture's chance to tear through, and a sequence's number of hits
+    settings.damage_preset = "puncture"
+    assert settings.damage_mechanism == "impact" and settings.damage_puncture == pytest.approx(1.0)
+    settings.damage_puncture = 0.5
+    assert bpy.ops.parcel3d.save_damage_preset(name="half_torn") == {"FINISHED"}
+    assert load("user:half_torn")["impact"]["puncture_p"] == pytest.approx(0.5)
+    (user_folder("damage") / "half_torn.json").unlink()
+    settings.damage_preset = "several_hits"
+    assert settings.damage_mechanism == "sequence" and settings.damage_hits == 3
+    settings.damage_hits = 2
+    assert bpy.ops.parcel3d.save_damage_preset(name="two_hits") == {"FINISHED"}
+    saved = load("user:two_hits")
+    assert saved["sequence"]["hits"] == [2, 2] and "_hits" not in json.loads(
+        (user_folder("damage") / "two_hits.json").read_text())
+    (user_folder("damage") / "two_hits.json").unlink()

@@ -10,6 +10,7 @@ from parcel3d.core import layout
 from parcel3d.core.catalog.entry import picked
 from parcel3d.core.config.recipe import DamageSettings, Recipe
 from parcel3d.core.damage.drop import check_preset, damage_item
+from parcel3d.core.damage.steps import passed_first_try
 from parcel3d.core.errors import ConfigError
 from parcel3d.core.io.hashing import stable_int
 from parcel3d.core.io.jsonfile import read_json_object
@@ -93,7 +94,7 @@ def run_damage(catalog_path: Path, variants_dir: Path, out: Path, preset_name: s
         done.append(record)
         if not record.get("skipped"):
             times.append(record["timing_s"])
-            first_try += len(record["attempts"]) == 1
+            first_try += passed_first_try(record)
     summary = {"built": len(times), "skipped": len(done) - len(times), "failed": failed,
                "first_try": first_try, "seconds": times, "total": len(items),
                "records": sorted(done, key=lambda r: r["k"])}

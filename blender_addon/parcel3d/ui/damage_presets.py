@@ -34,4 +34,7 @@ def with_overrides(preset: dict, settings) -> dict:
         out["impact"]["tool"] = settings.damage_tool
         out["impact"]["depth_rel"] = [settings.damage_depth] * 2
         out["impact"]["size_rel"] = [settings.damage_tool_size] * 2
+        out["impact"]["puncture_p"] = settings.damage_puncture
+    elif out["mechanism"] == "sequence":
+        out["sequence"]["hits"] = [settings.damage_hits] * 2
     return check_preset(out, "the Damage panel")

@@ -60,6 +60,9 @@ def _load_preset_values(self, context):
         self.damage_tool = section["tool"]
         self.damage_depth = mid(section["depth_rel"])
         self.damage_tool_size = mid(section["size_rel"])
+        self.damage_puncture = section["puncture_p"]
+    elif preset["mechanism"] == "sequence":
+        self.damage_hits = round(mid(section["hits"]))
 
 
 class PARCEL3D_PG_settings(bpy.types.PropertyGroup):
@@ -94,7 +97,8 @@ class PARCEL3D_PG_settings(bpy.types.PropertyGroup):
                                   description="Taubin smoothing passes")
     # crush and impact presets (the panel shows the chosen preset's mechanism)
     damage_mechanism: StringProperty(name="Mechanism", default="drop",
-                                     description="How the preset damages: drop, crush or impact (set by the preset)")
+                                     description="How the preset damages: drop, crush, impact or a sequence of hits "
+                                                 "(set by the preset)")
     damage_face: EnumProperty(name="Face", default="any", description="The loaded or hit face (box frame)",
                               items=[("any", "Any", "One of the six, at random"),
                                      ("largest", "Largest", "One of the two largest faces")] +
@@ -109,6 +113,10 @@ class PARCEL3D_PG_settings(bpy.types.PropertyGroup):
                                 description="How far the tool goes in, as a fraction of the box's shortest edge")
     damage_tool_size: FloatProperty(name="Tool Size", default=0.045, **_limits("impact.size_rel"),
                                     description="The tool's radius as a fraction of the box's longest edge")
+    damage_puncture: FloatProperty(name="Tear Through", default=0.0, min=0.0, max=1.0, subtype="FACTOR",
+                                   description="The chance the tool tears a hole (a puncture) into the dent")
+    damage_hits: IntProperty(name="Hits", default=3, **_limits("sequence.hits"),
+                             description="How many hits in a row (each drawn from the sequence preset's presets)")
 
     # Material panel
     cardboard_preset: EnumProperty(name="Board", items=_preset_items("cardboard"),

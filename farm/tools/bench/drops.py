@@ -19,6 +19,7 @@ from parcel3d.core import layout
 from parcel3d.core.config.manifest import load_recipe
 from parcel3d.core.config.presets import load_preset, shipped
 from parcel3d.core.damage.drop import check_preset, damage_item
+from parcel3d.core.damage.steps import passed_first_try
 from parcel3d.core.io.jsonfile import read_json_object
 
 from ...paths import DEMO_RECIPE
@@ -88,7 +89,7 @@ def bench_drops(out: Path, per_model: int = 3, presets: list[str] | None = None,
             row["n"] += 1
             if err is None:
                 row["within"] += 1
-                row["first"] += len(record["attempts"]) == 1
+                row["first"] += passed_first_try(record)
                 row["tries"].append(len(record["attempts"]))
             else:
                 row["failed"].append(f"{item['model']} variant {item['variant']['index']} "

@@ -93,7 +93,8 @@ def build(*, catalog: dict, variants: dict, damaged: list[dict], models: dict, b
             box_to_file=rec["obb"]["transform"],
             damage={"volume_ratio": rec["volume_ratio"], "impact_direction_box": rec["impact"]["direction"],
                     "impact_face": rec["impact"]["face"], "preset": rec["preset"],
-                    "types": list(rec.get("damage_types", ["drop"])), "punctures": list(rec.get("punctures", []))})
+                    "types": list(rec.get("damage_types", ["drop"])), "punctures": list(rec.get("punctures", [])),
+                    "hits": len(rec.get("hits") or [None])})
     board_split = splits.assign([f"{b['index']:04d}" for b in boards], seed, "board", fractions)
     for b in boards:
         n = f"{b['index']:04d}"

@@ -4,13 +4,13 @@ and by the add-on's panels for their min/max, so a preset can hold nothing a pan
 
 from __future__ import annotations
 
-from .values import PROB, Bool, Int, Num, Range, Str
+from .values import PROB, Bool, Int, Num, Range, Str, StrList
 
 _POS = Num(0.0, 1e6, lo_open=True)
 
 _FACE_CHOICES = ("any", "largest", "+x", "-x", "+y", "-y", "+z", "-z")
 DAMAGE = {
-    "mechanism": Str("text", ("drop", "crush", "impact")),
+    "mechanism": Str("text", ("drop", "crush", "impact", "sequence")),
     "template.cells_longest": Int(2, 80),
     "drop.orientation": Str("text", ("corner", "edge", "face", "any")),
     "drop.height_m": Range(Num(0.05, 10.0)),
@@ -40,6 +40,8 @@ DAMAGE = {
     "impact.volume_max": Num(0.0, 1.0, lo_open=True),
     "impact.puncture_p": PROB,
     "impact.puncture_radius_rel": Range(Num(0.01, 0.5)),
+    "sequence.hits": Range(Int(1, 6)),
+    "sequence.presets": StrList("preset"),
     "tracking.inlier_threshold_rel": Num(0.0, 1.0, lo_open=True),
     "tracking.iterations": Int(1, 100_000),
     "tracking.min_inlier_ratio": PROB,

@@ -43,6 +43,8 @@ def damage_key(item: dict, preset: dict, settings, seed: int) -> str:
     from ..io.hashing import content_key
 
     body = {k: v for k, v in preset.items() if not k.startswith("_")}
+    if preset.get("_hits"):  # a sequence: what its hits' presets say, not only their names
+        body["hits"] = {n: {k: v for k, v in p.items() if not k.startswith("_")} for n, p in preset["_hits"].items()}
     return content_key({"stage": DAMAGE_STAGE, "model": item["model"], "k": item["k"], "seed": int(seed),
                         "variant": item["variant"]["file"], "variant_sha256": item["variant_sha256"],
                         "texture_sha256": item["texture_sha256"], "obb": item["obb"], "preset": body,
@@ -71,6 +73,10 @@ def check_preset(preset: dict, source=None) -> dict:
                                 f"({checked[section]['approach_frames']}) must be below '{section}.frames' "
                                 f"({checked[section]['frames']}): the kept frames come after the approach")
     from .mechanisms import FACE_MARGIN_REL, hole_reach
+    from .sequence import hit_presets
+
+    if checked["mechanism"] == "sequence":
+        checked["_hits"] = hit_presets(checked, source)
 
     i = checked["impact"]
     if i["puncture_p"] > 0 and i["point_rel"] + hole_reach(i["puncture_radius_rel"][1]) > 0.5 - FACE_MARGIN_REL:

@@ -25,9 +25,10 @@ from ..io.objio import read_obj, write_obj
 from ..io.rounding import MEASURE, rounded
 from .drop import (DamageError, analyse, crossed_between_frames, damage_key, select_frame, sim_scale, volume,
                    volume_ratios)
-from .mechanisms import face_normal, mechanism_parameters, mechanism_window
+from .mechanisms import DAMAGE_TYPES, face_normal, mechanism_parameters, mechanism_window
 from .puncture import puncture
-from .sim_mesh import box_template, map_to_surface, transfer_uvs
+from .sequence import draw_hits, hit_seed
+from .sim_mesh import box_template, impact_side, map_to_surface, transfer_uvs
 
 
 def item_folder(out, item: dict) -> Path:
@@ -59,32 +60,34 @@ def damage_steps(item: dict, *, out, preset: dict, settings: DamageSettings, see
     rest = volume(template, faces)
     scale = sim_scale(extents, settings.sim_size_m)
     item_seed = stable_int(f"{seed}:{item['model']}:{item['k']}")
-    attempts, result, params, chosen = [], None, None, None
-    for attempt in range(settings.max_retries + 1):
-        params = mechanism_parameters(preset, item_seed, attempt, extents)
-        frames, ratios, selection, refine = yield from _simulate_attempt(simulate, template, faces, rest, params,
-                                                                         scale, settings, window, attempt)
-        if selection is None:
-            attempts.append({"attempt": attempt, "rejected": "no frame in the volume window",
-                             "min_ratio": round(min(ratios), 4), "final_ratio": round(ratios[-1], 4),
-                             "time_refine": refine})
-            continue
-        result, chosen, reason = _first_frame_passing_gates(template, faces, rest, frames, selection, extents,
-                                                            preset, settings, item_seed, params)
-        attempts.append({"attempt": attempt, "rejected": reason, "time_refine": refine})
-        if result is not None:
-            break
+    sequence = mechanism == "sequence"
+    names = draw_hits(preset, item_seed) if sequence else [preset["_name"]]
     variant_path = Path(item["folder"]) / item["variant"]["file"]
-    if result is None:
-        reasons = "; ".join(a["rejected"] + (f" (min {a['min_ratio']:g}, final {a['final_ratio']:g})"
-                                             if "min_ratio" in a else "") for a in attempts)
-        raise DamageError(variant_path, f"no usable {mechanism} after {len(attempts)} tries ({reasons}); volume "
-                                        f"window [{window[0]}, {window[1]}]")
+    start, hits, attempts = template, [], []
+    for h, name in enumerate(names):
+        hit = preset["_hits"][name] if sequence else preset
+        hit_window = mechanism_window(hit, settings)
+        result, chosen, params, tries = yield from _one_hit(simulate, template, faces, start, hit, settings, hit_window,
+                                                            hit_seed(item_seed, h), scale, extents, len(attempts))
+        attempts += [{**t, "hit": h} for t in tries] if sequence else tries
+        if result is None:
+            reasons = "; ".join(a["rejected"] + (f" (min {a['min_ratio']:g}, final {a['final_ratio']:g})"
+                                                 if "min_ratio" in a else "") for a in tries)
+            what = f"hit {h + 1} of {len(names)} ({name}): " if sequence else ""
+            raise DamageError(variant_path, f"{what}no usable {hit.get('mechanism', 'drop')} after {len(tries)} tries "
+                                            f"({reasons}); volume window [{hit_window[0]}, {hit_window[1]}]")
+        hits.append({"preset": name, "mechanism": hit.get("mechanism", "drop"), "params": params,
+                     "frame": chosen["frame"] + 1, "window": list(hit_window),
+                     # what this hit took from the volume it started with; volume_ratio: all hits so far
+                     "volume_ratio_hit": rounded(chosen["ratio"], MEASURE), "volume_ratio": result["volume_ratio"],
+                     "impact": _hit_side(start, result["vertices"]), "tries": len(tries)})
+        start = result["vertices"]
     cells = {"vertices": len(template), "faces": len(faces)}
     holes = []
-    if params.get("puncture"):
-        template, faces, result, hole = _tear(template, faces, rest, result, params)
-        holes.append(hole)
+    for h in hits:
+        if h["params"].get("puncture"):
+            template, faces, result, hole = _tear(template, faces, rest, result, h["params"])
+            holes.append(hole)
     # back to the variant's file frame, where its OBB is the original cuboid
     verts_file = result["vertices"] @ obb[:3, :3].T + obb[:3, 3]
     variant_obj = read_obj(variant_path)
@@ -104,20 +107,52 @@ def damage_steps(item: dict, *, out, preset: dict, settings: DamageSettings, see
               header="Parcel3D damaged parcel in the variant's frame; its original cuboid is the variant's box")
     if preview:
         render_preview(result["vertices"], faces, str(folder / "preview.png"))
+    last = hits[-1]
+    types = sorted({h["mechanism"] for h in hits}, key=DAMAGE_TYPES.index) + (["puncture"] if holes else [])
     record = {"key": key, "model": item["model"], "variant": item["variant"]["index"], "k": item["k"], "seed": seed,
-              "preset": preset["_name"], "mechanism": mechanism,
-              "damage_types": [mechanism] + (["puncture"] if holes else []), "window": list(window),
-              "variant_file": item["variant"]["file"],
-              # the Blender frame number (frame 1 is the first simulated frame)
-              "frame": chosen["frame"] + 1, "volume_ratio_frame": rounded(chosen["ratio"], MEASURE),
+              "preset": preset["_name"], "mechanism": mechanism, "damage_types": types,
+              "window": None if sequence else list(window), "variant_file": item["variant"]["file"],
+              # the Blender frame number (frame 1 is the first simulated frame); of the last hit in a sequence
+              "frame": last["frame"], "volume_ratio_frame": last["volume_ratio_hit"],
               "volume_ratio": result["volume_ratio"], "pose": result["pose"], "inlier_ratio": result["inlier_ratio"],
               "residual_m": result["residual_m"], "impact": result["impact"], "max_bulge": result["max_bulge"],
-              "params": params, "attempts": attempts, "extents_m": extents.tolist(), "obb": item["obb"],
+              "params": {"mechanism": "sequence", "hits": names} if sequence else last["params"],
+              "attempts": attempts, "extents_m": extents.tolist(), "obb": item["obb"],
               # the drop ran with the longest edge at sim_size_m (scale), at fps frames per second
               "sim": {"scale": rounded(scale, MEASURE), "fps": settings.sim_fps * attempts[-1]["time_refine"]},
-              "template": cells, "punctures": holes}
+              "template": cells, "punctures": holes, "hits": hits if sequence else None}
     outputs = ["model.obj", "model.mtl"] + ([texture] if texture else [])
     return write_record(record_path, record, outputs)
+
+
+def _hit_side(before: np.ndarray, after: np.ndarray) -> dict:
+    """Where one hit moved the board most (box frame): its impact side, as ``analyse`` records it."""
+    side = impact_side(before, after)
+    return {"direction": [round(x, 6) for x in side["direction"]], "face": side["face"],
+            "max_displacement_m": round(side["max_residual_m"], 6)}
+
+
+def _one_hit(simulate, template, faces, start, preset, settings, window, item_seed, scale, extents, first_attempt):
+    """One drop, crush or impact of ``start`` (the template, or the shape an earlier hit left), with
+    derived-seed retries and the gates. A generator yielding progress; returns ``(result, chosen,
+    params, tries)``, result and chosen None when no try passed."""
+    start_volume = volume(start, faces)  # the window applies to what this hit takes from it
+    tries, result, params, chosen = [], None, None, None
+    for attempt in range(settings.max_retries + 1):
+        params = mechanism_parameters(preset, item_seed, attempt, extents)
+        frames, ratios, selection, refine = yield from _simulate_attempt(
+            simulate, start, faces, start_volume, params, scale, settings, window, first_attempt + attempt)
+        if selection is None:
+            tries.append({"attempt": attempt, "rejected": "no frame in the volume window",
+                          "min_ratio": round(min(ratios), 4), "final_ratio": round(ratios[-1], 4),
+                          "time_refine": refine})
+            continue
+        result, chosen, reason = _first_frame_passing_gates(template, faces, start_volume, frames, selection, extents,
+                                                            preset, settings, item_seed, params)
+        tries.append({"attempt": attempt, "rejected": reason, "time_refine": refine})
+        if result is not None:
+            break
+    return result, chosen, params, tries
 
 
 def _tear(template, faces, rest, result, params):
@@ -191,6 +226,11 @@ def _first_frame_passing_gates(template, faces, rest, frames, selection, extents
             return result, {"frame": frame, "ratio": float(volume(frames[frame], faces) / rest)}, None
     tried = min(len(selection.candidates), MAX_GATED_FRAMES)
     return None, None, f"{min(failures)[2]} (best of {tried} frame{'s' * (tried > 1)} in the window)"
+
+
+def passed_first_try(record: dict) -> bool:
+    """Every hit of a damage record passed at its first try (a sequence has one try per hit then)."""
+    return len(record["attempts"]) == len(record.get("hits") or [None])
 
 
 def run_to_end(steps) -> dict:

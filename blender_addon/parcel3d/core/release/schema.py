@@ -205,6 +205,8 @@ RECORDS: dict[str, Record] = {r.kind: r for r in (
         _k("types", "array", "", "what made the damage: the mechanism (`drop`, `crush` or `impact`), and "
            "`puncture` when an impact tore through the board", items="string"),
         _k("punctures", "array", "", "the holes torn into the box, empty for none", items="puncture"),
+        _k("hits", "integer", "", "how many drops, crushes or impacts made the damage one after the other (a "
+           "`sequence` preset: 2-4; else 1)"),
         _k("impact_direction_world", "array", "unit vector, world (Z up)", "direction from the box centre to the "
            "impact side", shape=(3,), items="number"),
         _k("impact_azimuth_deg", "number", "degrees [0, 360), world", "azimuth of that direction (from +X towards "
