@@ -178,7 +178,7 @@ def _pixels(points_obj, R_cam, center_cam, K):
 
 
 @pytest.mark.blender
-def test_a_puncture_is_a_dark_hole_in_the_render_where_the_damage_mask_says(punctured_release):
+def test_a_puncture_is_a_dark_hole_in_the_render_where_the_damage_mask_says(punctured_release, tmp_path):
     from conftest import read_plan
     from PIL import Image
 
@@ -241,3 +241,17 @@ def test_a_puncture_is_a_dark_hole_in_the_render_where_the_damage_mask_says(punc
     assert inside.mean() < 0.5 * np.median(around), (inside.mean(), np.median(around))  # a dark hole
     assert damaged[floor[:, 1], floor[:, 0]].all() and target[floor[:, 1], floor[:, 0]].all()  # where the mask says
     assert ann["damaged_pixels"] == int(damaged.sum()) > len(floor)
+    # the datasheet sums up the damage: what made it, and the diversity of the damaged models
+    from farm.release.datasheet import write_datasheet
+
+    sheet = write_datasheet(punctured_release, [rec], into=tmp_path).read_text()
+    damage = sheet[sheet.index("## Damage"):sheet.index("## Software")]
+    assert "| made by `puncture` | 1 |" in damage and "| made by `impact` | 1 |" in damage
+    assert "| 1 hit | 1 |" in damage and "1 damaged models used, spread 0.000" in damage
+    # validate's ray cast catches a mask that lies: the damaged pixels cleared, the count made to match
+    Image.fromarray(np.zeros_like(damaged, np.uint8)).save(punctured_release / ann["damage_mask_path"])
+    problems = check_record(punctured_release, rec["image"], {**ann, "damaged_pixels": 0})
+    assert len(problems) == 1 and "disagree with a ray cast of the GT mesh" in problems[0], problems
+    Image.fromarray(target.astype(np.uint8) * 2).save(punctured_release / ann["damage_mask_path"])
+    problems = check_record(punctured_release, rec["image"], ann)
+    assert any("holds values [2]" in p for p in problems) and any("damaged_pixels" in p for p in problems)

@@ -75,7 +75,7 @@ def dispatch(args) -> int:
         elif args.what == "drops":
             from ..tools.bench.drops import bench_drops
 
-            bench_drops(args.out, args.per_model, args.preset, args.workers, fresh=not args.reuse)
+            bench_drops(args.out, args.per_model, args.preset, args.workers, fresh=not args.reuse, sheet=args.sheet)
         elif args.what == "look":
             bench.bench_look(args.out)
         elif args.what == "envmap":

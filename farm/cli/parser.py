@@ -339,6 +339,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "0: all; default: %(default)s)")
     p.add_argument("--preset", action="append", default=None,
                    help="bench drops: a shipped damage preset (repeatable; default: every one)")
+    p.add_argument("--sheet", type=Path, default=None, metavar="JPG",
+                   help="bench drops: also write a picture of every preset's results on four sample-pack boxes "
+                        "(each turned with its damaged face up; e.g. docs/damage_mechanisms.jpg)")
     p.add_argument("--reuse", action="store_true",
                    help="bench drops: keep finished results (rates from their recorded tries; wall times then "
                         "count only what was simulated again)")

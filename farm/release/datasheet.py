@@ -9,6 +9,7 @@ from pathlib import Path
 
 from parcel3d import __version__
 from parcel3d.core import layout
+from parcel3d.core.errors import Parcel3DError
 from parcel3d.core.io.atomic import write_text_atomic
 from parcel3d.core.config.devices import describe
 from parcel3d.core.io.jsonfile import read_json_object
@@ -76,6 +77,42 @@ def _other_assets(shipped: dict) -> list[str]:
     return lines if len(lines) > 3 else []
 
 
+def _damage_rows(release: Path, records: list[dict]) -> list[str]:
+    """The damage of the release's damaged targets: what made it, holes and hits, damage masks, and the
+    diversity of the damaged models used (the spread of ``farm damage-report``)."""
+    from parcel3d.core.analysis.patterns import signature, spread
+
+    from ..analysis.release_io import load_damaged_model
+
+    damaged = [r for r in records if r["spec"]["target"]["damage"] is not None]
+    if not damaged:
+        return ["No damaged parcels."]
+    types = Counter(t for r in damaged for t in r["spec"]["target"]["damage"]["types"])
+    hits = Counter(r["spec"]["target"]["damage"]["hits"] for r in damaged)
+    presets = Counter(r["spec"]["target"]["damage"]["preset"] for r in damaged)
+    models = sorted({r["spec"]["target"]["asset"] for r in damaged})
+    signatures = []
+    for asset in models:  # damaged:<model>/<k> -> assets/damaged/<model>/<k>/
+        try:
+            m = load_damaged_model(release / layout.DAMAGED / asset.removeprefix("damaged:"))
+        except (Parcel3DError, OSError, ValueError):  # an unreadable model is validate's finding, not the datasheet's
+            continue
+        signatures.append(signature(m.vertices, m.faces, m.extents))
+    lines = ["| | damaged images |", "| --- | --- |"]
+    lines += [f"| made by `{t}` | {n} |" for t, n in sorted(types.items())]
+    lines += [f"| {k} hit{'s' * (k > 1)} | {n} |" for k, n in sorted(hits.items())]
+    lines += [f"| preset `{p}` | {n} |" for p, n in sorted(presets.items())]
+    masked = [a for r in damaged for a in r["annotations"] if a.get("damage_mask_path")]
+    if masked:
+        share = sum(a["damaged_pixels"] for a in masked) / max(1, sum(a["area"] for a in masked))
+        lines.append(f"| damage masks (`damage_mask.png`) | {len(masked)}: {100 * share:.0f}% of the visible "
+                     f"damaged parcels' pixels lie > 3 mm from their cuboid |")
+    lines += ["", f"Diversity: {len(models)} damaged models used, spread {spread(signatures):.3f} (the mean pairwise "
+                  "distance of their deformation signatures, the same figure as `farm damage-report`; drops alone "
+                  "score lower than a mix of mechanisms, see docs/damage.md)."]
+    return lines
+
+
 def write_datasheet(release: Path, records: list[dict], into: Path | None = None) -> Path:
     release = Path(release)
     specs = [r["spec"] for r in records]
@@ -132,6 +169,7 @@ def write_datasheet(release: Path, records: list[dict], into: Path | None = None
               "Sampled and measured per scene, against the target ranges of this release's recipe "
               "(`specs/manifest.json`, `specs/scene_preset.json`); plots in `stats/`.", "",
               *_distribution_rows(release, records), "",
+              "## Damage", "", *_damage_rows(release, records), "",
               "## Software", "", f"Blender: {', '.join(b for b in blender if b) or 'unknown'}", "",
               "Render devices: " + ", ".join(f"{d} ({n} images)" for d, n in sorted(devices.items())) + "; pixels "
               "are reproducible per device kind (the same spec on the same kind of device gives the same image)", "",

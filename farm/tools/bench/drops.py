@@ -56,9 +56,10 @@ def drop_items(catalog: dict, variants_dir: Path, per_model: int) -> list[dict]:
 
 
 def bench_drops(out: Path, per_model: int = 3, presets: list[str] | None = None, workers: int = 2,
-                fresh: bool = True) -> dict:
+                fresh: bool = True, sheet: Path | None = None) -> dict:
     """Run every preset on ``per_model`` variants of every sample-pack model; print the rates (from
-    each result's recorded tries, so ``fresh=False`` reuses finished results)."""
+    each result's recorded tries, so ``fresh=False`` reuses finished results). ``sheet``: also write
+    a picture of every preset's results on four boxes there (:mod:`.drops_sheet`)."""
     from ...progress import parallel_map
     from ...stages.catalog import run_catalog
     from ...stages.damage import damage_one
@@ -96,6 +97,10 @@ def bench_drops(out: Path, per_model: int = 3, presets: list[str] | None = None,
                                      f"{[round(x, 3) for x in item['variant']['extents_m']]}")
         table[name] = {"rows": rows, "wall_s": time.perf_counter() - t0}
     _print(table, len(items), recipe.damage.max_retries + 1, recipe.damage.sim_size_m)
+    if sheet is not None:
+        from .drops_sheet import write_sheet
+
+        print(f"sheet: {write_sheet(out / 'damaged', items, list(presets or shipped('damage')), sheet, workers=workers)}")
     if presets is None:
         table["diversity"] = _diversity(out / "damaged", items, int(recipe.seed), workers)
     return table
