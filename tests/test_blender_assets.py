@@ -261,3 +261,11 @@ def test_damage_panel_saves_a_preset(blender, sample_pack):
     assert saved["sequence"]["hits"] == [2, 2] and "_hits" not in json.loads(
         (user_folder("damage") / "two_hits.json").read_text())
     (user_folder("damage") / "two_hits.json").unlink()
+    # surface marks on any preset
+    settings.damage_preset = "wet_scuffed"
+    assert settings.damage_mechanism == "surface" and settings.damage_water == pytest.approx(0.6)
+    settings.damage_scuff = 0.0
+    assert bpy.ops.parcel3d.save_damage_preset(name="wet_only") == {"FINISHED"}
+    saved = load("user:wet_only")["surface"]
+    assert saved["scuff_p"] == 0.0 and saved["water_p"] == pytest.approx(0.6) and saved["scuffs"] == [1, 3]
+    (user_folder("damage") / "wet_only.json").unlink()

@@ -232,7 +232,7 @@ def test_mechanism_presets_and_weights_fail_in_one_line(tmp_path, monkeypatch):
     monkeypatch.setenv("PARCEL3D_USER_PRESETS", str(users))
     bad = users / "damage" / "melt.json"
     bad.write_text(json.dumps({"mechanism": "melt"}))
-    with pytest.raises(ConfigError, match=r"melt\.json: 'mechanism' must be one of drop, crush, impact, sequence, got 'melt'"):
+    with pytest.raises(ConfigError, match=r"melt\.json: 'mechanism' must be one of drop, crush, impact, sequence, surface, got 'melt'"):
         load_preset("damage", "user:melt")
     bad.write_text(json.dumps({"mechanism": "impact", "impact": {"volume_min": 0.99, "volume_max": 0.95}}))
     with pytest.raises(ConfigError, match=r"'impact.volume_min' \(0.99\) is above 'impact.volume_max'"):

@@ -136,37 +136,52 @@ def test_the_puncture_preset_on_a_real_size_box_tears_where_asked(sample_catalog
 
 @pytest.fixture(scope="module")
 def punctured_release(demo_recipe, tmp_path_factory):
-    """A planned release whose damaged models are all punctured (the ``puncture`` preset by weight)."""
+    """A planned release whose damaged models are punctured or wet and scuffed (the ``puncture`` and
+    ``wet_scuffed`` presets by weight, two damaged models per picked model)."""
     pytest.importorskip("bpy", reason="bpy is not installed")
     from conftest import plan_release, tiny_manifest
 
     m = tiny_manifest(demo_recipe, width=320, height=240, samples=16)
-    m = m.with_values({"scenes.damaged_fraction": 1.0, "scenes.per_group": 2, "damage.per_model": 1,
-                       "damage.mechanisms": {"puncture": 1.0}, "textures.count": 3, "textures.size": 32})
+    m = m.with_values({"scenes.damaged_fraction": 1.0, "scenes.per_group": 2, "damage.per_model": 2,
+                       "damage.mechanisms": {"puncture": 0.5, "wet_scuffed": 0.5}, "textures.count": 3,
+                       "textures.size": 32})
     return plan_release(tmp_path_factory.mktemp("punctured") / "rel", m)
 
 
-def _hole_world(spec: dict) -> tuple[np.ndarray, np.ndarray]:
-    """The first puncture's centre and its face's outward normal in the world. Its record is in the
-    model's box frame (``texture.box_to_file``: the damaged model's OBB), placed by the target's matrix."""
-    hole = spec["target"]["damage"]["punctures"][0]
+def _on_face_world(spec: dict, point_box, face: str) -> tuple[np.ndarray, np.ndarray]:
+    """A point of the damaged model's box frame (``texture.box_to_file``: its OBB, where punctures and
+    marks are recorded) and that face's outward normal, in the world (placed by the target's matrix)."""
     to_world = np.asarray(spec["target"]["matrix"], float) @ np.asarray(spec["texture"]["box_to_file"], float)
-    centre = to_world[:3, :3] @ np.asarray(hole["point_box_m"]) + to_world[:3, 3]
-    normal = to_world[:3, :3] @ face_normal(hole["face"])
+    centre = to_world[:3, :3] @ np.asarray(point_box, float) + to_world[:3, 3]
+    normal = to_world[:3, :3] @ face_normal(face)
     return centre, normal / np.linalg.norm(normal)
 
 
-def _looking_into_the_hole(spec: dict) -> dict:
-    """``spec`` without distractors, its camera 0.45 m out along the torn face's normal, 8 degrees off
-    axis, looking at the hole's centre (the planner aims at the whole parcel, rarely into a hole)."""
+def _hole_world(spec: dict) -> tuple[np.ndarray, np.ndarray]:
+    """The first puncture's centre and its face's outward normal in the world."""
+    hole = spec["target"]["damage"]["punctures"][0]
+    return _on_face_world(spec, hole["point_box_m"], hole["face"])
+
+
+def _mark_world(spec: dict) -> tuple[np.ndarray, np.ndarray]:
+    """The first surface mark's centre and its face's outward normal in the world."""
+    mark = spec["target"]["damage"]["surface"][0]
+    axis = "xyz".index(mark["face"][1])
+    point = face_normal(mark["face"]) * np.asarray(spec["texture"]["extents"]) / 2
+    point[(axis + 1) % 3], point[(axis + 2) % 3] = mark["centre_m"]
+    return _on_face_world(spec, point, mark["face"])
+
+
+def _looking_at(spec: dict, centre: np.ndarray, normal: np.ndarray, distance: float = 0.45) -> dict:
+    """``spec`` without distractors, its camera ``distance`` out along ``normal``, 8 degrees off axis,
+    looking at ``centre`` (the planner aims at the whole parcel, rarely into a hole or at a stain)."""
     from conftest import rehash
 
     from parcel3d.core.geometry.camera import look_at
 
-    centre, normal = _hole_world(spec)
     side = np.cross(normal, [0.0, 0.0, 1.0] if abs(normal[2]) < 0.9 else [1.0, 0.0, 0.0])
     view = normal * np.cos(np.radians(8)) + side / np.linalg.norm(side) * np.sin(np.radians(8))
-    camera = {**spec["camera"], "matrix": look_at(centre + 0.45 * view, centre).tolist()}
+    camera = {**spec["camera"], "matrix": look_at(centre + distance * view, centre).tolist()}
     return rehash({**spec, "camera": camera, "distractors": []})
 
 
@@ -194,7 +209,7 @@ def test_a_puncture_is_a_dark_hole_in_the_render_where_the_damage_mask_says(punc
     def up(s):  # how far the torn face looks up (a hole in the bottom face lies on the floor)
         return float(_hole_world(s)[1][2])
 
-    spec = _looking_into_the_hole(max(specs, key=up))
+    spec = _looking_at(max(specs, key=up), *_hole_world(max(specs, key=up)))
     assert up(spec) > -0.2
     rec, _ = render_spec(spec, punctured_release)
     ann = rec["annotations"][0]
@@ -252,6 +267,85 @@ def test_a_puncture_is_a_dark_hole_in_the_render_where_the_damage_mask_says(punc
     Image.fromarray(np.zeros_like(damaged, np.uint8)).save(punctured_release / ann["damage_mask_path"])
     problems = check_record(punctured_release, rec["image"], {**ann, "damaged_pixels": 0})
     assert len(problems) == 1 and "disagree with a ray cast of the GT mesh" in problems[0], problems
-    Image.fromarray(target.astype(np.uint8) * 2).save(punctured_release / ann["damage_mask_path"])
+    Image.fromarray(target.astype(np.uint8) * 4).save(punctured_release / ann["damage_mask_path"])
     problems = check_record(punctured_release, rec["image"], ann)
-    assert any("holds values [2]" in p for p in problems) and any("damaged_pixels" in p for p in problems)
+    assert any("holds values [4]" in p for p in problems) and any("damaged_pixels" in p for p in problems)
+    Image.fromarray(damaged.astype(np.uint8) * 2).save(punctured_release / ann["damage_mask_path"])
+    problems = check_record(punctured_release, rec["image"], ann)
+    assert any("surface-damage pixels on a target with no surface marks" in p for p in problems), problems
+
+
+def test_surface_marks_are_seeded_on_the_box_and_the_wet_board_stays_within_3_mm():
+    from parcel3d.core.damage.surface import sample_marks, wet_board
+    from parcel3d.core.geometry.cuboid import surface_distance
+
+    preset = check_preset(load_preset("damage", "wet_scuffed"))
+    drawn = [sample_marks(np.random.default_rng(s), preset["surface"], BOX, force=True) for s in range(60)]
+    assert all(drawn) and drawn == [sample_marks(np.random.default_rng(s), preset["surface"], BOX, force=True)
+                                    for s in range(60)]
+    kinds = {m["kind"] for d in drawn for m in d}
+    assert kinds == {"water", "scuff"}
+    assert sample_marks(np.random.default_rng(0), {**preset["surface"], "water_p": 0.0, "scuff_p": 0.0}, BOX) == []
+    water = next(m for d in drawn for m in d if m["kind"] == "water")
+    v, f = box_template(BOX, 40)
+    wet = wet_board(v, v, BOX, [water], cell=float(BOX.max()) / 40)
+    moved = np.linalg.norm(wet - v, axis=1)
+    assert moved.max() > 5e-4  # the board is wavy and swollen under the stain ...
+    assert surface_distance(wet, BOX / 2).max() < 0.003  # ... by less than the damage mask's 3 mm
+    axis = "xyz".index(water["face"][1])
+    assert np.allclose(moved[~np.isclose(np.abs(v[:, axis]), BOX[axis] / 2)], 0.0)  # only its own face moves
+    _closed(wet, f)
+
+
+@pytest.mark.blender
+def test_water_stains_and_scuffs_render_where_the_damage_mask_says(punctured_release):
+    from conftest import read_plan
+    from PIL import Image
+
+    from parcel3d.bl.render import render_spec
+    from parcel3d.core.damage.surface import marks_at
+    from parcel3d.core.geometry.cuboid import surface_distance
+    from parcel3d.core.io.objio import read_obj
+    from parcel3d.core.layout import MASK, scene_dir_rel
+    from parcel3d.core.look.surface_texture import nearest_face
+    from parcel3d.core.release.damage_mask_check import ray_cast
+    from parcel3d.core.release.validate import check_record
+    from parcel3d.core.scenes.damage_mask import SHAPE, SURFACE, object_to_model_box
+
+    specs = [s for s in read_plan(punctured_release) if s["target"]["damage"]["surface"]
+             and s["target"]["damage"]["surface"][0]["kind"] == "water"]
+    assert specs, "no planned scene has a water stain"
+    base = max(specs, key=lambda s: float(_mark_world(s)[1][2]))
+    spec = _looking_at(base, *_mark_world(base), distance=0.6)
+    rec, _ = render_spec(spec, punctured_release)
+    ann = rec["annotations"][0]
+    assert "water" in ann["damage_types"] and ann["damage"]["hits"] == 0
+    assert check_record(punctured_release, rec["image"], ann) == []
+    folder = punctured_release / scene_dir_rel(spec)
+    obj = read_obj(folder / "model" / "model.obj")
+    dims = np.asarray(ann["dimensions"])
+    # the GT mesh keeps its shape: wavy board and swollen edges stay within 3 mm of the cuboid
+    assert surface_distance(obj.vertices, np.array([dims[2], dims[1], dims[0]]) / 2).max() < 0.003
+    rgb = np.asarray(Image.open(folder / "rgb.png").convert("L"), float)
+    target = np.asarray(Image.open(folder / MASK)) == 1
+    dmask = np.asarray(Image.open(punctured_release / ann["damage_mask_path"]))
+    assert not (dmask & SHAPE).any() and (dmask & SURFACE).any()
+    # our own reading: cast the pixels' rays on the GT mesh, and ask the marks what lies where they hit
+    ys, xs = np.nonzero(target)
+    index, hits = ray_cast(obj.vertices, obj.faces, rec["image"]["K"], ann["R_cam"], ann["center_cam"], ys, xs)
+    m = object_to_model_box(spec)
+    q = hits @ m[:3, :3].T + m[:3, 3]
+    faces = nearest_face(q, spec["texture"]["extents"])
+    darken, pale = marks_at(q, faces, spec["target"]["damage"]["surface"])
+    stained = darken < 0.9
+    face = faces[stained][0] if stained.any() else -1
+    dry = (darken == 1.0) & (pale == 0.0) & (faces == face)
+    assert stained.sum() >= 30 and dry.sum() >= 30, (stained.sum(), dry.sum())
+    yi, xi = ys[index], xs[index]
+    lum_wet, lum_dry = rgb[yi[stained], xi[stained]].mean(), rgb[yi[dry], xi[dry]].mean()
+    assert lum_wet < 0.9 * lum_dry, (lum_wet, lum_dry)  # a stain is darker than the dry board beside it
+    assert (dmask[yi[stained], xi[stained]] & SURFACE).mean() > 0.97  # where the mask says
+    # validate catches a mask that lost its surface bits
+    Image.fromarray((dmask & SHAPE).astype(np.uint8)).save(punctured_release / ann["damage_mask_path"])
+    problems = check_record(punctured_release, rec["image"], {**ann, "damaged_pixels": int((dmask & SHAPE > 0).sum())})
+    assert any("water stain or a scuff" in p for p in problems), problems

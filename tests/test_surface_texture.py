@@ -240,3 +240,38 @@ def test_rasterize_uv_equals_drawing_each_triangle_in_turn():
     ref_tri, ref_bary = _rasterize_uv_one_by_one(uvs, faces, size)
     assert (tri >= 0).sum() > 100 and len(np.unique(tri)) > 8  # not vacuous: most triangles drawn
     assert np.array_equal(tri, ref_tri) and np.array_equal(bary, ref_bary)  # bit for bit
+
+
+def test_water_stains_and_scuffs_are_painted_where_they_lie_on_the_face():
+    from parcel3d.core.damage.surface import STAIN_RAGGED
+
+    verts, faces, uvs, maps = _box_mesh()
+    base = np.full((SIZE, SIZE, 3), 0.5)  # a printed face's mid tone
+    stain = {"kind": "water", "face": "+z", "centre_m": [0.05, -0.02], "radius_m": 0.06, "darken": 0.6, "seed": 1}
+    scuff = {"kind": "scuff", "face": "+x", "centre_m": [0.0, 0.0], "length_m": 0.2, "width_m": 0.04,
+             "angle_deg": 0.0, "strength": 0.5, "seed": 2}
+    texture, covered = paint(verts, faces, uvs, faces, np.eye(4), EXTENTS, (SIZE, SIZE), base=base,
+                             marks=[stain, scuff])
+    ys, xs = np.mgrid[0:SIZE, 0:SIZE]
+    uv = np.stack([(xs + 0.5) / SIZE, 1 - (ys + 0.5) / SIZE], axis=-1).reshape(-1, 2)
+
+    def on_face(face):
+        """Texels of a face's island and their 3D points, by the test's own island maps."""
+        origin, A = maps[face]
+        fu = (uv - origin) @ np.linalg.inv(A).T
+        w, h = face_extents(EXTENTS, face)
+        inside = ((np.abs(fu[:, 0]) < w / 2 - 2 / SIZE) & (np.abs(fu[:, 1]) < h / 2 - 2 / SIZE)).reshape(SIZE, SIZE)
+        points = np.array([_face_point(face, u, v) for u, v in fu.reshape(-1, 2)]).reshape(SIZE, SIZE, 3)
+        return inside & covered, points
+
+    top, p = on_face("+z")
+    r = np.hypot(p[..., 0] - 0.05, p[..., 1] + 0.02)  # +z: the face's first axis is x, its second y
+    core = top & (r < 0.06 * (1 - STAIN_RAGGED) * 0.95)
+    dry = top & (r > 0.06 * (1 + STAIN_RAGGED) * 1.05)
+    assert core.sum() > 100 and dry.sum() > 100
+    assert np.allclose(texture[core], 0.5 * 0.6) and np.allclose(texture[dry], 0.5)
+    side, p = on_face("+x")  # +x: the face's first axis is y, its second z; the scuff runs along y
+    middle = side & (np.abs(p[..., 1]) < 0.03) & (np.abs(p[..., 2]) < 0.006)
+    away = side & (np.abs(p[..., 2]) > 0.03)
+    assert middle.sum() > 10 and (texture[middle].mean(-1) > 0.5 + 0.02).all()  # rubbed paler
+    assert np.allclose(texture[away], 0.5)

@@ -93,8 +93,9 @@ class PARCEL3D_PT_damage(_SidebarPanel, bpy.types.Panel):
                "impact": ("damage_face", "damage_tool", "damage_depth", "damage_tool_size", "damage_puncture"),
                "sequence": ("damage_hits",)}
         # a sequence's hits keep their own presets' board and smoothing; it sets their number and resolution
-        common = ("damage_cells",) if settings.damage_mechanism == "sequence" else (
-            "damage_mass", "damage_pressure", "damage_bending", "damage_stiffness", "damage_cells", "damage_smoothing")
+        common = {"sequence": ("damage_cells",), "surface": ()}.get(settings.damage_mechanism, (
+            "damage_mass", "damage_pressure", "damage_bending", "damage_stiffness", "damage_cells", "damage_smoothing"))
+        common = ("damage_water", "damage_scuff") + common
         for name in own.get(settings.damage_mechanism, ()) + common:
             col.prop(settings, name)
         layout.operator("parcel3d.simulate_damage", icon="PHYSICS")

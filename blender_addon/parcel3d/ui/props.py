@@ -51,6 +51,7 @@ def _load_preset_values(self, context):
     self.damage_cells = preset["template"]["cells_longest"]
     self.damage_smoothing = preset["smoothing"]["iterations"]
     self.damage_mechanism = preset["mechanism"]
+    self.damage_water, self.damage_scuff = preset["surface"]["water_p"], preset["surface"]["scuff_p"]
     section = preset.get(preset["mechanism"], {})
     if preset["mechanism"] == "crush":
         self.damage_face = section["face"]
@@ -97,8 +98,8 @@ class PARCEL3D_PG_settings(bpy.types.PropertyGroup):
                                   description="Taubin smoothing passes")
     # crush and impact presets (the panel shows the chosen preset's mechanism)
     damage_mechanism: StringProperty(name="Mechanism", default="drop",
-                                     description="How the preset damages: drop, crush, impact or a sequence of hits "
-                                                 "(set by the preset)")
+                                     description="How the preset damages: drop, crush, impact, a sequence of hits or "
+                                                 "surface marks alone (set by the preset)")
     damage_face: EnumProperty(name="Face", default="any", description="The loaded or hit face (box frame)",
                               items=[("any", "Any", "One of the six, at random"),
                                      ("largest", "Largest", "One of the two largest faces")] +
@@ -117,6 +118,10 @@ class PARCEL3D_PG_settings(bpy.types.PropertyGroup):
                                    description="The chance the tool tears a hole (a puncture) into the dent")
     damage_hits: IntProperty(name="Hits", default=3, **_limits("sequence.hits"),
                              description="How many hits in a row (each drawn from the sequence preset's presets)")
+    damage_water: FloatProperty(name="Water Stain", default=0.0, min=0.0, max=1.0, subtype="FACTOR",
+                                description="The chance of a water stain (darker, wavy board with a tide line)")
+    damage_scuff: FloatProperty(name="Scuffs", default=0.0, min=0.0, max=1.0, subtype="FACTOR",
+                                description="The chance of 1-3 scuffs (pale streaks where the print is rubbed off)")
 
     # Material panel
     cardboard_preset: EnumProperty(name="Board", items=_preset_items("cardboard"),

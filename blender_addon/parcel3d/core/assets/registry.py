@@ -94,7 +94,8 @@ def build(*, catalog: dict, variants: dict, damaged: list[dict], models: dict, b
             damage={"volume_ratio": rec["volume_ratio"], "impact_direction_box": rec["impact"]["direction"],
                     "impact_face": rec["impact"]["face"], "preset": rec["preset"],
                     "types": list(rec.get("damage_types", ["drop"])), "punctures": list(rec.get("punctures", [])),
-                    "hits": len(rec.get("hits") or [None])})
+                    "hits": len(rec.get("hits") or [None]) if rec.get("mechanism") != "surface" else 0,
+                    "surface": list(rec.get("surface", []))})
     board_split = splits.assign([f"{b['index']:04d}" for b in boards], seed, "board", fractions)
     for b in boards:
         n = f"{b['index']:04d}"

@@ -10,7 +10,7 @@ _POS = Num(0.0, 1e6, lo_open=True)
 
 _FACE_CHOICES = ("any", "largest", "+x", "-x", "+y", "-y", "+z", "-z")
 DAMAGE = {
-    "mechanism": Str("text", ("drop", "crush", "impact", "sequence")),
+    "mechanism": Str("text", ("drop", "crush", "impact", "sequence", "surface")),
     "template.cells_longest": Int(2, 80),
     "drop.orientation": Str("text", ("corner", "edge", "face", "any")),
     "drop.height_m": Range(Num(0.05, 10.0)),
@@ -42,6 +42,10 @@ DAMAGE = {
     "impact.puncture_radius_rel": Range(Num(0.01, 0.5)),
     "sequence.hits": Range(Int(1, 6)),
     "sequence.presets": StrList("preset"),
+    "surface.water_p": PROB,
+    "surface.scuff_p": PROB,
+    "surface.water_radius_rel": Range(Num(0.05, 1.0)),
+    "surface.scuffs": Range(Int(1, 8)),
     "tracking.inlier_threshold_rel": Num(0.0, 1.0, lo_open=True),
     "tracking.iterations": Int(1, 100_000),
     "tracking.min_inlier_ratio": PROB,

@@ -18,8 +18,9 @@ from scipy.spatial.transform import Rotation
 from .drop import drop_parameters
 
 MECHANISMS = ("drop", "crush", "impact")
-#: What a damaged model's ``damage_types`` may name: its mechanism, and ``puncture`` when an impact tore through.
-DAMAGE_TYPES = MECHANISMS + ("puncture",)
+#: What a damaged model's ``damage_types`` may name: its mechanisms, ``puncture`` when an impact tore
+#: through, and its surface marks (:mod:`.surface`).
+DAMAGE_TYPES = MECHANISMS + ("puncture", "water", "scuff")
 FACES = ("+x", "-x", "+y", "-y", "+z", "-z")
 LOADS = ("plate", "weight")
 TOOLS = ("rod", "tine", "corner")

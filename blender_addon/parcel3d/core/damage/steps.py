@@ -18,6 +18,7 @@ import numpy as np
 from .. import layout
 from ..assets.records import current_record, write_record
 from ..config.recipe import DamageSettings
+from ..geometry.cuboid import bulge
 from ..geometry.mesh import checked_trimesh
 from ..io.atomic import link_or_copy, write_json_atomic, write_text_atomic
 from ..io.hashing import stable_int
@@ -28,6 +29,7 @@ from .drop import (DamageError, analyse, crossed_between_frames, damage_key, sel
 from .mechanisms import DAMAGE_TYPES, face_normal, mechanism_parameters, mechanism_window
 from .puncture import puncture
 from .sequence import draw_hits, hit_seed
+from .surface import sample_marks, wet_board
 from .sim_mesh import box_template, impact_side, map_to_surface, transfer_uvs
 
 
@@ -61,9 +63,11 @@ def damage_steps(item: dict, *, out, preset: dict, settings: DamageSettings, see
     scale = sim_scale(extents, settings.sim_size_m)
     item_seed = stable_int(f"{seed}:{item['model']}:{item['k']}")
     sequence = mechanism == "sequence"
-    names = draw_hits(preset, item_seed) if sequence else [preset["_name"]]
+    names = draw_hits(preset, item_seed) if sequence else [] if mechanism == "surface" else [preset["_name"]]
     variant_path = Path(item["folder"]) / item["variant"]["file"]
     start, hits, attempts = template, [], []
+    marks = _surface_marks(preset, item_seed, extents)
+    result = _unsimulated(template, faces, extents, marks) if mechanism == "surface" else None
     for h, name in enumerate(names):
         hit = preset["_hits"][name] if sequence else preset
         hit_window = mechanism_window(hit, settings)
@@ -88,6 +92,11 @@ def damage_steps(item: dict, *, out, preset: dict, settings: DamageSettings, see
         if h["params"].get("puncture"):
             template, faces, result, hole = _tear(template, faces, rest, result, h["params"])
             holes.append(hole)
+    if any(m["kind"] == "water" for m in marks):
+        cell = float(extents.max()) / int(preset["template"]["cells_longest"])
+        wet = wet_board(template, result["vertices"], extents, marks, cell)
+        result = {**result, "vertices": wet, "volume_ratio": rounded(volume(wet, faces) / rest, MEASURE),
+                  "max_bulge": round(bulge(wet, extents / 2), 6)}
     # back to the variant's file frame, where its OBB is the original cuboid
     verts_file = result["vertices"] @ obb[:3, :3].T + obb[:3, 3]
     variant_obj = read_obj(variant_path)
@@ -107,22 +116,44 @@ def damage_steps(item: dict, *, out, preset: dict, settings: DamageSettings, see
               header="Parcel3D damaged parcel in the variant's frame; its original cuboid is the variant's box")
     if preview:
         render_preview(result["vertices"], faces, str(folder / "preview.png"))
-    last = hits[-1]
-    types = sorted({h["mechanism"] for h in hits}, key=DAMAGE_TYPES.index) + (["puncture"] if holes else [])
+    last = hits[-1] if hits else {"frame": 0, "volume_ratio_hit": 1.0, "params": {"mechanism": mechanism}}
+    types = sorted({h["mechanism"] for h in hits} | ({"puncture"} if holes else set()) |
+                   {m["kind"] for m in marks}, key=DAMAGE_TYPES.index)
     record = {"key": key, "model": item["model"], "variant": item["variant"]["index"], "k": item["k"], "seed": seed,
               "preset": preset["_name"], "mechanism": mechanism, "damage_types": types,
-              "window": None if sequence else list(window), "variant_file": item["variant"]["file"],
-              # the Blender frame number (frame 1 is the first simulated frame); of the last hit in a sequence
+              "window": list(window) if hits and not sequence else None, "variant_file": item["variant"]["file"],
+              # the Blender frame number (frame 1 is the first simulated frame; 0: nothing simulated);
+              # of the last hit in a sequence
               "frame": last["frame"], "volume_ratio_frame": last["volume_ratio_hit"],
               "volume_ratio": result["volume_ratio"], "pose": result["pose"], "inlier_ratio": result["inlier_ratio"],
               "residual_m": result["residual_m"], "impact": result["impact"], "max_bulge": result["max_bulge"],
               "params": {"mechanism": "sequence", "hits": names} if sequence else last["params"],
               "attempts": attempts, "extents_m": extents.tolist(), "obb": item["obb"],
               # the drop ran with the longest edge at sim_size_m (scale), at fps frames per second
-              "sim": {"scale": rounded(scale, MEASURE), "fps": settings.sim_fps * attempts[-1]["time_refine"]},
-              "template": cells, "punctures": holes, "hits": hits if sequence else None}
+              "sim": {"scale": rounded(scale, MEASURE), "fps": settings.sim_fps * (attempts[-1]["time_refine"] if attempts else 1)},
+              "template": cells, "punctures": holes, "hits": hits if sequence else None, "surface": marks}
     outputs = ["model.obj", "model.mtl"] + ([texture] if texture else [])
     return write_record(record_path, record, outputs)
+
+
+def _surface_marks(preset: dict, item_seed: int, extents) -> list[dict]:
+    """The model's water stains and scuffs (:func:`.surface.sample_marks`): at least one for a
+    ``surface`` preset, by the ``surface`` section's odds for the others (none by default)."""
+    section = preset["surface"]
+    force = preset.get("mechanism") == "surface"
+    if not force and section["water_p"] <= 0 and section["scuff_p"] <= 0:
+        return []
+    return sample_marks(np.random.default_rng([int(item_seed), 13]), section, extents, force=force)
+
+
+def _unsimulated(template, faces, extents, marks) -> dict:
+    """A ``surface`` preset's result: the intact box in its own pose (nothing is simulated), its
+    impact side the face of its first mark (where a scene's camera is turned to)."""
+    n = face_normal(marks[0]["face"])
+    return {"vertices": np.asarray(template, float), "volume_ratio": 1.0,
+            "pose": {"R": np.eye(3).tolist(), "t": [0.0, 0.0, 0.0], "rotation_deg": 0.0},
+            "inlier_ratio": 1.0, "residual_m": 0.0, "max_bulge": round(bulge(template, np.asarray(extents) / 2), 6),
+            "impact": {"direction": n.tolist(), "face": marks[0]["face"], "max_displacement_m": 0.0}}
 
 
 def _hit_side(before: np.ndarray, after: np.ndarray) -> dict:

@@ -159,5 +159,6 @@ def compose(spec: dict, files) -> np.ndarray:
     texture, _ = paint(rest.vertices, rest.faces, rest.uvs, rest.face_uvs, np.asarray(look["box_to_file"], float),
                        look["extents"], tuple(look["size"]), base=base, cardboard=board,
                        tile_m=look.get("cardboard", {}).get("tile_m", 0.6), decals=decals,
-                       holes=(spec["target"]["damage"] or {}).get("punctures", []))
+                       holes=(spec["target"]["damage"] or {}).get("punctures", []),
+                       marks=(spec["target"]["damage"] or {}).get("surface", []))
     return np.rint(texture * 255).astype(np.uint8)

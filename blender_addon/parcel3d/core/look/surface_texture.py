@@ -117,6 +117,15 @@ def sample_bilinear(image: np.ndarray, x: np.ndarray, y: np.ndarray, mirror: boo
     return top * (1 - ty) + bottom * ty
 
 
+def nearest_face(points: np.ndarray, extents) -> np.ndarray:
+    """(n,) index into ``list(FACES)`` of the box face each box-frame point lies nearest to (in units of
+    the half-edges, so on a flat box the large faces do not win every point)."""
+    points = np.asarray(points, float)
+    nearest = np.argmax(np.abs(points) / (np.asarray(extents, float) / 2), axis=1)
+    negative = points[np.arange(len(points)), nearest] < 0
+    return 2 * nearest + negative  # FACES order: +x -x +y -y +z -z
+
+
 def triangle_faces(vertices_box: np.ndarray, faces: np.ndarray, extents) -> np.ndarray:
     """(m,) face name index into ``list(FACES)`` per triangle, -1 when it lies on no box face."""
     tri = vertices_box[faces]
@@ -158,7 +167,7 @@ def _paint_holes(values: np.ndarray, points: np.ndarray, face_index: np.ndarray,
 def paint(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, face_uvs: np.ndarray, box_to_file: np.ndarray,
           extents, size: tuple[int, int], base: np.ndarray | None = None, cardboard: np.ndarray | None = None,
           tile_m: float = 0.6, decals: list[Decal] = (), fill: bool = True, transparent: bool = False,
-          holes: list[dict] = ()) -> tuple[np.ndarray, np.ndarray]:
+          holes: list[dict] = (), marks: list[dict] = ()) -> tuple[np.ndarray, np.ndarray]:
     """The parcel's texture.
 
     Parameters
@@ -172,6 +181,7 @@ def paint(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, face_uvs: np
     transparent : no base at all: return the decals alone, as RGBA (a layer over a live material)
     holes : punctures (``damage.punctures`` records): the texels inside each torn outline become the
         box's dark inside, with a light band of torn board at the rim
+    marks : water stains and scuffs (``damage.surface`` records, :mod:`parcel3d.core.damage.surface`)
 
     Returns
     -------
@@ -199,11 +209,8 @@ def paint(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, face_uvs: np
     opacity = np.full(len(values), 0.0 if transparent else 1.0)
     names = list(FACES)
     if cardboard is not None:
-        # texels on no box face (rounded edges, GSO noise) use the face their normal points to most
-        nearest = np.argmax(np.abs(points) / (extents / 2), axis=1)
-        negative = points[np.arange(len(points)), nearest] < 0
-        fallback = 2 * nearest + negative  # FACES order: +x -x +y -y +z -z
-        which = np.where(tri_face >= 0, tri_face, fallback)
+        # texels on no box face (rounded edges, GSO noise) use the face they lie nearest to
+        which = np.where(tri_face >= 0, tri_face, nearest_face(points, extents))
         cw, ch = cardboard.shape[1], cardboard.shape[0]
         for k, name in enumerate(names):
             sel = which == k
@@ -231,8 +238,15 @@ def paint(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, face_uvs: np
         values[idx] = (rgba[:, :3] * alpha[:, None] + values[idx] * (opacity[idx] * (1 - alpha))[:, None]) / \
             np.maximum(over, 1e-12)[:, None]
         opacity[idx] = over
+    if marks or holes:
+        on_face = which if cardboard is not None else np.where(tri_face >= 0, tri_face, nearest_face(points, extents))
+    if marks:
+        from ..damage.surface import SCUFF_PALE_RGB, marks_at
+
+        darken, pale = marks_at(points, on_face, marks)
+        values[:] = values * darken[:, None] * (1 - pale[:, None]) + np.asarray(SCUFF_PALE_RGB) * pale[:, None]
     if holes:
-        _paint_holes(values, points, which if cardboard is not None else tri_face, holes)
+        _paint_holes(values, points, on_face, holes)
     texture[covered] = values
     if transparent:
         layer = np.zeros((h, w, 4))

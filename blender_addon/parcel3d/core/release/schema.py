@@ -179,9 +179,10 @@ RECORDS: dict[str, Record] = {r.kind: r for r in (
         _k("damage_types", "array", "", "the damage types of the target: `drop`, `crush`, `impact`, `puncture`; empty for a "
            "normal box", items="string"),
         _k("damage_mask_path", "string|null", "release-relative POSIX path", f"the scene's `{layout.DAMAGE_MASK}`: "
-           "1 where the visible target's surface lies more than 3 mm from its cuboid (dents, bulges, punctures), "
-           "0 elsewhere; all 0 for a normal box. null when the recipe's `render.damage_mask` is off"),
-        _k("damaged_pixels", "integer|null", "pixels", "the damage mask's damaged pixels; null without a mask"),
+           "bit 1 where the visible target's surface lies more than 3 mm from its cuboid (dents, bulges, punctures), "
+           "bit 2 where it shows a water stain or a scuff, 0 elsewhere; all 0 for a normal box. null when the "
+           "recipe's `render.damage_mask` is off"),
+        _k("damaged_pixels", "integer|null", "pixels", "the damage mask's non-zero pixels; null without a mask"),
         _k("texture", "object", "", "the target's look", items="texture"),
         _k("decals", "array", "", "labels and logos painted on the target", items="decal"),
         _k("occlusion_resamples", "array", "", "the renders redone because the target was too hidden, in order "
@@ -202,11 +203,12 @@ RECORDS: dict[str, Record] = {r.kind: r for r in (
         _k("volume_ratio", "number", "fraction", "watertight volume of the dented mesh / the intact box's"),
         _k("impact_face", "string", _BOX, "the box face nearest the impact: `+x`, `-x`, `+y`, `-y`, `+z` or `-z`"),
         _k("preset", "string", "", "the damage preset (`presets/damage/`)"),
-        _k("types", "array", "", "what made the damage: the mechanism (`drop`, `crush` or `impact`), and "
-           "`puncture` when an impact tore through the board", items="string"),
+        _k("types", "array", "", "what made the damage: the mechanisms (`drop`, `crush`, `impact`), `puncture` "
+           "when an impact tore through the board, `water` and `scuff` for surface marks", items="string"),
         _k("punctures", "array", "", "the holes torn into the box, empty for none", items="puncture"),
         _k("hits", "integer", "", "how many drops, crushes or impacts made the damage one after the other (a "
-           "`sequence` preset: 2-4; else 1)"),
+           "`sequence` preset: 2-4; 0 for surface damage alone; else 1)"),
+        _k("surface", "array", "", "water stains and scuffs on the box, empty for none", items="surface_mark"),
         _k("impact_direction_world", "array", "unit vector, world (Z up)", "direction from the box centre to the "
            "impact side", shape=(3,), items="number"),
         _k("impact_azimuth_deg", "number", "degrees [0, 360), world", "azimuth of that direction (from +X towards "
@@ -231,6 +233,22 @@ RECORDS: dict[str, Record] = {r.kind: r for r in (
         _k("volume_ratio_dent", "number", "fraction", "the dent's volume ratio before the tear (what the volume "
            "window was applied to)"),
         _k("pocket_volume_m3", "number", "cubic metres", "the volume the pocket takes from the box"),
+    )),
+    Record("surface_mark", "A water stain or a scuff on the target (a `damage.surface` item), painted into its "
+           "texture ([damage](damage.md#surface-damage)).", (
+        _k("kind", "string", "", "`water` (a darker blotch with a tide line; the board under it wavy and swollen "
+           "towards the edges by under 3 mm) or `scuff` (a pale, fibrous streak)"),
+        _k("face", "string", _BOX, "the face it is on: `+x`, `-x`, `+y`, `-y`, `+z` or `-z`"),
+        _k("centre_m", "array", "metres, in the face's plane", "its centre along the face's two other box axes "
+           "(x -> y -> z -> x order)", shape=(2,), items="number"),
+        _k("radius_m", "number", "metres", "a stain's radius (before its ragged edge)", optional=True),
+        _k("darken", "number", "factor", "how much a stain darkens the board (its colour is multiplied by this)",
+           optional=True),
+        _k("length_m", "number", "metres", "a scuff's length", optional=True),
+        _k("width_m", "number", "metres", "a scuff's width", optional=True),
+        _k("angle_deg", "number", "degrees", "a scuff's direction in the face's plane", optional=True),
+        _k("strength", "number", "fraction", "how far a scuff pales the board at its middle", optional=True),
+        _k("seed", "integer", "", "the seed of its ragged edge or fibres"),
     )),
     Record("texture", "The target's look (an annotation's `texture`).", (
         _k("kind", "string", "", "`original` (the model's own texture) or `cardboard` (a baked board)"),
@@ -319,9 +337,9 @@ SCENE_FILES = (
          "ray length), +inf where no surface was hit; single part, scanlines, ZIP compression ([depth](#depth))"),
     File(layout.MASK, "PNG, 8-bit grey (16-bit if an id reached 256)", "instance ids: 0 background (and the floor), "
          "1 the target, 2.. distractors: the image's `mask_instances`"),
-    File(layout.DAMAGE_MASK, "PNG, 8-bit grey", "1 where the visible target's surface lies more than 3 mm from its "
-         "cuboid, 0 elsewhere (all 0 for a normal box); written when the recipe's `render.damage_mask` is on "
-         "([damage masks](damage.md#damage-masks))"),
+    File(layout.DAMAGE_MASK, "PNG, 8-bit grey", "bits: 1 where the visible target's surface lies more than 3 mm "
+         "from its cuboid, 2 where it shows a water stain or a scuff (3 both), 0 elsewhere (all 0 for a normal "
+         "box); written when the recipe's `render.damage_mask` is on ([damage masks](damage.md#damage-masks))"),
     File("model/model.obj", "Wavefront OBJ (+ `model.mtl`, `texture.<ext>`)", "the GT mesh in the object (box) "
          "frame, metres, with UVs"),
     File("model/model.binvox", "binvox", "GT voxels of the mesh on a `render.voxel_res`^3 grid around the box "

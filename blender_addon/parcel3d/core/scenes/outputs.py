@@ -167,9 +167,9 @@ def finish_scene(spec: dict, files, folder: Path, full_ids: np.ndarray, target_i
     rel = scene_dir_rel(spec)  # paths in records are relative to the release
     damaged_pixels, damage_mask_path = None, None
     if spec["render"]["damage_mask"]:
-        dmask = damage_mask.damage_mask(visible, ref, K, R_cam, center_cam, dims, spec["target"]["damage"] is not None)
+        dmask = damage_mask.damage_mask(visible, ref, K, R_cam, center_cam, spec)
         write_bytes_atomic(folder / DAMAGE_MASK, damage_mask.mask_png(dmask))
-        damaged_pixels, damage_mask_path = int(dmask.sum()), f"{rel}/{DAMAGE_MASK}"
+        damaged_pixels, damage_mask_path = int((dmask > 0).sum()), f"{rel}/{DAMAGE_MASK}"
     r = spec["render"]
     record = {
         "image": image_record(spec["index"] + 1, f"{rel}/rgb.png", r["width"], r["height"], K),

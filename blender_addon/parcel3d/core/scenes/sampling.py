@@ -313,7 +313,8 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
                                   box_to_world=t_matrix @ target.obb, extents=target.extents, pools=pools)
     texture = finish_look(texture, damaged=is_damaged, texture=target.texture, rest=target.rest or target.id,
                           box_to_file=target.obb, extents=target.extents, pools=pools,
-                          holes=bool(is_damaged and target.damage.get("punctures") and _has_uvs(rest)))
+                          holes=bool(is_damaged and (target.damage.get("punctures") or target.damage.get("surface"))
+                                     and _has_uvs(rest)))
 
     spec = {
         "version": SPEC_VERSION,

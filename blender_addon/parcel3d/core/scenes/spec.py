@@ -17,7 +17,7 @@ from ..io.hashing import canonical_json, content_key
 from ..io.jsonfile import loads_strict
 from ..names import SPLITS, check_scene_id
 
-SPEC_VERSION = 5  # 3: render.voxel_res; 4: target.damage.types; 5: target.damage punctures and hits, render.damage_mask
+SPEC_VERSION = 5  # 3: render.voxel_res; 4: target.damage.types; 5: target.damage punctures, hits and surface, render.damage_mask
 
 _NUM = (int, float)
 _ID = str
@@ -34,7 +34,7 @@ DISTRACTOR = {"asset": _ID, "model": str, "matrix": list, "instance_id": int}
 BOX = {"R_world": list, "center_world": list, "dimensions": list}
 DAMAGE = {"volume_ratio": _NUM, "impact_face": str, "preset": str, "impact_direction_world": list,
           "impact_azimuth_deg": _NUM, "impact_visible": bool, "types": list, "punctures": list,
-          "hits": int}
+          "hits": int, "surface": list}
 CAMERA = {"elevation_deg": _NUM, "azimuth_deg": _NUM, "distance_m": _NUM, "focal_mm": _NUM, "sensor_mm": _NUM,
           "fill": _NUM, "roll_deg": _NUM, "truncation_target": _OPT_NUM, "look_at": list, "jitter_m": list,
           "matrix": list}
