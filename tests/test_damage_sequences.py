@@ -39,7 +39,8 @@ def test_a_sequence_key_follows_its_hit_presets(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("sequence, key, words", [
     ({"presets": ["no_such_preset"]}, "'sequence.presets'", "no_such_preset"),
-    ({"presets": ["several_hits"]}, "'sequence.presets'", "itself a sequence"),
+    ({"presets": ["several_hits"]}, "'sequence.presets'", "a sequence preset"),
+    ({"presets": ["wet_scuffed"]}, "'sequence.presets'", "a surface preset"),
     ({"presets": []}, "'sequence.presets'", "names no preset"),
     ({"hits": [0, 2]}, "sequence.hits", ""),
 ])

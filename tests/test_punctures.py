@@ -77,6 +77,21 @@ def test_a_puncture_is_a_deep_pocket_at_the_asked_point_and_the_mesh_stays_close
     assert 0 < lost < np.pi * reach * reach * rec["depth_m"]
 
 
+def test_a_hole_smaller_than_a_cell_is_still_cut_and_one_with_no_room_is_an_error():
+    from parcel3d.core.damage.puncture import PunctureError
+
+    v, f = box_template([0.3, 0.2, 0.05], 20)  # 1.5 cm cells; holes of 3 mm on a side face
+    for face, point in (("+x", [0.15, 0.01, 0.004]), ("+y", [0.02, 0.1, -0.003])):
+        out = puncture(v, v.copy(), f, None, face=face, point=point, radius=0.003, seed=1)
+        mesh = _closed(out["vertices"], out["faces"])
+        n = face_normal(face)
+        hit = mesh.ray.intersects_location([np.asarray(point) + n * 0.05], [-n], multiple_hits=False)[0]
+        assert (np.asarray(point) - hit[0]) @ n >= 0.9 * out["record"]["depth_m"] > 0
+    thin, tf = box_template([0.3, 0.2, 0.004], 20)  # a 4 mm board: no room for a 2 cm hole's pocket
+    with pytest.raises(PunctureError, match="no room behind the face"):
+        puncture(thin, thin.copy(), tf, None, face="+z", point=[0.0, 0.0, 0.002], radius=0.02, seed=1)
+
+
 def test_a_puncture_preset_draws_a_hole_that_fits_its_face():
     preset = check_preset(load_preset("damage", "puncture"))
     for seed in range(20):
@@ -89,7 +104,8 @@ def test_a_puncture_preset_draws_a_hole_that_fits_its_face():
         # the hole's reach from its centre stays inside the face on both in-face axes
         assert reach <= BOX[b] / 2 - abs(p["point_box_m"][b]) + 1e-9
         assert reach <= BOX[c] / 2 - abs(p["point_box_m"][c]) + 1e-9
-    tine = check_preset({**preset, "impact": {**preset["impact"], "tool": "tine"}})
+    tine = check_preset({**preset, "impact": {**preset["impact"], "tool": "tine", "point_rel": 0.1,
+                                              "puncture_radius_rel": [0.02, 0.03]}})
     assert mechanism_parameters(tine, 1, 0, BOX)["puncture"]["aspect"] > 1  # a tine tears a slot
 
 
@@ -104,6 +120,12 @@ def test_a_puncture_larger_than_its_face_is_a_one_line_error_naming_the_preset_a
         check_preset({**preset, "impact": {**preset["impact"], "puncture_radius_rel": [0.1, 0.9]}})
     with pytest.raises(ConfigError, match="impact.puncture_p"):
         check_preset({**preset, "impact": {**preset["impact"], "puncture_p": 1.5}})
+    # a tine's slot reaches three times as far along its blade
+    with pytest.raises(ConfigError, match="and a tine: the hole"):
+        check_preset({**preset, "impact": {**preset["impact"], "tool": "tine", "puncture_radius_rel": [0.06, 0.08]}})
+    # surface marks are for the surface mechanism only
+    with pytest.raises(ConfigError, match="'surface.water_p' is for the surface mechanism only"):
+        check_preset({**preset, "surface": {**preset["surface"], "water_p": 0.5}})
 
 
 @pytest.mark.blender
@@ -284,8 +306,9 @@ def test_surface_marks_are_seeded_on_the_box_and_the_wet_board_stays_within_3_mm
     assert all(drawn) and drawn == [sample_marks(np.random.default_rng(s), preset["surface"], BOX, force=True)
                                     for s in range(60)]
     kinds = {m["kind"] for d in drawn for m in d}
-    assert kinds == {"water", "scuff"}
-    assert sample_marks(np.random.default_rng(0), {**preset["surface"], "water_p": 0.0, "scuff_p": 0.0}, BOX) == []
+    assert kinds == {"water", "scuff", "torn_label"}
+    assert sample_marks(np.random.default_rng(0), {**preset["surface"], "water_p": 0.0, "scuff_p": 0.0,
+                                                   "torn_label_p": 0.0}, BOX) == []
     water = next(m for d in drawn for m in d if m["kind"] == "water")
     v, f = box_template(BOX, 40)
     wet = wet_board(v, v, BOX, [water], cell=float(BOX.max()) / 40)
@@ -345,7 +368,13 @@ def test_water_stains_and_scuffs_render_where_the_damage_mask_says(punctured_rel
     lum_wet, lum_dry = rgb[yi[stained], xi[stained]].mean(), rgb[yi[dry], xi[dry]].mean()
     assert lum_wet < 0.9 * lum_dry, (lum_wet, lum_dry)  # a stain is darker than the dry board beside it
     assert (dmask[yi[stained], xi[stained]] & SURFACE).mean() > 0.97  # where the mask says
+    # an ML user reads the same mask and types through the release loader
+    from parcel3d.core.release.omni3d import merge
+    from parcel3d.dataset.release import SplitView
+
+    sample = SplitView(punctured_release, spec["split"], merge([rec], spec["split"], "test"))[0]
+    assert np.array_equal(sample.objects[0].damage_mask(), dmask) and "water" in sample.objects[0].damage_types
     # validate catches a mask that lost its surface bits
     Image.fromarray((dmask & SHAPE).astype(np.uint8)).save(punctured_release / ann["damage_mask_path"])
     problems = check_record(punctured_release, rec["image"], {**ann, "damaged_pixels": int((dmask & SHAPE > 0).sum())})
-    assert any("water stain or a scuff" in p for p in problems), problems
+    assert any("water stain, a scuff or a torn label corner" in p for p in problems), problems

@@ -150,7 +150,7 @@ def test_spec_rejects_a_decal_on_no_face(specs):
     spec["texture"] = {"kind": "original", "compose": True, "uv_mesh": spec["target"]["asset"],
                        "box_to_file": np.eye(4).tolist(), "extents": [1, 1, 1], "size": [8, 8]}
     spec["decals"] = [{"kind": "logo", "artwork": "label:logo/000", "face": "top", "centre": [0, 0], "size": [1, 1],
-                       "angle_deg": 0}]
+                       "angle_deg": 0, "torn": None}]
     spec["assets"]["label:logo/000"] = "0" * 64
     with pytest.raises(ConfigError, match="decals\\[0\\].face"):
         validate_spec(rehash(spec), "s.jsonl:1")
@@ -275,3 +275,41 @@ def test_water_stains_and_scuffs_are_painted_where_they_lie_on_the_face():
     away = side & (np.abs(p[..., 2]) > 0.03)
     assert middle.sum() > 10 and (texture[middle].mean(-1) > 0.5 + 0.02).all()  # rubbed paler
     assert np.allclose(texture[away], 0.5)
+
+
+def test_a_torn_label_corner_shows_the_board_where_the_tear_lies():
+    from parcel3d.core.look.decals import TEAR_FIBRES, TEAR_WOBBLE
+
+    verts, faces, uvs, maps = _box_mesh()
+    red = np.zeros((8, 12, 4))
+    red[..., 0] = red[..., 3] = 1.0
+    placement = Placement(centre=(0.04, -0.01), size=(0.2, 0.15), angle_deg=20.0)
+    torn = {"corner": 0, "fraction": 0.45, "seed": 4}
+    texture, covered = paint(verts, faces, uvs, faces, np.eye(4), EXTENTS, (SIZE, SIZE),
+                             base=np.full((SIZE, SIZE, 3), 0.5), decals=[Decal("+y", placement, red, torn=torn)])
+    # independent: texel -> island's inverse map -> face (u, v) -> the label's own (fx, fy), top left (0, 0)
+    origin, A = maps["+y"]
+    ys, xs = np.mgrid[0:SIZE, 0:SIZE]
+    uv = np.stack([(xs + 0.5) / SIZE, 1 - (ys + 0.5) / SIZE], axis=-1).reshape(-1, 2)
+    rel = (uv - origin) @ np.linalg.inv(A).T - placement.centre
+    c, s = math.cos(math.radians(20)), math.sin(math.radians(20))
+    local = np.stack([rel[:, 0] * c + rel[:, 1] * s, -rel[:, 0] * s + rel[:, 1] * c], axis=1)
+    fx, fy = (local[:, 0] / 0.2 + 0.5).reshape(SIZE, SIZE), (0.5 - local[:, 1] / 0.15).reshape(SIZE, SIZE)
+    margin = 1.5 / SIZE / 0.8 / 0.15  # a texel and a half, in label heights
+    on_label = (fx > margin) & (fx < 1 - margin) & (fy > margin) & (fy < 1 - margin) & covered
+    gone = on_label & (fx + fy < 0.45 * (1 - TEAR_WOBBLE) - margin)
+    kept = on_label & (fx + fy > 0.45 * (1 + TEAR_WOBBLE) * (1 + TEAR_FIBRES) + margin)
+    assert gone.sum() > 20 and kept.sum() > 200
+    assert np.allclose(texture[gone], 0.5)  # the board shows where the corner was torn off
+    red_texel = (texture[..., 0] > 0.99) & (texture[..., 1] < 0.01)
+    assert red_texel[kept].all()
+    between = on_label & ~gone & ~kept
+    assert (texture[between].min(-1) > 0.85).any()  # white paper fibres along the tear
+    # the damage mask asks the same tear at the same surface points: it marks what was painted
+    from parcel3d.core.scenes.damage_mask import torn_label_marked
+
+    fu = ((uv - origin) @ np.linalg.inv(A).T).reshape(SIZE, SIZE, 2)
+    points = np.array([_face_point("+y", u, v) for u, v in fu[on_label]])
+    marked = torn_label_marked(points, np.full(len(points), 2), [
+        {"face": "+y", "centre": list(placement.centre), "size": list(placement.size), "angle_deg": 20.0, "torn": torn}])
+    assert (marked == ~red_texel[on_label]).mean() > 0.99

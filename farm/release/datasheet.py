@@ -106,7 +106,7 @@ def _damage_rows(release: Path, records: list[dict]) -> list[str]:
     if masked:
         share = sum(a["damaged_pixels"] for a in masked) / max(1, sum(a["area"] for a in masked))
         lines.append(f"| damage masks (`damage_mask.png`) | {len(masked)}: {100 * share:.0f}% of the visible "
-                     f"damaged parcels' pixels lie > 3 mm from their cuboid |")
+                     f"damaged parcels' pixels are damaged (> 3 mm off their cuboid, or marked) |")
     lines += ["", f"Diversity: {len(models)} damaged models used, spread {spread(signatures):.3f} (the mean pairwise "
                   "distance of their deformation signatures, the same figure as `farm damage-report`; drops alone "
                   "score lower than a mix of mechanisms, see docs/damage.md)."]

@@ -57,7 +57,8 @@ ANNOTATIONS = "annotations.json"
 RGB = "rgb.png"
 DEPTH = "depth.exr"
 MASK = "mask.png"
-#: Damaged target pixels (1) and the rest (0); written when the spec's ``render.damage_mask`` is on.
+#: The target's damaged pixels, two bits (1 off its cuboid, 2 stained, scuffed or a torn label); 0 the
+#: rest. Written when the spec's ``render.damage_mask`` is on.
 DAMAGE_MASK = "damage_mask.png"
 
 

@@ -88,6 +88,30 @@ class ParcelObject:
         except (KeyError, TypeError, ValueError, IndexError) as exc:
             raise ReleaseError(self.release, f"annotation {self.id}: unreadable segmentation ({exc})") from None
 
+    @property
+    def damage_types(self) -> list[str]:
+        """What damaged the parcel (``drop``, ``crush``, ``impact``, ``puncture``, ``water``, ...); [] if intact."""
+        return list(self.record.get("damage_types") or [])
+
+    def damage_mask(self) -> np.ndarray | None:
+        """(h, w) uint8 bits of the parcel's damaged pixels: 1 where its surface lies more than 3 mm
+        from its cuboid, 2 where it shows a water stain, a scuff or a torn label; None when the release
+        was made without damage masks (``render.damage_mask`` off)."""
+        from PIL import Image
+
+        from ..core.io.safeio import open_regular, picture_problem
+
+        rel = self.record.get("damage_mask_path")
+        if rel is None:
+            return None
+        path = inside(self.release, rel, "damage_mask_path", self.release)
+        with open_regular(path, what="damage mask") as fh:
+            try:
+                with Image.open(fh) as im:
+                    return np.asarray(im, dtype=np.uint8)
+            except (OSError, ValueError, Image.DecompressionBombError) as exc:
+                raise ReleaseError(path, picture_problem(exc).replace("the image", "the damage mask")) from None
+
     def mesh(self) -> tuple[np.ndarray, np.ndarray]:
         """The GT mesh in the camera frame: ((V, 3) float metres, (F, 3) int faces)."""
         from ..core.io.objio import read_obj

@@ -27,6 +27,7 @@ def with_overrides(preset: dict, settings) -> dict:
     out["template"]["cells_longest"] = settings.damage_cells
     out["smoothing"]["iterations"] = settings.damage_smoothing
     out["surface"]["water_p"], out["surface"]["scuff_p"] = settings.damage_water, settings.damage_scuff
+    out["surface"]["torn_label_p"] = settings.damage_torn
     if out["mechanism"] == "crush":
         out["crush"]["face"] = settings.damage_face
         out["crush"]["compression"] = [settings.damage_compression] * 2

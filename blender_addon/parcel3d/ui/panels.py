@@ -95,7 +95,8 @@ class PARCEL3D_PT_damage(_SidebarPanel, bpy.types.Panel):
         # a sequence's hits keep their own presets' board and smoothing; it sets their number and resolution
         common = {"sequence": ("damage_cells",), "surface": ()}.get(settings.damage_mechanism, (
             "damage_mass", "damage_pressure", "damage_bending", "damage_stiffness", "damage_cells", "damage_smoothing"))
-        common = ("damage_water", "damage_scuff") + common
+        if settings.damage_mechanism == "surface":  # marks are made on the intact board only
+            common = ("damage_water", "damage_scuff", "damage_torn") + common
         for name in own.get(settings.damage_mechanism, ()) + common:
             col.prop(settings, name)
         layout.operator("parcel3d.simulate_damage", icon="PHYSICS")

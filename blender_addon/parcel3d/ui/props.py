@@ -52,6 +52,7 @@ def _load_preset_values(self, context):
     self.damage_smoothing = preset["smoothing"]["iterations"]
     self.damage_mechanism = preset["mechanism"]
     self.damage_water, self.damage_scuff = preset["surface"]["water_p"], preset["surface"]["scuff_p"]
+    self.damage_torn = preset["surface"]["torn_label_p"]
     section = preset.get(preset["mechanism"], {})
     if preset["mechanism"] == "crush":
         self.damage_face = section["face"]
@@ -122,6 +123,8 @@ class PARCEL3D_PG_settings(bpy.types.PropertyGroup):
                                 description="The chance of a water stain (darker, wavy board with a tide line)")
     damage_scuff: FloatProperty(name="Scuffs", default=0.0, min=0.0, max=1.0, subtype="FACTOR",
                                 description="The chance of 1-3 scuffs (pale streaks where the print is rubbed off)")
+    damage_torn: FloatProperty(name="Torn Labels", default=0.0, min=0.0, max=1.0, subtype="FACTOR",
+                               description="The chance that the parcel's shipping and handling labels lose a corner")
 
     # Material panel
     cardboard_preset: EnumProperty(name="Board", items=_preset_items("cardboard"),

@@ -46,6 +46,7 @@ DAMAGE = {
     "surface.scuff_p": PROB,
     "surface.water_radius_rel": Range(Num(0.05, 1.0)),
     "surface.scuffs": Range(Int(1, 8)),
+    "surface.torn_label_p": PROB,
     "tracking.inlier_threshold_rel": Num(0.0, 1.0, lo_open=True),
     "tracking.iterations": Int(1, 100_000),
     "tracking.min_inlier_ratio": PROB,

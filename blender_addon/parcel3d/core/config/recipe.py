@@ -177,8 +177,8 @@ class RenderSettings:
                           "render device (cpu by default, so a release is reproducible on any node)")
     voxel_res: int = setting(32, Int(8, 256), "binvox occupancy grid of each GT mesh: cells per side")
     damage_mask: bool = setting(True, Bool(), "write damage_mask.png per scene: the target's pixels whose surface "
-                                              "lies more than 3 mm from its cuboid (1) or shows a water stain or "
-                                              "scuff (2); none on an intact box")
+                                              "lies more than 3 mm from its cuboid (1) or shows a water stain, a "
+                                              "scuff or a torn label (2); none on an intact box")
     envmap_cache_mib: float = setting(1024.0, Num(0.0, 1_000_000.0),
                                       "decoded env maps a worker keeps between scenes (MiB; 0: none)")
     cores_per_worker: int = setting(8, Int(1, 1024),

@@ -72,17 +72,24 @@ def check_preset(preset: dict, source=None) -> dict:
             raise ConfigError(source or preset.get("_name"), f"'{section}.approach_frames' "
                                 f"({checked[section]['approach_frames']}) must be below '{section}.frames' "
                                 f"({checked[section]['frames']}): the kept frames come after the approach")
-    from .mechanisms import FACE_MARGIN_REL, hole_reach
+    from .mechanisms import FACE_MARGIN_REL, SLOT_ASPECT, hole_reach
     from .sequence import hit_presets
 
+    where = source or preset.get("_name")
     if checked["mechanism"] == "sequence":
         checked["_hits"] = hit_presets(checked, source)
-
     i = checked["impact"]
-    if i["puncture_p"] > 0 and i["point_rel"] + hole_reach(i["puncture_radius_rel"][1]) > 0.5 - FACE_MARGIN_REL:
-        raise ConfigError(source or preset.get("_name"), f"'impact.puncture_radius_rel' ({i['puncture_radius_rel'][1]}) "
-                                f"with 'impact.point_rel' ({i['point_rel']}): the hole, its ragged edge and flaps "
-                                f"({hole_reach(i['puncture_radius_rel'][1]):.2f} of the face) reach past its face")
+    reach = hole_reach(i["puncture_radius_rel"][1], SLOT_ASPECT[i["tool"]])
+    if i["puncture_p"] > 0 and i["point_rel"] + reach > 0.5 - FACE_MARGIN_REL:
+        raise ConfigError(where, f"'impact.puncture_radius_rel' ({i['puncture_radius_rel'][1]}) with 'impact.point_rel' "
+                                 f"({i['point_rel']}) and a {i['tool']}: the hole, its ragged edge and flaps "
+                                 f"({reach:.2f} of the face) reach past its face")
+    s = checked["surface"]
+    marks = [k for k in ("water_p", "scuff_p", "torn_label_p") if s[k] > 0]
+    if marks and checked["mechanism"] != "surface":
+        # a mark is placed on the rest surface: on a dented board it would not lie where the damage mask looks
+        raise ConfigError(where, f"'surface.{marks[0]}' is for the surface mechanism only (marks on a dented "
+                                 f"board are not supported yet); set it in a preset with \"mechanism\": \"surface\"")
     return checked
 
 

@@ -20,7 +20,7 @@ from .drop import drop_parameters
 MECHANISMS = ("drop", "crush", "impact")
 #: What a damaged model's ``damage_types`` may name: its mechanisms, ``puncture`` when an impact tore
 #: through, and its surface marks (:mod:`.surface`).
-DAMAGE_TYPES = MECHANISMS + ("puncture", "water", "scuff")
+DAMAGE_TYPES = MECHANISMS + ("puncture", "water", "scuff", "torn_label")
 FACES = ("+x", "-x", "+y", "-y", "+z", "-z")
 LOADS = ("plate", "weight")
 TOOLS = ("rod", "tine", "corner")
@@ -109,12 +109,15 @@ def mechanism_parameters(preset: dict, seed: int, attempt: int, extents) -> dict
                  "keep_from_frame": SETTLE_FRAMES + int(i["approach_frames"]) + 1}
     rotation = face_up_rotation(face, spin)
     if mechanism == "impact" and float(i.get("puncture_p", 0.0)) > 0:  # drawn last: other draws stay as they were
-        extra["puncture"] = _puncture(rng, i, face, (u, v), rotation, extents) \
+        cells = int(preset["template"]["cells_longest"])
+        extra["puncture"] = _puncture(rng, i, face, (u, v), rotation, extents, cells) \
             if rng.uniform() < float(i["puncture_p"]) else None
     base.update(extra, rotation=(np.round(rotation, 12) + 0.0).tolist(), height_m=REST_DROP_M, orientation=None)
     return base
 
 
+#: A hole's radius is at least this many template cells.
+MIN_HOLE_CELLS = 1.0
 #: A tine tears a slot this many times longer than wide; a rod or a corner a round hole.
 SLOT_ASPECT = {"rod": 1.0, "tine": 3.0, "corner": 1.0}
 #: A hole's reach (outline, ragged edge and folded flaps) stays this far inside its face's edges,
@@ -130,16 +133,17 @@ def hole_reach(radius_rel: float, aspect: float = 1.0) -> float:
     return float(radius_rel) * aspect * (1.0 + RAGGED_AMPLITUDE) * FLAP_REACH
 
 
-def _puncture(rng, section: dict, face: str, offset, rotation: np.ndarray, extents) -> dict:
+def _puncture(rng, section: dict, face: str, offset, rotation: np.ndarray, extents, cells_longest: int) -> dict:
     """A puncture's outline: radius (m), aspect, angle of its long axis in the face's plane (the
-    tine's blade, which lies along world X) and the seed of its ragged edge. The radius is clipped so
-    the hole's reach stays on its face (``clipped`` says so)."""
+    tine's blade, which lies along world X) and the seed of its ragged edge. The radius is at least
+    :data:`MIN_HOLE_CELLS` template cells (a hole needs board around it to tear), then clipped so the
+    hole's reach stays on its face (``clipped`` says so)."""
     e = np.asarray(extents, float)
     axis = "xyz".index(face[1])
     b, c = (axis + 1) % 3, (axis + 2) % 3
     short = float(min(e[b], e[c]))
     aspect = SLOT_ASPECT[section["tool"]]
-    radius_rel = _u(rng, section["puncture_radius_rel"])
+    radius_rel = max(_u(rng, section["puncture_radius_rel"]), MIN_HOLE_CELLS * float(e.max()) / cells_longest / short)
     blade = np.asarray(rotation).T @ np.array([1.0, 0.0, 0.0])  # world X in the box frame
     angle = float(np.arctan2(blade[c], blade[b])) if aspect > 1 else 0.0
     # room from the hole's centre to the nearest edge of the face, in units of the shorter edge

@@ -30,11 +30,11 @@ def hit_presets(preset: dict, source=None) -> dict[str, dict]:
             hit = load_preset("damage", name)
         except ConfigError as exc:
             raise ConfigError(where, f"'sequence.presets' names {name!r}: {exc.problem}") from None
-        if hit.get("mechanism") == "sequence":
-            raise ConfigError(where, f"'sequence.presets' names {name!r}, itself a sequence (a hit is one drop, "
-                                     f"crush or impact)")
+        if hit.get("mechanism") in ("sequence", "surface"):
+            raise ConfigError(where, f"'sequence.presets' names {name!r}, a {hit['mechanism']} preset (a hit is one "
+                                     f"drop, crush or impact)")
         hit["template"] = dict(preset["template"])
-        out[name] = check_preset(hit, where)
+        out[name] = check_preset(hit, f"{where} (its hit preset {name!r})")
     if not out:
         raise ConfigError(where, "'sequence.presets' names no preset to draw the hits from")
     return out

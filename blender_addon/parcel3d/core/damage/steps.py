@@ -27,7 +27,7 @@ from ..io.rounding import MEASURE, rounded
 from .drop import (DamageError, analyse, crossed_between_frames, damage_key, select_frame, sim_scale, volume,
                    volume_ratios)
 from .mechanisms import DAMAGE_TYPES, face_normal, mechanism_parameters, mechanism_window
-from .puncture import puncture
+from .puncture import PunctureError, puncture
 from .sequence import draw_hits, hit_seed
 from .surface import sample_marks, wet_board
 from .sim_mesh import box_template, impact_side, map_to_surface, transfer_uvs
@@ -89,8 +89,12 @@ def damage_steps(item: dict, *, out, preset: dict, settings: DamageSettings, see
     cells = {"vertices": len(template), "faces": len(faces)}
     holes = []
     for h in hits:
-        if h["params"].get("puncture"):
-            template, faces, result, hole = _tear(template, faces, rest, result, h["params"])
+        # a hole over an earlier one would push that pocket out again: the first tear stays
+        if h["params"].get("puncture") and not any(_overlap(h["params"], hole) for hole in holes):
+            try:
+                template, faces, result, hole = _tear(template, faces, rest, result, h["params"])
+            except PunctureError as exc:
+                raise DamageError(variant_path, f"{h['preset']}: cannot tear the hole: {exc}") from None
             holes.append(hole)
     if any(m["kind"] == "water" for m in marks):
         cell = float(extents.max()) / int(preset["template"]["cells_longest"])
@@ -131,7 +135,7 @@ def damage_steps(item: dict, *, out, preset: dict, settings: DamageSettings, see
               "attempts": attempts, "extents_m": extents.tolist(), "obb": item["obb"],
               # the drop ran with the longest edge at sim_size_m (scale), at fps frames per second
               "sim": {"scale": rounded(scale, MEASURE), "fps": settings.sim_fps * (attempts[-1]["time_refine"] if attempts else 1)},
-              "template": cells, "punctures": holes, "hits": hits if sequence else None, "surface": marks}
+              "template": cells, "mesh": {"vertices": len(template), "faces": len(faces)}, "punctures": holes, "hits": hits if sequence else None, "surface": marks}
     outputs = ["model.obj", "model.mtl"] + ([texture] if texture else [])
     return write_record(record_path, record, outputs)
 
@@ -141,7 +145,7 @@ def _surface_marks(preset: dict, item_seed: int, extents) -> list[dict]:
     ``surface`` preset, by the ``surface`` section's odds for the others (none by default)."""
     section = preset["surface"]
     force = preset.get("mechanism") == "surface"
-    if not force and section["water_p"] <= 0 and section["scuff_p"] <= 0:
+    if not force and section["water_p"] <= 0 and section["scuff_p"] <= 0 and section["torn_label_p"] <= 0:
         return []
     return sample_marks(np.random.default_rng([int(item_seed), 13]), section, extents, force=force)
 
@@ -186,10 +190,21 @@ def _one_hit(simulate, template, faces, start, preset, settings, window, item_se
     return result, chosen, params, tries
 
 
+def _overlap(params: dict, hole: dict) -> bool:
+    """An asked puncture would reach into a hole already torn (same face, reaches touching)."""
+    from .mechanisms import hole_reach
+
+    p = params["puncture"]
+    if params["face"] != hole["face"]:
+        return False
+    gap = np.linalg.norm(np.asarray(params["point_box_m"]) - np.asarray(hole["point_box_m"]))
+    return bool(gap < hole_reach(p["radius_m"], p["aspect"]) + hole_reach(hole["radius_m"], hole["aspect"]))
+
+
 def _tear(template, faces, rest, result, params):
     """The kept dent with its puncture torn in (:func:`.puncture.puncture`): the refined template
     and faces, the result with the punctured vertices and volume ratio, and the puncture's record
-    (with ``volume_ratio_dent``, the dent's before the tear, which the window was applied to)."""
+    (with ``volume_ratio_dent``, the mesh's ratio just before this tear)."""
     p = params["puncture"]
     torn = puncture(template, result["vertices"], faces, None, face=params["face"], point=params["point_box_m"],
                     radius=p["radius_m"], aspect=p["aspect"], angle=p["angle"], seed=p["seed"])
@@ -260,7 +275,10 @@ def _first_frame_passing_gates(template, faces, rest, frames, selection, extents
 
 
 def passed_first_try(record: dict) -> bool:
-    """Every hit of a damage record passed at its first try (a sequence has one try per hit then)."""
+    """Every hit of a damage record passed at its first try (a sequence has one try per hit then;
+    surface marks alone simulate nothing, so nothing failed)."""
+    if record.get("mechanism") == "surface":
+        return True
     return len(record["attempts"]) == len(record.get("hits") or [None])
 
 

@@ -4,7 +4,8 @@ A damaged model may carry surface marks, each on one face of its box (box frame,
 model's OBB, as punctures are): a **water stain** is a darker blotch with a darker tide line at its
 ragged edge, and the board under it is wavy (ripples of a millimetre, swelling of one and a half, below the damage
 mask's 3 mm) and swollen towards the box's edges; a **scuff** is a pale, fibrous streak where the
-print is rubbed off. The marks are painted into the scene's texture, and the damage mask marks the
+print is rubbed off; a **torn label** mark tears a corner off each shipping and handling label a
+scene sticks on the parcel (:func:`parcel3d.core.look.parcel.tear_labels`). The marks are painted into the scene's texture, and the damage mask marks the
 pixels that show them; both read :func:`marks_at` on the same box-frame points, so they agree.
 """
 
@@ -14,7 +15,9 @@ import numpy as np
 
 from .mechanisms import FACES, face_normal
 
-SURFACE_KINDS = ("water", "scuff")
+SURFACE_KINDS = ("water", "scuff", "torn_label")
+#: A torn label's torn-off corner, as a fraction of the label's edges (drawn per label, per scene).
+TORN_FRACTION = (0.15, 0.4)
 #: A stain's outline harmonics, weighted 1/k, and their total amplitude: a blotch, not a circle or a flower.
 STAIN_HARMONICS = (2, 3, 4, 5, 7, 9, 11)
 STAIN_RAGGED = 0.3
@@ -45,7 +48,7 @@ def sample_marks(rng: np.random.Generator, section: dict, extents, force: bool =
     e = np.asarray(extents, float)
     marks = []
     water = rng.uniform() < float(section["water_p"])
-    scuff = rng.uniform() < float(section["scuff_p"])
+    scuff = rng.uniform() < float(section["scuff_p"])  # (torn labels are drawn last: these draws stay)
     if force and not (water or scuff):
         water = rng.uniform() < 0.5
         scuff = not water
@@ -78,6 +81,9 @@ def sample_marks(rng: np.random.Generator, section: dict, extents, force: bool =
                           "angle_deg": round(float(np.degrees(angle)), 6),
                           "strength": round(float(rng.uniform(*SCUFF_STRENGTH)), 6),
                           "seed": int(rng.integers(2 ** 31))})
+    if rng.uniform() < float(section["torn_label_p"]):
+        # where a label sits is the scene's choice: the mark says its labels are torn, each scene tears them
+        marks.append({"kind": "torn_label", "fraction": list(TORN_FRACTION), "seed": int(rng.integers(2 ** 31))})
     return marks
 
 
@@ -122,7 +128,7 @@ def marks_at(points: np.ndarray, face_index: np.ndarray, marks: list[dict]) -> t
     """
     points = np.asarray(points, float)
     darken, pale = np.ones(len(points)), np.zeros(len(points))
-    for mark in marks:
+    for mark in (m for m in marks if m["kind"] != "torn_label"):  # torn labels: the scene's decals
         sel = np.flatnonzero(np.asarray(face_index) == FACES.index(mark["face"]))
         if not len(sel):
             continue

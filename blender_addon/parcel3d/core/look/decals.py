@@ -57,3 +57,29 @@ def decal_counts(rng: np.random.Generator, logos=(0, 3), shipping_p=0.6, fragile
     return {"logo": int(rng.integers(logos[0], logos[1] + 1)),
             "shipping": int(rng.uniform() < shipping_p),
             "fragile": int(rng.integers(fragile[0], fragile[1] + 1)) if rng.uniform() < fragile_p else 0}
+
+
+#: A torn label corner: the tear line's wobble (fraction of the torn size) and the band of white
+#: paper fibres along it (same unit).
+TEAR_WOBBLE = 0.15
+TEAR_FIBRES = 0.08
+CORNERS = ((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0))
+
+
+def torn_corner(fx: np.ndarray, fy: np.ndarray, torn: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Where a label's corner is torn off, at decal coordinates ``fx``, ``fy`` in [0, 1] (x along its
+    width, y down its height).
+
+    ``torn``: ``{"corner": 0-3, "fraction": size of the torn piece along each edge, "seed"}``.
+    Returns ``(missing, fibres)``, (n,) bool each: the label is gone there (the board shows), or its
+    torn edge shows white paper fibres.
+    """
+    cx, cy = CORNERS[int(torn["corner"])]
+    dx, dy = np.abs(np.asarray(fx, float) - cx), np.abs(np.asarray(fy, float) - cy)
+    rng = np.random.default_rng([int(torn["seed"]), 17])
+    k, phase = rng.integers(5, 9), rng.uniform(0, 2 * np.pi)
+    along = (dx - dy) * k * np.pi  # a wobbly tear line across the corner
+    reach = float(torn["fraction"]) * (1.0 + TEAR_WOBBLE * np.sin(along + phase))
+    line = dx + dy  # the tear runs across the corner, a straight cut would be dx + dy = reach
+    missing = line < reach
+    return missing, ~missing & (line < reach * (1.0 + TEAR_FIBRES))

@@ -109,7 +109,8 @@ def sample_look(rng: np.random.Generator, *, has_uvs: bool, box_to_world, extent
                     placed[face].append(p)
                     decals.append({"kind": kind, "artwork": artwork["id"], "face": face,
                                    "centre": [round(c, 6) for c in p.centre],
-                                   "size": [round(s, 6) for s in p.size], "angle_deg": round(p.angle_deg, 4)})
+                                   "size": [round(s, 6) for s in p.size], "angle_deg": round(p.angle_deg, 4),
+                                   "torn": None})
                     break
     compose = board is not None or bool(decals)
     look = {"kind": "cardboard" if board else "original", "compose": compose}
@@ -118,15 +119,37 @@ def sample_look(rng: np.random.Generator, *, has_uvs: bool, box_to_world, extent
     return look, decals
 
 
+#: The labels a torn-label mark tears (logos are printed on the board, not stuck on).
+TEARABLE = ("shipping", "fragile")
+
+
+def tear_labels(decals: list[dict], marks: list[dict]) -> list[dict]:
+    """The scene's decals with a corner torn off each shipping and handling label, when the damaged
+    model carries a ``torn_label`` mark (:mod:`parcel3d.core.damage.surface`); which corner, from the
+    mark's seed and the label's index, so other draws of the scene do not move."""
+    mark = next((m for m in marks if m["kind"] == "torn_label"), None)
+    if mark is None:
+        return decals
+    out = []
+    for i, d in enumerate(decals):
+        if d["kind"] in TEARABLE:
+            rng = np.random.default_rng([int(mark["seed"]), i])
+            d = {**d, "torn": {"corner": int(rng.integers(4)),
+                               "fraction": round(float(rng.uniform(*mark["fraction"])), 6),
+                               "seed": int(rng.integers(2 ** 31))}}
+        out.append(d)
+    return out
+
+
 def finish_look(look: dict, *, damaged: bool, texture: str | None, rest: str, box_to_file, extents,
-                pools: LookPools, holes: bool = False) -> dict:
+                pools: LookPools, painted_damage: bool = False) -> dict:
     """Complete the texture record: the rest surface painted on (asset ``rest``), its box, the size
     (that of the model's own ``texture`` file, if any).
 
     A damaged parcel is always painted when it has a texture (which must be filled beyond the UV
-    islands) or ``holes`` (punctures, whose insides are painted dark).
+    islands) or ``painted_damage`` (punctures, whose insides are painted dark; water stains, scuffs).
     """
-    if not (look["compose"] or (damaged and (texture or holes))):
+    if not (look["compose"] or (damaged and (texture or painted_damage))):
         return look
     size = list(image_size(texture)) if texture else [pools.size, pools.size]
     return {**look, "compose": True, "uv_mesh": rest, "box_to_file": rounded(box_to_file), "extents": rounded(extents),
@@ -155,7 +178,7 @@ def compose(spec: dict, files) -> np.ndarray:
     base = read_rgba(files.target_texture)[..., :3] if files.target_texture and look["kind"] == "original" else None
     board = read_rgba(files.board)[..., :3] if look["kind"] == "cardboard" else None
     decals = [Decal(face=d["face"], placement=Placement(tuple(d["centre"]), tuple(d["size"]), d["angle_deg"]),
-                    image=read_rgba(path)) for d, path in zip(spec["decals"], files.decals)]
+                    image=read_rgba(path), torn=d["torn"]) for d, path in zip(spec["decals"], files.decals)]
     texture, _ = paint(rest.vertices, rest.faces, rest.uvs, rest.face_uvs, np.asarray(look["box_to_file"], float),
                        look["extents"], tuple(look["size"]), base=base, cardboard=board,
                        tile_m=look.get("cardboard", {}).get("tile_m", 0.6), decals=decals,

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .decals import Placement
+from .decals import Placement, torn_corner
 from .texture_fill import fill_outside
 
 #: Box faces as (axis, sign); the face's 2D frame (u, v) satisfies u x v = outward normal.
@@ -34,6 +34,10 @@ class Decal:
     face: str
     placement: Placement          # in face coordinates, metres
     image: np.ndarray             # (h, w, 4) float RGBA in [0, 1]
+    torn: dict | None = None      # a torn-off corner (:func:`.decals.torn_corner`), or none
+
+#: The white paper fibres along a label's tear.
+PAPER_FIBRE_RGB = (0.94, 0.93, 0.9)
 
 
 def face_extents(extents, face: str) -> tuple[float, float]:
@@ -232,6 +236,10 @@ def paint(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, face_uvs: np
             continue
         ih, iw = decal.image.shape[:2]
         rgba = sample_bilinear(decal.image, fx[inside] * iw, fy[inside] * ih)
+        if decal.torn is not None:  # the torn-off corner shows the board, its edge paper fibres
+            missing, fibres = torn_corner(fx[inside], fy[inside], decal.torn)
+            rgba[missing, 3] = 0.0
+            rgba[fibres] = PAPER_FIBRE_RGB + (1.0,)
         alpha = rgba[:, 3]
         idx = np.nonzero(sel)[0][inside]
         over = alpha + opacity[idx] * (1 - alpha)  # "over" with straight alpha; 1 on an opaque base

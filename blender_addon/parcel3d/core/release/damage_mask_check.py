@@ -1,7 +1,7 @@
 """``validate``'s check of a scene's damage mask, against a ray cast of the GT mesh (not the
 z-buffer the mask was made from): the mask lies on the target, its count is the record's, an intact
 box's is empty, and sampled pixels agree on which side of 3 mm from the cuboid the surface lies and
-on whether that surface point shows a water stain or a scuff.
+on whether that surface point shows a water stain, a scuff or a torn label corner.
 """
 
 from __future__ import annotations
@@ -64,14 +64,17 @@ def check_damage_mask(release, ann: dict, target: np.ndarray, vertices, faces, K
         out.append(f"{where}: damaged_pixels {ann.get('damaged_pixels')} != the {int(damaged.sum())} of {rel}")
     if ann["category_name"] == "normal box":
         return out + ([f"{rel}: a normal box with {int(damaged.sum())} damaged pixels"] if damaged.any() else [])
-    marks = bool((ann.get("damage") or {}).get("surface"))
+    damage = ann.get("damage")
+    marks = isinstance(damage, dict) and bool(damage.get("surface"))
     try:
         spec = read_json_object(path.parent / ANNOTATIONS, "scene annotations")["spec"] if marks else None
-    except (Parcel3DError, KeyError, TypeError) as exc:
-        return out + [f"{rel}: the scene's spec (for its surface marks) is unreadable: {exc}"]
+        if marks:
+            surface_marked(np.zeros((1, 3)), spec)  # a spec that cannot place its marks fails here, in one line
+    except (Parcel3DError, KeyError, TypeError, ValueError, IndexError, np.linalg.LinAlgError) as exc:
+        return out + [f"{rel}: the scene's spec cannot place its surface marks ({type(exc).__name__}: {exc})"]
     for bit, what in ((SHAPE, "the surface lies more than "
                               f"{DAMAGE_MASK_M * 1000:g} mm from the cuboid"),
-                      (SURFACE, "the surface shows a water stain or a scuff")):
+                      (SURFACE, "the surface shows a water stain, a scuff or a torn label corner")):
         if bit == SURFACE and not marks:
             if (mask & SURFACE).any():
                 out.append(f"{rel}: {int((mask & SURFACE).astype(bool).sum())} surface-damage pixels on a target "

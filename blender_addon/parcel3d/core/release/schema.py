@@ -176,11 +176,12 @@ RECORDS: dict[str, Record] = {r.kind: r for r in (
         _k("distractors", "array", "", "model names of the spec's distractors in instance-id order (2, 3, ..), "
            "removed ones included", items="string"),
         _k("damage", "object|null", "", "the damage of a damaged box; null for a normal box", items="damage"),
-        _k("damage_types", "array", "", "the damage types of the target: `drop`, `crush`, `impact`, `puncture`; empty for a "
+        _k("damage_types", "array", "", "the damage types of the target: `drop`, `crush`, `impact`, `puncture`, "
+           "`water`, `scuff`, `torn_label`; empty for a "
            "normal box", items="string"),
         _k("damage_mask_path", "string|null", "release-relative POSIX path", f"the scene's `{layout.DAMAGE_MASK}`: "
            "bit 1 where the visible target's surface lies more than 3 mm from its cuboid (dents, bulges, punctures), "
-           "bit 2 where it shows a water stain or a scuff, 0 elsewhere; all 0 for a normal box. null when the "
+           "bit 2 where it shows a water stain, a scuff or a torn label corner, 0 elsewhere; all 0 for a normal box. null when the "
            "recipe's `render.damage_mask` is off"),
         _k("damaged_pixels", "integer|null", "pixels", "the damage mask's non-zero pixels; null without a mask"),
         _k("texture", "object", "", "the target's look", items="texture"),
@@ -204,7 +205,8 @@ RECORDS: dict[str, Record] = {r.kind: r for r in (
         _k("impact_face", "string", _BOX, "the box face nearest the impact: `+x`, `-x`, `+y`, `-y`, `+z` or `-z`"),
         _k("preset", "string", "", "the damage preset (`presets/damage/`)"),
         _k("types", "array", "", "what made the damage: the mechanisms (`drop`, `crush`, `impact`), `puncture` "
-           "when an impact tore through the board, `water` and `scuff` for surface marks", items="string"),
+           "when an impact tore through the board, `water`, `scuff` and `torn_label` for surface marks",
+           items="string"),
         _k("punctures", "array", "", "the holes torn into the box, empty for none", items="puncture"),
         _k("hits", "integer", "", "how many drops, crushes or impacts made the damage one after the other (a "
            "`sequence` preset: 2-4; 0 for surface damage alone; else 1)"),
@@ -230,17 +232,21 @@ RECORDS: dict[str, Record] = {r.kind: r for r in (
         _k("depth_m", "number", "metres", "how deep the pocket goes into the box"),
         _k("refine_levels", "integer", "", "times the surface around the hole was refined (red-green)"),
         _k("clipped", "boolean", "", "the asked radius was reduced so the hole stays on its face"),
-        _k("volume_ratio_dent", "number", "fraction", "the dent's volume ratio before the tear (what the volume "
-           "window was applied to)"),
+        _k("volume_ratio_dent", "number", "fraction", "the damaged mesh's volume ratio just before this tear (for "
+           "a single impact, what its volume window was applied to)"),
         _k("pocket_volume_m3", "number", "cubic metres", "the volume the pocket takes from the box"),
     )),
-    Record("surface_mark", "A water stain or a scuff on the target (a `damage.surface` item), painted into its "
+    Record("surface_mark", "A water stain, a scuff or torn labels on the target (a `damage.surface` item), painted into its "
            "texture ([damage](damage.md#surface-damage)).", (
         _k("kind", "string", "", "`water` (a darker blotch with a tide line; the board under it wavy and swollen "
-           "towards the edges by under 3 mm) or `scuff` (a pale, fibrous streak)"),
-        _k("face", "string", _BOX, "the face it is on: `+x`, `-x`, `+y`, `-y`, `+z` or `-z`"),
+           "towards the edges by under 3 mm), `scuff` (a pale, fibrous streak) or `torn_label` (each shipping and "
+           "handling label a scene sticks on loses a corner: the decal's `torn`)"),
+        _k("face", "string", _BOX, "the face it is on: `+x`, `-x`, `+y`, `-y`, `+z` or `-z` (not for `torn_label`)",
+           optional=True),
         _k("centre_m", "array", "metres, in the face's plane", "its centre along the face's two other box axes "
-           "(x -> y -> z -> x order)", shape=(2,), items="number"),
+           "(x -> y -> z -> x order)", shape=(2,), items="number", optional=True),
+        _k("fraction", "array", "fraction", "a torn label's range of torn-off sizes, of the label's edges",
+           shape=(2,), items="number", optional=True),
         _k("radius_m", "number", "metres", "a stain's radius (before its ragged edge)", optional=True),
         _k("darken", "number", "factor", "how much a stain darkens the board (its colour is multiplied by this)",
            optional=True),
@@ -275,6 +281,9 @@ RECORDS: dict[str, Record] = {r.kind: r for r in (
            shape=(2,), items="number"),
         _k("size", "array", "metres", "[width, height] of its rectangle", shape=(2,), items="number"),
         _k("angle_deg", "number", "degrees", "rotation in the face plane, from +u towards +v"),
+        _k("torn", "object|null", "", "a corner torn off (a damaged target with a `torn_label` mark): `corner` 0-3 "
+           "(top left, top right, bottom right, bottom left of the artwork), `fraction` of its edges, `seed` of "
+           "the tear line; null for none"),
     )),
     Record("occlusion_resample", "One render redone because the target was too hidden (an item of "
            "`occlusion_resamples`).", (
@@ -338,7 +347,7 @@ SCENE_FILES = (
     File(layout.MASK, "PNG, 8-bit grey (16-bit if an id reached 256)", "instance ids: 0 background (and the floor), "
          "1 the target, 2.. distractors: the image's `mask_instances`"),
     File(layout.DAMAGE_MASK, "PNG, 8-bit grey", "bits: 1 where the visible target's surface lies more than 3 mm "
-         "from its cuboid, 2 where it shows a water stain or a scuff (3 both), 0 elsewhere (all 0 for a normal "
+         "from its cuboid, 2 where it shows a water stain, a scuff or a torn label corner (3 both), 0 elsewhere (all 0 for a normal "
          "box); written when the recipe's `render.damage_mask` is on ([damage masks](damage.md#damage-masks))"),
     File("model/model.obj", "Wavefront OBJ (+ `model.mtl`, `texture.<ext>`)", "the GT mesh in the object (box) "
          "frame, metres, with UVs"),

@@ -4,7 +4,7 @@ A pixel of the visible target has the :data:`SHAPE` bit when the GT mesh's surfa
 farther than :data:`~parcel3d.core.tolerances.DAMAGE_MASK_M` (3 mm) from the target's cuboid: dents,
 crushed walls, bulges and the pockets of punctures; the :data:`SURFACE` bit when that surface point
 carries a water stain or a scuff (:mod:`parcel3d.core.damage.surface`, the same function the texture
-is painted with). An intact box has none (its scanned surface's own deviations from the box,
+is painted with), or a torn label corner. An intact box has none (its scanned surface's own deviations from the box,
 rounded edges and seams, are not damage). The surface point of each pixel
 is the GT mesh's z-buffer at the pixel centre, the same the depth check uses, so the mask follows
 the GT mesh exactly; ``validate`` checks it by ray-casting the mesh on its own.
@@ -50,7 +50,8 @@ def object_to_model_box(spec: dict) -> np.ndarray:
 
 
 def surface_marked(points_obj: np.ndarray, spec: dict) -> np.ndarray:
-    """(n,) bool: object-frame surface points that show one of the target's water stains or scuffs."""
+    """(n,) bool: object-frame surface points that show one of the target's water stains or scuffs,
+    or the board or torn edge where a label's corner was torn off."""
     from ..damage.surface import marked
     from ..look.surface_texture import nearest_face
 
@@ -59,7 +60,28 @@ def surface_marked(points_obj: np.ndarray, spec: dict) -> np.ndarray:
         return np.zeros(len(points_obj), bool)
     m = object_to_model_box(spec)
     q = np.asarray(points_obj, float) @ m[:3, :3].T + m[:3, 3]
-    return marked(q, nearest_face(q, spec["texture"]["extents"]), marks)
+    faces = nearest_face(q, spec["texture"]["extents"])
+    return marked(q, faces, marks) | torn_label_marked(q, faces, spec["decals"])
+
+
+def torn_label_marked(q: np.ndarray, faces: np.ndarray, decals: list[dict]) -> np.ndarray:
+    """(n,) bool: box-frame points where a decal's torn-off corner or torn edge lies (as painted)."""
+    from ..look.decals import torn_corner
+    from ..look.surface_texture import FACES, face_coordinates
+
+    out = np.zeros(len(q), bool)
+    for d in (d for d in decals if d["torn"] is not None):
+        sel = np.flatnonzero(faces == list(FACES).index(d["face"]))
+        if not len(sel):
+            continue
+        uv = face_coordinates(q[sel], d["face"]) - np.asarray(d["centre"])
+        c, s = np.cos(np.radians(d["angle_deg"])), np.sin(np.radians(d["angle_deg"]))
+        local = uv @ np.array([[c, -s], [s, c]])  # undo the decal's rotation, as the painter does
+        fx, fy = local[:, 0] / d["size"][0] + 0.5, 0.5 - local[:, 1] / d["size"][1]
+        inside = (fx >= 0) & (fx <= 1) & (fy >= 0) & (fy <= 1)
+        missing, fibres = torn_corner(fx, fy, d["torn"])
+        out[sel[inside & (missing | fibres)]] = True
+    return out
 
 
 def damage_mask(visible: np.ndarray, gt_depth: np.ndarray, K: np.ndarray, R_cam: np.ndarray,

@@ -18,7 +18,7 @@ from ..assets import splits
 from ..geometry.cuboid_frame import box_frame
 from ..names import scene_id
 from ..io.objio import read_obj
-from ..look.parcel import LOOK_STREAM, LookPools, finish_look, sample_look
+from ..look.parcel import LOOK_STREAM, LookPools, finish_look, sample_look, tear_labels
 from .resting import (SIZES, VISIBLE_HORIZONTAL, axes_by_size, choose_rest, face_name, horizontal, rest_for_impact, rest_rotation)
 from ..io.rounding import MEASURE, rounded
 from .camera_sampling import sample_camera
@@ -313,8 +313,10 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
                                   box_to_world=t_matrix @ target.obb, extents=target.extents, pools=pools)
     texture = finish_look(texture, damaged=is_damaged, texture=target.texture, rest=target.rest or target.id,
                           box_to_file=target.obb, extents=target.extents, pools=pools,
-                          holes=bool(is_damaged and (target.damage.get("punctures") or target.damage.get("surface"))
+                          painted_damage=bool(is_damaged and (target.damage.get("punctures") or target.damage.get("surface"))
                                      and _has_uvs(rest)))
+    if is_damaged:
+        decals = tear_labels(decals, target.damage.get("surface", []))
 
     spec = {
         "version": SPEC_VERSION,

@@ -17,7 +17,7 @@ from ..io.hashing import canonical_json, content_key
 from ..io.jsonfile import loads_strict
 from ..names import SPLITS, check_scene_id
 
-SPEC_VERSION = 5  # 3: render.voxel_res; 4: target.damage.types; 5: target.damage punctures, hits and surface, render.damage_mask
+SPEC_VERSION = 5  # 3: render.voxel_res; 4: target.damage.types; 5: target.damage punctures, hits and surface, render.damage_mask, decals[].torn
 
 _NUM = (int, float)
 _ID = str
@@ -47,7 +47,18 @@ OCCLUSION = {"max": _NUM, "precheck_visibility": _NUM, "precheck_attempts": int,
 TEXTURE_PLAIN = {"kind": str, "compose": bool}
 TEXTURE_COMPOSED = {**TEXTURE_PLAIN, "uv_mesh": _ID, "box_to_file": list, "extents": list, "size": list}
 CARDBOARD = {"asset": _ID, "tile_m": _NUM}
-DECAL = {"kind": str, "artwork": _ID, "face": str, "centre": list, "size": list, "angle_deg": _NUM}
+DECAL = {"kind": str, "artwork": _ID, "face": str, "centre": list, "size": list, "angle_deg": _NUM,
+         "torn": (dict, type(None))}
+TORN = {"corner": int, "fraction": _NUM, "seed": int}
+#: What painting and the damage mask read of a damage record's punctures and surface marks (the records
+#: hold more, for people).
+PUNCTURE = {"face": str, "point_box_m": list, "radius_m": _NUM, "aspect": _NUM, "angle_deg": _NUM, "seed": int,
+            "depth_m": _NUM, "refine_levels": int, "clipped": bool, "volume_ratio_dent": _NUM,
+            "pocket_volume_m3": _NUM}
+MARKS = {"water": {"kind": str, "face": str, "centre_m": list, "radius_m": _NUM, "darken": _NUM, "seed": int},
+         "scuff": {"kind": str, "face": str, "centre_m": list, "length_m": _NUM, "width_m": _NUM, "angle_deg": _NUM,
+                   "strength": _NUM, "seed": int},
+         "torn_label": {"kind": str, "fraction": list, "seed": int}}
 EFFECTS = {"floor": bool, "dof": (dict, type(None)), "motion": (list, type(None)), "exposure": _NUM,
            "noise_sigma": _NUM}
 DOF = {"fstop": _NUM, "focus_m": _NUM}
@@ -77,6 +88,26 @@ def _check(obj, schema: dict, where: str, source) -> None:
     extra = sorted(set(obj) - set(schema))
     if extra:
         raise ConfigError(source, f"unknown key {(where + '.' if where else '') + extra[0]!r} in spec")
+
+
+def _check_damage_items(damage: dict, source) -> None:
+    """Each puncture and surface mark of ``target.damage``: its keys and types, faces and vectors."""
+    for i, hole in enumerate(damage["punctures"]):
+        where = f"target.damage.punctures[{i}]"
+        _check(hole, PUNCTURE, where, source)
+        _numbers(hole["point_box_m"], 3, f"{where}.point_box_m", source)
+        if hole["face"] not in FACES or hole["radius_m"] <= 0 or hole["aspect"] <= 0:
+            raise ConfigError(source, f"{where} needs a box face and a positive radius and aspect")
+    for i, mark in enumerate(damage["surface"]):
+        where = f"target.damage.surface[{i}]"
+        kind = mark.get("kind") if isinstance(mark, dict) else None
+        if kind not in MARKS:
+            raise ConfigError(source, f"{where}.kind must be one of {', '.join(MARKS)}, got {kind!r}")
+        _check(mark, MARKS[kind], where, source)
+        if "face" in mark and mark["face"] not in FACES:
+            raise ConfigError(source, f"{where}.face {mark['face']!r} is not one of {' '.join(FACES)}")
+        _numbers(mark.get("centre_m", mark.get("fraction")), 2, f"{where}.{'centre_m' if 'face' in mark else 'fraction'}",
+                 source)
 
 
 def _numbers(v, n: int, where: str, source) -> None:
@@ -143,6 +174,7 @@ def validate_spec(spec: dict, source=None) -> dict:
     if t["damage"] is not None:
         _check(t["damage"], DAMAGE, "target.damage", source)
         _numbers(t["damage"]["impact_direction_world"], 3, "target.damage.impact_direction_world", source)
+        _check_damage_items(t["damage"], source)
     if (t["damage"] is not None) != (spec["category"] == "damaged box"):
         raise ConfigError(source, "target.damage must be set exactly for a 'damaged box'")
     ids = {t["instance_id"]}
@@ -208,6 +240,10 @@ def validate_spec(spec: dict, source=None) -> dict:
             raise ConfigError(source, f"decals[{i}].face {d['face']!r} is not one of {' '.join(FACES)}")
         _numbers(d["centre"], 2, f"decals[{i}].centre", source)
         _numbers(d["size"], 2, f"decals[{i}].size", source)
+        if d["torn"] is not None:
+            _check(d["torn"], TORN, f"decals[{i}].torn", source)
+            if d["torn"]["corner"] not in range(4) or not 0 < d["torn"]["fraction"] < 1:
+                raise ConfigError(source, f"decals[{i}].torn needs a corner 0-3 and a fraction in (0, 1)")
     if spec["decals"] and not look["compose"]:
         raise ConfigError(source, "decals need texture.compose = true")
     assets = spec["assets"]
