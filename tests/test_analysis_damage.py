@@ -188,3 +188,8 @@ def test_signature_spread_sees_one_pattern_in_mirrored_dents_and_two_in_differen
     assert patterns.spread(sigs[:2]) < 1e-9  # mirrored: no spread
     assert patterns.spread([sigs[0], sigs[2]]) > 0.02
     assert patterns.spread(sigs[:1]) == 0.0
+    # the pattern spread sees where and how, not how much: a deeper copy of one dent is the same pattern
+    deeper = patterns.signature(dent(v, 0, 1.0, EXT, 0.06, 0.08), f, EXT)
+    assert patterns.spread([sigs[0], deeper]) > 0.01 and patterns.pattern_spread([sigs[0], deeper])[0] < 0.2
+    assert patterns.pattern_spread([sigs[0], sigs[2]])[0] > 0.5
+    assert patterns.pattern_spread([sigs[0], np.zeros_like(sigs[0])]) == (0.0, 1)  # no shape damage: left out

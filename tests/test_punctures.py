@@ -284,7 +284,7 @@ def test_a_puncture_is_a_dark_hole_in_the_render_where_the_damage_mask_says(punc
     sheet = write_datasheet(punctured_release, [rec], into=tmp_path).read_text()
     damage = sheet[sheet.index("## Damage"):sheet.index("## Software")]
     assert "| made by `puncture` | 1 |" in damage and "| made by `impact` | 1 |" in damage
-    assert "| 1 hit | 1 |" in damage and "1 damaged models used, spread 0.000" in damage
+    assert "| 1 hit | 1 |" in damage and "1 damaged models used, spread 0.000" in damage and "pattern spread" in damage
     # validate's ray cast catches a mask that lies: the damaged pixels cleared, the count made to match
     Image.fromarray(np.zeros_like(damaged, np.uint8)).save(punctured_release / ann["damage_mask_path"])
     problems = check_record(punctured_release, rec["image"], {**ann, "damaged_pixels": 0})

@@ -79,7 +79,8 @@ def run_damage_report(release: Path | None, damage: Path | None, splits: list[st
           f"{clusters['k']} damage pattern(s) -> {out}")
     if records:
         summary = report["summary"]
-        print(f"  diversity: spread {summary['spread']:.3f} (mean pairwise distance of deformation signatures); "
+        print(f"  diversity: spread {summary['spread']:.3f} (mean pairwise distance of deformation signatures), "
+              f"pattern spread {summary['pattern_spread']:.3f} (the same, each scaled to unit size); "
               f"mechanisms {', '.join(f'{k} {v}' for k, v in summary['mechanisms'].items())}; regions on "
               f"{', '.join(f'{k} {v}' for k, v in summary['region_locations'].items())}")
     for line in failed:
@@ -102,6 +103,8 @@ def _summary(records: list[dict]) -> dict:
     locations = [reg["location"] for r in records for reg in r["regions"]]
     out["region_locations"] = {k: locations.count(k) for k in ("face", "edge", "corner")}
     out["spread"] = round(patterns.spread([r["signature"] for r in records]), 6)
+    out["pattern_spread"], out["pattern_parcels"] = patterns.pattern_spread([r["signature"] for r in records])
+    out["pattern_spread"] = round(out["pattern_spread"], 6)
     types = [t for r in records for t in r["damage_types"]]
     out["mechanisms"] = {t: types.count(t) for t in sorted(set(types))}
     edges = np.round(np.arange(0.70, 1.0001, 0.025), 3)
@@ -187,6 +190,9 @@ def _markdown(report: dict) -> str:
                   "signatures (distance to the damaged surface at a 4 x 4 grid on each face of the original box, "
                   "over the mean half-edge; each pair in the best of the box's 8 mirror poses: "
                   "`core/analysis/patterns.spread`); larger is more varied",
+                  f"- pattern spread **{summary['pattern_spread']:.3f}** over {summary['pattern_parcels']} parcels: the "
+                  "same with each signature scaled to unit RMS, so it sees where and how a box is damaged, not how "
+                  "much (`patterns.pattern_spread`; parcels with no shape damage left out)",
                   "- mechanisms: " + ", ".join(f"{k} {v}" for k, v in summary["mechanisms"].items()),
                   "- regions on " + ", ".join(f"{k} {v}" for k, v in summary["region_locations"].items()),
                   "- volume ratio: " + ", ".join(f"[{a:.3f}, {b:.3f}) {n}" for a, b, n in

@@ -80,7 +80,7 @@ def _other_assets(shipped: dict) -> list[str]:
 def _damage_rows(release: Path, records: list[dict]) -> list[str]:
     """The damage of the release's damaged targets: what made it, holes and hits, damage masks, and the
     diversity of the damaged models used (the spread of ``farm damage-report``)."""
-    from parcel3d.core.analysis.patterns import signature, spread
+    from parcel3d.core.analysis.patterns import pattern_spread, signature, spread
 
     from ..analysis.release_io import load_damaged_model
 
@@ -108,8 +108,9 @@ def _damage_rows(release: Path, records: list[dict]) -> list[str]:
         lines.append(f"| damage masks (`damage_mask.png`) | {len(masked)}: {100 * share:.0f}% of the visible "
                      f"damaged parcels' pixels are damaged (> 3 mm off their cuboid, or marked) |")
     lines += ["", f"Diversity: {len(models)} damaged models used, spread {spread(signatures):.3f} (the mean pairwise "
-                  "distance of their deformation signatures, the same figure as `farm damage-report`; drops alone "
-                  "score lower than a mix of mechanisms, see docs/damage.md)."]
+                  f"distance of their deformation signatures), pattern spread {pattern_spread(signatures)[0]:.3f} (the "
+                  "same of unit-size signatures: where and how, not how much); the figures of `farm damage-report`, "
+                  "see docs/damage.md."]
     return lines
 
 

@@ -128,8 +128,10 @@ def make_damaged(item: dict, **kw) -> dict:
     return run_to_end(damage_steps(item, **kw))
 
 
-def render_preview(vertices: np.ndarray, faces: np.ndarray, path: str, size=(256, 192)) -> None:
-    """A small Cycles picture of a damaged mesh (brown board, sun, three-quarter view)."""
+def render_preview(vertices: np.ndarray, faces: np.ndarray, path: str, size=(256, 192),
+                   colors: np.ndarray | None = None) -> None:
+    """A small Cycles picture of a damaged mesh (brown board, sun, three-quarter view); ``colors``
+    ((n, 3) linear RGB per vertex), when given, paint the board (a stain, a hole's dark inside)."""
     from ..core.geometry.camera import look_at
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -138,7 +140,15 @@ def render_preview(vertices: np.ndarray, faces: np.ndarray, path: str, size=(256
     me = new_mesh("Damaged", v, faces)
     me.shade_flat()  # creases read better than smooth-shaded pillows
     mat = new_material("Board")
-    mat.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value = (0.55, 0.38, 0.2, 1.0)
+    bsdf = mat.node_tree.nodes["Principled BSDF"]
+    bsdf.inputs["Base Color"].default_value = (0.55, 0.38, 0.2, 1.0)
+    if colors is not None:
+        attr = me.color_attributes.new("board", "FLOAT_COLOR", "POINT")
+        rgba = np.concatenate([np.asarray(colors, np.float32), np.ones((len(colors), 1), np.float32)], axis=1)
+        attr.data.foreach_set("color", rgba.ravel())
+        node = mat.node_tree.nodes.new("ShaderNodeAttribute")
+        node.attribute_name = "board"
+        mat.node_tree.links.new(node.outputs["Color"], bsdf.inputs["Base Color"])
     me.materials.append(mat)
     scene.collection.objects.link(bpy.data.objects.new("Damaged", me))
     sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
@@ -150,7 +160,7 @@ def render_preview(vertices: np.ndarray, faces: np.ndarray, path: str, size=(256
     cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
     scene.collection.objects.link(cam)
     scene.camera = cam
-    r = float(np.linalg.norm(np.ptp(v, axis=0))) * 1.1
+    r = float(np.linalg.norm(np.ptp(v, axis=0))) * 1.9  # the whole box in a 4:3 frame's 30-degree height
     cam.matrix_world = Matrix(look_at([r * math.cos(-1.0), r * math.sin(-1.0), r * 0.6], [0, 0, 0]).tolist())
     scene.render.engine = "CYCLES"
     scene.cycles.samples = 8

@@ -119,7 +119,7 @@ def _diversity(results: Path, items: list[dict], seed: int, workers: int) -> dic
     """The spread of drops alone (``paper``) against the shipped mix (``recipes/damage_mix.json``) on
     the same items: each item's preset drawn by the mix's weights, its result taken from that preset's
     run above."""
-    from parcel3d.core.analysis.patterns import spread
+    from parcel3d.core.analysis.patterns import pattern_spread, spread
     from parcel3d.core.damage.mechanisms import pick_preset
     from parcel3d.core.damage.steps import item_folder
 
@@ -142,13 +142,14 @@ def _diversity(results: Path, items: list[dict], seed: int, workers: int) -> dic
     out = {}
     print()
     print(f"== bench: damage diversity (the same {len(items)} sample-pack variants; spread = mean pairwise distance "
-          "of deformation signatures, as farm damage-report) ==")
+          "of deformation signatures, pattern spread = the same of unit-size signatures, as farm damage-report) ==")
     for label, names in sets.items():
         records = [quantified[folders[(n, i["k"])]] for i, n in zip(items, names)
                    if (n, i["k"]) in folders and folders[(n, i["k"])] in quantified]
-        out[label] = {"parcels": len(records), "spread": spread(records),
+        out[label] = {"parcels": len(records), "spread": spread(records), "pattern_spread": pattern_spread(records)[0],
                       "presets": {n: names.count(n) for n in sorted(set(names))}}
-        print(f"{label:<32} {len(records):>3} parcels  spread {out[label]['spread']:.3f}  "
+        print(f"{label:<32} {len(records):>3} parcels  spread {out[label]['spread']:.3f}  pattern spread "
+              f"{out[label]['pattern_spread']:.3f}  "
               f"({', '.join(f'{n} {c}' for n, c in out[label]['presets'].items())})")
     return out
 

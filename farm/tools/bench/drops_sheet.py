@@ -40,8 +40,40 @@ def _render_tile(job: tuple[str, str]) -> str:
     obb = np.asarray(record["obb"]["transform"], float)
     local = (obj.vertices - obb[:3, 3]) @ obb[:3, :3]  # the box frame
     up, _ = Rotation.align_vectors([[0.0, 0.0, 1.0]], [face_normal(_shown_face(record))])
-    render_preview(local @ up.as_matrix().T, obj.faces, png, size=TILE)
+    render_preview(local @ up.as_matrix().T, obj.faces, png, size=TILE, colors=board_colors(local, record))
     return png
+
+
+#: The preview's board, and a hole's inside seen through it (linear RGB).
+BOARD_RGB = (0.55, 0.38, 0.2)
+HOLE_RGB = (0.02, 0.015, 0.01)
+
+
+def board_colors(local: np.ndarray, record: dict) -> np.ndarray | None:
+    """(n, 3) per-vertex colours of a damaged model in its box frame: its water stains and scuffs
+    (as the scene texture paints them, at vertex resolution) and its holes' dark insides; None when
+    it has neither (the plain board)."""
+    from parcel3d.core.damage.mechanisms import face_normal
+    from parcel3d.core.damage.surface import SCUFF_PALE_RGB, marks_at
+    from parcel3d.core.look.surface_texture import nearest_face
+
+    marks, holes = record.get("surface") or [], record.get("punctures") or []
+    if not marks and not holes:
+        return None
+    extents = np.asarray(record["extents_m"], float)
+    darken, pale = marks_at(local, nearest_face(local, extents), marks)
+    colors = np.asarray(BOARD_RGB) * darken[:, None] * (1 - pale[:, None]) + np.asarray(SCUFF_PALE_RGB) * pale[:, None]
+    for hole in holes:  # near its centre and half the pocket's depth below the board around: the hole's inside
+        n = face_normal(hole["face"])
+        rel = local - np.asarray(hole["point_box_m"])
+        sunk = -(rel @ n)
+        across = np.linalg.norm(rel - np.outer(rel @ n, n), axis=1) / (hole["aspect"] * hole["radius_m"])
+        # the pocket follows the board where the dent moved it (a centimetre or two off the asked point)
+        ring = (across > 2.5) & (across < 4.0) & (sunk < extents.min() / 2)  # the dented board around it
+        level = float(np.median(sunk[ring])) if ring.any() else 0.0
+        pocket = (sunk > level + 0.6 * hole["depth_m"]) & (sunk < level + 1.5 * hole["depth_m"])
+        colors[(across < 3.0) & pocket] = HOLE_RGB
+    return colors
 
 
 def write_sheet(results: Path, items: list[dict], presets: list[str], dest: Path, columns: int = 4,
@@ -90,6 +122,9 @@ def write_sheet(results: Path, items: list[dict], presets: list[str], dest: Path
                 label += f"  {len(record['hits'])} hits"
             if record.get("punctures"):
                 label += "  torn"
+            kinds = sorted({m["kind"] for m in record.get("surface") or []})
+            if kinds:
+                label += "  " + ", ".join(kinds)
             draw.text((x + 6, y + h - 16), label, fill=(255, 255, 255))
     Path(dest).parent.mkdir(parents=True, exist_ok=True)
     sheet.save(dest, quality=85)

@@ -141,3 +141,19 @@ def cluster(records: list[dict], seed: int = 0) -> dict:
                          "centre": {f: round(float(v), 6) for f, v in zip(FEATURES, centre)}})
     return {"k": int(k), "labels": [int(v) for v in labels], "silhouette": sil, "clusters": clusters,
             "features": list(FEATURES)}
+
+
+#: A signature whose RMS is below this (over the mean half-edge: 0.5%) has no shape damage to compare:
+#: surface marks alone, or a dent too shallow to have a pattern.
+PATTERN_MIN_RMS = 0.005
+
+
+def pattern_spread(signatures: list) -> tuple[float, int]:
+    """The diversity of *where and how* the parcels are damaged, whatever how much: :func:`spread` of
+    the signatures each scaled to unit RMS, so a small dent on a corner and a deep crush of a face
+    differ by their place and shape, and two sizes of one dent are one pattern. Signatures below
+    :data:`PATTERN_MIN_RMS` are left out; returns ``(spread, how many were compared)``."""
+    S = np.asarray(signatures, float).reshape(len(signatures), -1) if len(signatures) else np.zeros((0, 0))
+    rms = np.sqrt((S ** 2).mean(axis=1)) if len(S) else np.zeros(0)
+    keep = S[rms >= PATTERN_MIN_RMS] / rms[rms >= PATTERN_MIN_RMS, None]
+    return spread(list(keep)), int(len(keep))
