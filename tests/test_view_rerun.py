@@ -141,7 +141,8 @@ def test_the_impact_arrow_points_at_the_damaged_side(release, rerun_sdk, tmp_pat
     ann = doc["annotations"][0]
     direction = np.array([0.6, -0.8, 0.0])
     ann["damage"] = {"volume_ratio": 0.9, "impact_face": "+x", "preset": "paper", "impact_visible": True,
-                     "impact_direction_world": direction.tolist(), "impact_azimuth_deg": 306.87, "types": ["drop"]}
+                     "impact_direction_world": direction.tolist(), "impact_azimuth_deg": 306.87, "types": ["drop"],
+                     "punctures": [], "hits": 1, "surface": []}
     ann["damage_types"] = ["drop"]
     (root / layout.dataset_name(split)).write_text(json.dumps(doc))
     sid = ann["scene_id"]

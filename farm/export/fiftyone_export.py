@@ -45,7 +45,7 @@ ATTRIBUTES = ("visibility", "truncation", "depth_error", "dimensions", "center_c
               "category_id", "scene_id", "target_asset", "source_model", "variant", "distractors")
 #: ``damage`` keys, as ``damage_<key>`` attributes (None for a normal box).
 DAMAGE_KEYS = ("volume_ratio", "impact_face", "impact_direction_world", "impact_azimuth_deg", "impact_visible",
-               "preset")
+               "preset", "types", "hits")
 MARKER = "parcel3d_export"  # dataset.info key that marks a folder this command wrote (and may overwrite)
 
 
