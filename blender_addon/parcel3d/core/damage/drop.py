@@ -81,8 +81,8 @@ def check_preset(preset: dict, source=None) -> dict:
     i = checked["impact"]
     reach = hole_reach(i["puncture_radius_rel"][1], SLOT_ASPECT[i["tool"]])
     if i["puncture_p"] > 0 and i["point_rel"] + reach > 0.5 - FACE_MARGIN_REL:
-        raise ConfigError(where, f"'impact.puncture_radius_rel' ({i['puncture_radius_rel'][1]}) with 'impact.point_rel' "
-                                 f"({i['point_rel']}) and a {i['tool']}: the hole, its ragged edge and flaps "
+        raise ConfigError(where, f"'impact.puncture_radius_rel' ({i['puncture_radius_rel'][1]}) with "
+                                 f"'impact.point_rel' ({i['point_rel']}) and a {i['tool']}: the hole, its ragged edge and flaps "
                                  f"({reach:.2f} of the face) reach past its face")
     s = checked["surface"]
     marks = [k for k in ("water_p", "scuff_p", "torn_label_p") if s[k] > 0]

@@ -134,8 +134,11 @@ def damage_steps(item: dict, *, out, preset: dict, settings: DamageSettings, see
               "params": {"mechanism": "sequence", "hits": names} if sequence else last["params"],
               "attempts": attempts, "extents_m": extents.tolist(), "obb": item["obb"],
               # the drop ran with the longest edge at sim_size_m (scale), at fps frames per second
-              "sim": {"scale": rounded(scale, MEASURE), "fps": settings.sim_fps * (attempts[-1]["time_refine"] if attempts else 1)},
-              "template": cells, "mesh": {"vertices": len(template), "faces": len(faces)}, "punctures": holes, "hits": hits if sequence else None, "surface": marks}
+              "sim": {"scale": rounded(scale, MEASURE),
+                      "fps": settings.sim_fps * (attempts[-1]["time_refine"] if attempts else 1)},
+              # the simulated template, and the written mesh (refined around holes)
+              "template": cells, "mesh": {"vertices": len(template), "faces": len(faces)},
+              "punctures": holes, "hits": hits if sequence else None, "surface": marks}
     outputs = ["model.obj", "model.mtl"] + ([texture] if texture else [])
     return write_record(record_path, record, outputs)
 

@@ -1,12 +1,13 @@
-"""Surface damage with little or no change of shape: water stains and scuffs (pure numpy).
+"""Surface damage with little or no change of shape: water stains, scuffs, torn labels (pure numpy).
 
 A damaged model may carry surface marks, each on one face of its box (box frame, the damaged
 model's OBB, as punctures are): a **water stain** is a darker blotch with a darker tide line at its
-ragged edge, and the board under it is wavy (ripples of a millimetre, swelling of one and a half, below the damage
-mask's 3 mm) and swollen towards the box's edges; a **scuff** is a pale, fibrous streak where the
-print is rubbed off; a **torn label** mark tears a corner off each shipping and handling label a
-scene sticks on the parcel (:func:`parcel3d.core.look.parcel.tear_labels`). The marks are painted into the scene's texture, and the damage mask marks the
-pixels that show them; both read :func:`marks_at` on the same box-frame points, so they agree.
+ragged edge, and the board under it is wavy (1 mm ripples) and swollen towards the box's edges
+(1.5 mm), below the damage mask's 3 mm; a **scuff** is a pale, fibrous streak where the print is
+rubbed off; a **torn label** mark tears a corner off each shipping and handling label a scene sticks
+on the parcel (:func:`parcel3d.core.look.parcel.tear_labels`). The marks are painted into the
+scene's texture, and the damage mask marks the pixels that show them; both read :func:`marks_at`
+on the same box-frame points, so they agree.
 """
 
 from __future__ import annotations

@@ -39,8 +39,8 @@ def refine(faces: np.ndarray, chosen: np.ndarray, *attributes: np.ndarray) -> tu
         chosen |= promote
     midpoint = {int(k): n + i for i, k in enumerate(split_keys)}
     ends = np.stack([split_keys // n, split_keys % n], axis=1)
-    out_attributes = tuple(np.concatenate([np.asarray(a), 0.5 * (np.asarray(a)[ends[:, 0]] + np.asarray(a)[ends[:, 1]])])
-                           for a in attributes)
+    arrays = [np.asarray(a) for a in attributes]
+    out_attributes = tuple(np.concatenate([a, 0.5 * (a[ends[:, 0]] + a[ends[:, 1]])]) for a in arrays)
     out = [faces[~split.any(axis=1)]]
     for f, k, s in zip(faces[split.any(axis=1)], keys[split.any(axis=1)], split[split.any(axis=1)]):
         a, b, c = (int(x) for x in f)

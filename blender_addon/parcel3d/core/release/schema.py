@@ -181,8 +181,8 @@ RECORDS: dict[str, Record] = {r.kind: r for r in (
            "normal box", items="string"),
         _k("damage_mask_path", "string|null", "release-relative POSIX path", f"the scene's `{layout.DAMAGE_MASK}`: "
            "bit 1 where the visible target's surface lies more than 3 mm from its cuboid (dents, bulges, punctures), "
-           "bit 2 where it shows a water stain, a scuff or a torn label corner, 0 elsewhere; all 0 for a normal box. null when the "
-           "recipe's `render.damage_mask` is off"),
+           "bit 2 where it shows a water stain, a scuff or a torn label corner, 0 elsewhere; all 0 for a normal "
+           "box. null when the recipe's `render.damage_mask` is off"),
         _k("damaged_pixels", "integer|null", "pixels", "the damage mask's non-zero pixels; null without a mask"),
         _k("texture", "object", "", "the target's look", items="texture"),
         _k("decals", "array", "", "labels and logos painted on the target", items="decal"),
@@ -236,8 +236,8 @@ RECORDS: dict[str, Record] = {r.kind: r for r in (
            "a single impact, what its volume window was applied to)"),
         _k("pocket_volume_m3", "number", "cubic metres", "the volume the pocket takes from the box"),
     )),
-    Record("surface_mark", "A water stain, a scuff or torn labels on the target (a `damage.surface` item), painted into its "
-           "texture ([damage](damage.md#surface-damage)).", (
+    Record("surface_mark", "A water stain, a scuff or torn labels on the target (a `damage.surface` item), "
+           "painted into its texture ([damage](damage.md#surface-damage)).", (
         _k("kind", "string", "", "`water` (a darker blotch with a tide line; the board under it wavy and swollen "
            "towards the edges by under 3 mm), `scuff` (a pale, fibrous streak) or `torn_label` (each shipping and "
            "handling label a scene sticks on loses a corner: the decal's `torn`)"),
@@ -347,8 +347,8 @@ SCENE_FILES = (
     File(layout.MASK, "PNG, 8-bit grey (16-bit if an id reached 256)", "instance ids: 0 background (and the floor), "
          "1 the target, 2.. distractors: the image's `mask_instances`"),
     File(layout.DAMAGE_MASK, "PNG, 8-bit grey", "bits: 1 where the visible target's surface lies more than 3 mm "
-         "from its cuboid, 2 where it shows a water stain, a scuff or a torn label corner (3 both), 0 elsewhere (all 0 for a normal "
-         "box); written when the recipe's `render.damage_mask` is on ([damage masks](damage.md#damage-masks))"),
+         "from its cuboid, 2 where it shows a water stain, a scuff or a torn label corner (3 both), 0 elsewhere "
+         "(all 0 for a normal box); written when the recipe's `render.damage_mask` is on ([damage masks](damage.md#damage-masks))"),
     File("model/model.obj", "Wavefront OBJ (+ `model.mtl`, `texture.<ext>`)", "the GT mesh in the object (box) "
          "frame, metres, with UVs"),
     File("model/model.binvox", "binvox", "GT voxels of the mesh on a `render.voxel_res`^3 grid around the box "
