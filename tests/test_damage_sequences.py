@@ -37,6 +37,17 @@ def test_a_sequence_key_follows_its_hit_presets(tmp_path, monkeypatch):
     assert before != after
 
 
+def test_a_damaged_model_key_ignores_the_sections_its_mechanism_does_not_read():
+    item = {"model": "Tea", "k": 0, "variant": {"file": "a.obj"}, "variant_sha256": "0", "texture_sha256": None,
+            "obb": {}}
+    paper = check_preset(load_preset("damage", "paper"))
+    key = damage_key(item, paper, Recipe().damage, 1)
+    crush = {**paper, "crush": {**paper["crush"], "compression": [0.1, 0.2]}}
+    assert damage_key(item, crush, Recipe().damage, 1) == key  # a drop reads no crush section
+    taller = {**paper, "drop": {**paper["drop"], "height_m": [0.5, 0.6]}}
+    assert damage_key(item, taller, Recipe().damage, 1) != key
+
+
 @pytest.mark.parametrize("sequence, key, words", [
     ({"presets": ["no_such_preset"]}, "'sequence.presets'", "no_such_preset"),
     ({"presets": ["several_hits"]}, "'sequence.presets'", "a sequence preset"),

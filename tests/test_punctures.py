@@ -378,3 +378,16 @@ def test_water_stains_and_scuffs_render_where_the_damage_mask_says(punctured_rel
     Image.fromarray((dmask & SHAPE).astype(np.uint8)).save(punctured_release / ann["damage_mask_path"])
     problems = check_record(punctured_release, rec["image"], {**ann, "damaged_pixels": int((dmask & SHAPE > 0).sum())})
     assert any("water stain, a scuff or a torn label corner" in p for p in problems), problems
+    # a scene spec whose mark lost a key is one line, not a traceback; the loader refuses a mask of another kind
+    import json
+
+    from parcel3d.dataset.release import ReleaseError
+
+    doc = json.loads((folder / "annotations.json").read_text())
+    del doc["spec"]["target"]["damage"]["surface"][0]["radius_m"]
+    (folder / "annotations.json").write_text(json.dumps(doc))
+    problems = check_record(punctured_release, rec["image"], ann)
+    assert any("annotations.json" in p and "radius_m" in p for p in problems), problems
+    Image.fromarray(np.zeros(dmask.shape + (3,), np.uint8)).save(punctured_release / ann["damage_mask_path"])
+    with pytest.raises(ReleaseError, match="not 8-bit grey"):
+        sample.objects[0].damage_mask()

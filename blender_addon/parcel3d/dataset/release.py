@@ -108,9 +108,14 @@ class ParcelObject:
         with open_regular(path, what="damage mask") as fh:
             try:
                 with Image.open(fh) as im:
-                    return np.asarray(im, dtype=np.uint8)
+                    mode, mask = im.mode, np.asarray(im)
             except (OSError, ValueError, Image.DecompressionBombError) as exc:
                 raise ReleaseError(path, picture_problem(exc).replace("the image", "the damage mask")) from None
+        size = list((self.record.get("segmentation") or {}).get("size") or [])
+        if mode != "L" or mask.ndim != 2 or (size and list(mask.shape) != size):
+            raise ReleaseError(path, f"the damage mask is a {mode} {'x'.join(map(str, mask.shape[::-1]))} picture, "
+                                     f"not 8-bit grey of the image's size")
+        return mask
 
     def mesh(self) -> tuple[np.ndarray, np.ndarray]:
         """The GT mesh in the camera frame: ((V, 3) float metres, (F, 3) int faces)."""

@@ -60,19 +60,26 @@ def board_colors(local: np.ndarray, record: dict) -> np.ndarray | None:
     marks, holes = record.get("surface") or [], record.get("punctures") or []
     if not marks and not holes:
         return None
+    from parcel3d.core.damage.puncture import ellipse_coordinates
+
     extents = np.asarray(record["extents_m"], float)
     darken, pale = marks_at(local, nearest_face(local, extents), marks)
-    colors = np.asarray(BOARD_RGB) * darken[:, None] * (1 - pale[:, None]) + np.asarray(SCUFF_PALE_RGB) * pale[:, None]
+    pale_linear = np.asarray(SCUFF_PALE_RGB) ** 2.2  # a texture colour (sRGB), here mixed in linear RGB
+    colors = np.asarray(BOARD_RGB) * darken[:, None] * (1 - pale[:, None]) + pale_linear * pale[:, None]
     for hole in holes:  # near its centre and half the pocket's depth below the board around: the hole's inside
+        axis = "xyz".index(hole["face"][1])
         n = face_normal(hole["face"])
-        rel = local - np.asarray(hole["point_box_m"])
-        sunk = -(rel @ n)
-        across = np.linalg.norm(rel - np.outer(rel @ n, n), axis=1) / (hole["aspect"] * hole["radius_m"])
+        sunk = -((local - np.asarray(hole["point_box_m"])) @ n)
+        # in the outline's own units (a tine's slot is longer), and within the torn face's edges
+        across = np.linalg.norm(ellipse_coordinates(local, hole["face"], hole["point_box_m"], hole["radius_m"],
+                                                    hole["aspect"], np.radians(hole["angle_deg"])), axis=1)
+        others = [a for a in range(3) if a != axis]
+        on_face = (np.abs(local[:, others]) < extents[others] / 2 - 0.002).all(axis=1)
         # the pocket follows the board where the dent moved it (a centimetre or two off the asked point)
-        ring = (across > 2.5) & (across < 4.0) & (sunk < extents.min() / 2)  # the dented board around it
+        ring = on_face & (across > 2.5) & (across < 4.0) & (sunk < extents[axis] / 2)  # the dented board around it
         level = float(np.median(sunk[ring])) if ring.any() else 0.0
         pocket = (sunk > level + 0.6 * hole["depth_m"]) & (sunk < level + 1.5 * hole["depth_m"])
-        colors[(across < 3.0) & pocket] = HOLE_RGB
+        colors[on_face & (across < 3.0) & pocket] = HOLE_RGB
     return colors
 
 

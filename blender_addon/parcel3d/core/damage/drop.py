@@ -37,12 +37,20 @@ class DamageError(Parcel3DError):
 DAMAGE_STAGE = 4
 
 
+#: The preset sections a mechanism does not read: editing them leaves its damaged models as they are.
+UNREAD_SECTIONS = {"drop": ("crush", "impact", "sequence"), "crush": ("impact", "sequence"),
+                   "impact": ("crush", "sequence"),
+                   "sequence": ("drop", "material", "crush", "impact", "tracking", "smoothing"),
+                   "surface": ("drop", "material", "crush", "impact", "sequence", "tracking", "smoothing")}
+
+
 def damage_key(item: dict, preset: dict, settings, seed: int) -> str:
     """What a damaged model depends on: its variant's content, the preset, the recipe's damage
     settings that shape a drop (window, gate, frame rate), the seed."""
     from ..io.hashing import content_key
 
-    body = {k: v for k, v in preset.items() if not k.startswith("_")}
+    unread = UNREAD_SECTIONS.get(preset.get("mechanism", "drop"), ())
+    body = {k: v for k, v in preset.items() if not k.startswith("_") and k not in unread}
     if preset.get("_hits"):  # a sequence: what its hits' presets say, not only their names
         body["hits"] = {n: {k: v for k, v in p.items() if not k.startswith("_")} for n, p in preset["_hits"].items()}
     return content_key({"stage": DAMAGE_STAGE, "model": item["model"], "k": item["k"], "seed": int(seed),

@@ -48,7 +48,8 @@ class PunctureError(ValueError):
     """A hole the surface cannot show (no vertex inside its outline, or no room behind the face)."""
 
 
-def _ellipse(points: np.ndarray, face: str, point, radius: float, aspect: float, angle: float) -> np.ndarray:
+def ellipse_coordinates(points: np.ndarray, face: str, point, radius: float, aspect: float,
+                        angle: float) -> np.ndarray:
     """(n, 2) in-face offsets from the hole's centre in the outline's own units (1 = the smooth ellipse)."""
     _, b, c = _face_axes(face)
     plane = np.asarray(points, float)[:, [b, c]] - np.asarray(point, float)[[b, c]]
@@ -69,7 +70,7 @@ def outline_coordinates(rest: np.ndarray, face: str, point, radius: float, aspec
     axis, b, c = _face_axes(face)
     rest = np.asarray(rest, float)
     plane = rest[:, [b, c]] - np.asarray(point, float)[[b, c]]
-    q = _ellipse(rest, face, point, radius, aspect, angle)
+    q = ellipse_coordinates(rest, face, point, radius, aspect, angle)
     theta = np.arctan2(q[:, 1], q[:, 0])
     rng = np.random.default_rng([int(seed), 7])
     phases = rng.uniform(0, 2 * np.pi, len(RAGGED_HARMONICS))
@@ -109,7 +110,7 @@ def puncture(rest: np.ndarray, vertices: np.ndarray, faces: np.ndarray, uvs: np.
         _, _, on_face = outline_coordinates(attrs[0], face, point, radius, aspect, angle, seed)
         # every triangle of the face that reaches the hole: its centroid within reach, give or take its own
         # size (a hole smaller than a cell lies inside a triangle, away from all three corners)
-        q = _ellipse(attrs[0], face, point, radius, aspect, angle)[faces]  # (m, 3, 2)
+        q = ellipse_coordinates(attrs[0], face, point, radius, aspect, angle)[faces]  # (m, 3, 2)
         centroid = q.mean(axis=1)
         size = np.linalg.norm(q - centroid[:, None], axis=2).max(axis=1)
         near = on_face[faces].all(axis=1) & (np.linalg.norm(centroid, axis=1) - size < reach + 0.25)

@@ -89,13 +89,21 @@ def damage_steps(item: dict, *, out, preset: dict, settings: DamageSettings, see
     cells = {"vertices": len(template), "faces": len(faces)}
     holes = []
     for h in hits:
-        # a hole over an earlier one would push that pocket out again: the first tear stays
-        if h["params"].get("puncture") and not any(_overlap(h["params"], hole) for hole in holes):
-            try:
-                template, faces, result, hole = _tear(template, faces, rest, result, h["params"])
-            except PunctureError as exc:
-                raise DamageError(variant_path, f"{h['preset']}: cannot tear the hole: {exc}") from None
-            holes.append(hole)
+        if not h["params"].get("puncture"):
+            continue
+        if any(_overlap(h["params"], hole) for hole in holes):
+            # a hole over an earlier one would push that pocket out again: the first tear stays
+            h["puncture"] = "skipped: it overlaps an earlier hole"
+            continue
+        try:
+            template, faces, result, hole = _tear(template, faces, rest, result, h["params"])
+        except PunctureError as exc:
+            raise DamageError(variant_path, f"{h['preset']}: cannot tear the hole: {exc}") from None
+        h["puncture"] = f"torn (punctures[{len(holes)}])"
+        holes.append(hole)
+    variant_obj = read_obj(variant_path)
+    if marks and variant_obj.face_uvs is None:
+        raise DamageError(variant_path, "has no UVs to paint surface marks on (a surface preset needs a textured model)")
     if any(m["kind"] == "water" for m in marks):
         cell = float(extents.max()) / int(preset["template"]["cells_longest"])
         wet = wet_board(template, result["vertices"], extents, marks, cell)
@@ -103,7 +111,6 @@ def damage_steps(item: dict, *, out, preset: dict, settings: DamageSettings, see
                   "max_bulge": round(bulge(wet, extents / 2), 6)}
     # back to the variant's file frame, where its OBB is the original cuboid
     verts_file = result["vertices"] @ obb[:3, :3].T + obb[:3, 3]
-    variant_obj = read_obj(variant_path)
     uv = None
     if variant_obj.face_uvs is not None:
         mesh = checked_trimesh(variant_obj.vertices, variant_obj.faces, variant_path)
@@ -187,6 +194,11 @@ def _one_hit(simulate, template, faces, start, preset, settings, window, item_se
             continue
         result, chosen, reason = _first_frame_passing_gates(template, faces, start_volume, frames, selection, extents,
                                                             preset, settings, item_seed, params)
+        if result is not None and params.get("puncture"):
+            try:  # the hole is torn after the last hit; a dent with no room behind it for one is no use
+                _tear(template, faces, volume(template, faces), result, params)
+            except PunctureError as exc:
+                result, chosen, reason = None, None, f"cannot tear the hole: {exc}"
         tries.append({"attempt": attempt, "rejected": reason, "time_refine": refine})
         if result is not None:
             break

@@ -15,7 +15,8 @@ from ..geometry.cuboid import surface_distance
 from ..names import inside
 from ..io.jsonfile import read_json_object
 from ..layout import ANNOTATIONS
-from ..scenes.damage_mask import SHAPE, SURFACE, box_half_extents, surface_marked
+from ..scenes.damage_mask import SHAPE, SURFACE, box_half_extents, object_to_model_box, surface_marked
+from ..scenes.spec import validate_spec
 from ..tolerances import DAMAGE_MASK_M, DAMAGE_MASK_MAX_WRONG, DAMAGE_MASK_SAMPLES, DAMAGE_MASK_SLACK_M
 
 
@@ -66,12 +67,19 @@ def check_damage_mask(release, ann: dict, target: np.ndarray, vertices, faces, K
         return out + ([f"{rel}: a normal box with {int(damaged.sum())} damaged pixels"] if damaged.any() else [])
     damage = ann.get("damage")
     marks = isinstance(damage, dict) and bool(damage.get("surface"))
-    try:
-        spec = read_json_object(path.parent / ANNOTATIONS, "scene annotations")["spec"] if marks else None
-        if marks:
-            surface_marked(np.zeros((1, 3)), spec)  # a spec that cannot place its marks fails here, in one line
-    except (Parcel3DError, KeyError, TypeError, ValueError, IndexError, np.linalg.LinAlgError) as exc:
-        return out + [f"{rel}: the scene's spec cannot place its surface marks ({type(exc).__name__}: {exc})"]
+    spec = None
+    if marks:  # the marks are placed by the scene's spec: a well-formed one, or one line
+        spec_path = path.parent / ANNOTATIONS
+        try:
+            doc = read_json_object(spec_path, "scene annotations")
+            spec = validate_spec(doc.get("spec"), spec_path.as_posix())
+            if "box_to_file" in spec["texture"]:
+                np.linalg.inv(object_to_model_box(spec))
+        except Parcel3DError as exc:
+            return out + [str(exc)]
+        except np.linalg.LinAlgError:
+            return out + [f"{spec_path.as_posix()}: the target's placement is singular (its surface marks cannot be "
+                          f"placed)"]
     for bit, what in ((SHAPE, "the surface lies more than "
                               f"{DAMAGE_MASK_M * 1000:g} mm from the cuboid"),
                       (SURFACE, "the surface shows a water stain, a scuff or a torn label corner")):

@@ -20,8 +20,8 @@ from PIL import Image
 from ..geometry.cuboid import surface_distance
 from ..tolerances import DAMAGE_MASK_M
 
-#: The bits of ``damage_mask.png``: the surface is off its cuboid (shape), or shows a water stain or a
-#: scuff (surface); 3 is both, 0 neither.
+#: The bits of ``damage_mask.png``: the surface is off its cuboid (shape), or shows a water stain, a
+#: scuff or a torn label corner (surface); 3 is both, 0 neither.
 SHAPE = 1
 SURFACE = 2
 

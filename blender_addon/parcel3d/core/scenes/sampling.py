@@ -311,13 +311,14 @@ def sample_scene(*, index: int, seed: int, split: str, targets: list[Asset], dis
     rest = target.rest_mesh or target.mesh
     texture, decals = sample_look(np.random.default_rng([int(seed), int(index), LOOK_STREAM]), has_uvs=_has_uvs(rest),
                                   box_to_world=t_matrix @ target.obb, extents=target.extents, pools=pools)
+    marked = is_damaged and bool(target.damage.get("punctures") or target.damage.get("surface"))
     texture = finish_look(texture, damaged=is_damaged, texture=target.texture, rest=target.rest or target.id,
                           box_to_file=target.obb, extents=target.extents, pools=pools,
-                          painted_damage=bool(is_damaged and (target.damage.get("punctures") or target.damage.get("surface"))
-                                     and _has_uvs(rest)))
+                          painted_damage=marked and _has_uvs(rest))
     if is_damaged:
         decals = tear_labels(decals, target.damage.get("surface", []))
-
+        if "torn_label" in damage["types"] and not any(d["torn"] for d in decals):
+            damage = {**damage, "types": [t for t in damage["types"] if t != "torn_label"]}  # no label to tear here
     spec = {
         "version": SPEC_VERSION,
         "index": int(index),
