@@ -355,7 +355,8 @@ def test_water_stains_and_scuffs_render_where_the_damage_mask_says(punctured_rel
     assert not (dmask & SHAPE).any() and (dmask & SURFACE).any()
     # our own reading: cast the pixels' rays on the GT mesh, and ask the marks what lies where they hit
     ys, xs = np.nonzero(target)
-    index, hits = ray_cast(obj.vertices, obj.faces, rec["image"]["K"], ann["R_cam"], ann["center_cam"], ys, xs)
+    index, hits = ray_cast(trimesh.Trimesh(obj.vertices, obj.faces, process=False), rec["image"]["K"], ann["R_cam"],
+                           ann["center_cam"], ys, xs)
     m = object_to_model_box(spec)
     q = hits @ m[:3, :3].T + m[:3, 3]
     faces = nearest_face(q, spec["texture"]["extents"])

@@ -26,7 +26,7 @@ from ..io.objio import read_obj, write_obj
 from ..io.rounding import MEASURE, rounded
 from .drop import (DamageError, analyse, crossed_between_frames, damage_key, select_frame, sim_scale, volume,
                    volume_ratios)
-from .mechanisms import DAMAGE_TYPES, face_normal, mechanism_parameters, mechanism_window
+from .mechanisms import DAMAGE_TYPES, face_normal, hole_reach, mechanism_parameters, mechanism_window
 from .puncture import PunctureError, puncture
 from .sequence import draw_hits, hit_seed
 from .surface import sample_marks, wet_board
@@ -207,8 +207,6 @@ def _one_hit(simulate, template, faces, start, preset, settings, window, item_se
 
 def _overlap(params: dict, hole: dict) -> bool:
     """An asked puncture would reach into a hole already torn (same face, reaches touching)."""
-    from .mechanisms import hole_reach
-
     p = params["puncture"]
     if params["face"] != hole["face"]:
         return False

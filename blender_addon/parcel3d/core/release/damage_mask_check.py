@@ -20,9 +20,9 @@ from ..scenes.spec import validate_spec
 from ..tolerances import DAMAGE_MASK_M, DAMAGE_MASK_MAX_WRONG, DAMAGE_MASK_SAMPLES, DAMAGE_MASK_SLACK_M
 
 
-def ray_cast(vertices, faces, K, R_cam, center_cam, ys, xs) -> tuple[np.ndarray, np.ndarray]:
-    """The GT mesh's first hits along the rays through pixel centres (xs, ys): ((k,) indices of the
-    pixels with a hit, (k, 3) object-frame hit points). Rays start at the camera centre, -R^T c."""
+def ray_cast(mesh: trimesh.Trimesh, K, R_cam, center_cam, ys, xs) -> tuple[np.ndarray, np.ndarray]:
+    """The GT mesh's (object frame) first hits along the rays through pixel centres (xs, ys): ((k,)
+    indices of the pixels with a hit, (k, 3) hit points). Rays start at the camera centre, -R^T c."""
     K = np.asarray(K, float)
     R = np.asarray(R_cam, float)
     rays = np.stack([(xs + 0.5 - K[0, 2]) / K[0, 0], (ys + 0.5 - K[1, 2]) / K[1, 1], np.ones(len(xs))], axis=1) @ R
@@ -30,7 +30,6 @@ def ray_cast(vertices, faces, K, R_cam, center_cam, ys, xs) -> tuple[np.ndarray,
     origin = -R.T @ np.asarray(center_cam, float)
     if not len(xs):
         return np.zeros(0, int), np.zeros((0, 3))
-    mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
     hits, ray_index, _ = mesh.ray.intersects_location(np.tile(origin, (len(xs), 1)), rays, multiple_hits=False)
     return np.asarray(ray_index), np.asarray(hits)
 
@@ -80,6 +79,7 @@ def check_damage_mask(release, ann: dict, target: np.ndarray, vertices, faces, K
         except np.linalg.LinAlgError:
             return out + [f"{spec_path.as_posix()}: the target's placement is singular (its surface marks cannot be "
                           f"placed)"]
+    mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False)  # one ray intersector for both bits
     for bit, what in ((SHAPE, "the surface lies more than "
                               f"{DAMAGE_MASK_M * 1000:g} mm from the cuboid"),
                       (SURFACE, "the surface shows a water stain, a scuff or a torn label corner")):
@@ -90,7 +90,7 @@ def check_damage_mask(release, ann: dict, target: np.ndarray, vertices, faces, K
             continue
         labelled = (mask & bit).astype(bool)
         ys, xs, truth = _sampled(labelled & target, target & ~labelled)
-        index, hits = ray_cast(vertices, faces, K, R_cam, center_cam, ys, xs)
+        index, hits = ray_cast(mesh, K, R_cam, center_cam, ys, xs)
         if bit == SHAPE:
             dist = surface_distance(hits, box_half_extents(ann["dimensions"]))
             usable = np.abs(dist - DAMAGE_MASK_M) > DAMAGE_MASK_SLACK_M

@@ -4,18 +4,16 @@ A pixel of the visible target has the :data:`SHAPE` bit when the GT mesh's surfa
 farther than :data:`~parcel3d.core.tolerances.DAMAGE_MASK_M` (3 mm) from the target's cuboid: dents,
 crushed walls, bulges and the pockets of punctures; the :data:`SURFACE` bit when that surface point
 carries a water stain or a scuff (:mod:`parcel3d.core.damage.surface`, the same function the texture
-is painted with), or a torn label corner. An intact box has none (its scanned surface's own deviations from the box,
-rounded edges and seams, are not damage). The surface point of each pixel
+is painted with), or a torn label corner. An intact box has none (its scanned surface's own
+deviations from the box, rounded edges and seams, are not damage). The surface point of each pixel
 is the GT mesh's z-buffer at the pixel centre, the same the depth check uses, so the mask follows
-the GT mesh exactly; ``validate`` checks it by ray-casting the mesh on its own.
+the GT mesh exactly; ``validate`` checks it by ray-casting the mesh on its own (``mask_png`` of
+:mod:`.outputs` writes it).
 """
 
 from __future__ import annotations
 
-import io
-
 import numpy as np
-from PIL import Image
 
 from ..geometry.cuboid import surface_distance
 from ..tolerances import DAMAGE_MASK_M
@@ -105,8 +103,3 @@ def damage_mask(visible: np.ndarray, gt_depth: np.ndarray, K: np.ndarray, R_cam:
     out[ys, xs] = np.where(far, SHAPE, 0) | np.where(surface_marked(local, spec), SURFACE, 0)
     return out
 
-
-def mask_png(mask: np.ndarray) -> bytes:
-    buf = io.BytesIO()
-    Image.fromarray(np.asarray(mask, np.uint8), mode="L").save(buf, format="PNG", compress_level=6)
-    return buf.getvalue()

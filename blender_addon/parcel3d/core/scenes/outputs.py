@@ -168,7 +168,7 @@ def finish_scene(spec: dict, files, folder: Path, full_ids: np.ndarray, target_i
     damaged_pixels, damage_mask_path = None, None
     if spec["render"]["damage_mask"]:
         dmask = damage_mask.damage_mask(visible, ref, K, R_cam, center_cam, spec)
-        write_bytes_atomic(folder / DAMAGE_MASK, damage_mask.mask_png(dmask))
+        write_bytes_atomic(folder / DAMAGE_MASK, mask_png(dmask))
         damaged_pixels, damage_mask_path = int((dmask > 0).sum()), f"{rel}/{DAMAGE_MASK}"
     r = spec["render"]
     record = {
