@@ -104,6 +104,7 @@ bench: sample-pack
 	$(PY) -m farm bench rooms
 	$(PY) -m farm bench evaluate
 	$(PY) -m farm bench browse
+	$(PY) -m farm bench scale
 
 # The Blender extension, one zip per platform, with the wheels of the packages Blender does not ship
 # (pip downloads them for every platform and Python).

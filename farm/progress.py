@@ -143,5 +143,28 @@ def parallel_map(fn: Callable, items: Iterable, *, workers: int, desc: str, unit
             progress.update(1)
 
 
+def _call_indexed(fn: Callable, pair: tuple):
+    return fn(pair[1])
+
+
+def ordered_mapper(workers: int, desc: str, unit: str = "record") -> Callable:
+    """A ``map`` for core functions that take one (``validate_release(..., mapper=...)``): ``fn`` over the
+    items in ``workers`` processes with a progress bar, the results in the items' order. ``fn`` must not
+    raise (an item whose worker died is raised here as :class:`WorkerCrash`)."""
+    import functools
+
+    def mapper(fn: Callable, items: Iterable) -> list:
+        pairs = list(enumerate(items))
+        results = [None] * len(pairs)
+        for (k, _), result, error in parallel_map(functools.partial(_call_indexed, fn), pairs,
+                                                  workers=min(workers, max(1, len(pairs))), desc=desc, unit=unit):
+            if error is not None:
+                raise WorkerCrash(f"{desc}: item {k}: {error}") from error
+            results[k] = result
+        return results
+
+    return mapper
+
+
 class WorkerCrash(RuntimeError):
     """A worker process was killed (signal, out of memory) while handling one item."""

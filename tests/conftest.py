@@ -25,6 +25,10 @@ import tempfile  # noqa: E402
 os.environ.setdefault("PARCEL3D_DATA", tempfile.mkdtemp(prefix="parcel3d-data-"))
 
 
+#: the render tests' shared fixtures (six tiny specs and their one-worker reference render), once per session
+pytest_plugins = ["render_fixtures"]
+
+
 def pytest_configure(config):
     config.addinivalue_line("markers", "blender: needs the bpy module (Blender as a Python module)")
 

@@ -199,3 +199,19 @@ def test_a_thin_box_passes_where_voxelisers_differ_only_at_the_surface(tmp_path)
     (tmp_path / "model.binvox").write_bytes(binvox.encode(vox.grid.transpose(0, 2, 1), vox.translate, vox.scale))
     (problem,) = _check_voxels(tmp_path, {"voxel": "model.binvox"}, box.vertices, box.faces)
     assert problem.startswith("model.binvox: voxel: IoU ") and "counting every voxel its surface passes" in problem
+
+
+def test_validating_on_every_core_finds_the_same_problems_in_the_same_order(copy):
+    """``validate`` and ``release`` check records in a process pool: same lines, same order as serially."""
+    from farm.progress import ordered_mapper
+    from parcel3d.core.release.validate import validate_release
+
+    _break_json(copy, lambda ann, _: ann["bbox2D_proj"].__setitem__(0, ann["bbox2D_proj"][0] + 2.0))
+    last = sorted(copy.glob("Parcel3D_*.json"))[-1]
+    data = json.loads(last.read_text())
+    data["annotations"][-1]["depth_error"] = 0.5
+    last.write_text(json.dumps(data))
+    serial = validate_release(copy)
+    pooled = validate_release(copy, mapper=ordered_mapper(2, "validate"))
+    assert serial[0] == pooled[0] == 3
+    assert len(serial[1]) >= 2 and pooled[1] == serial[1]

@@ -10,7 +10,6 @@ from parcel3d.core.config.manifest import load_recipe
 from parcel3d.core.errors import ConfigError
 
 from ..analysis import commands as analysis_commands
-from ..progress import default_render_workers
 from .policy import render_settings, shard_from_env
 
 
@@ -90,6 +89,10 @@ def dispatch(args) -> int:
             from ..tools.bench.browse import bench_browse
 
             bench_browse(args.out)
+        elif args.what == "scale":
+            from ..tools.bench.scale import SIZES, run as bench_scale
+
+            bench_scale(args.out, tuple(args.scenes or SIZES))
         else:
             bench.bench_render(args.out)
         return 0
@@ -240,20 +243,11 @@ def _render(args) -> int:
                    force=args.force_unlock):
         todo, refused = shard_todo(specs, shard, args.num_shards)
         desc = f"render shard {shard}/{args.num_shards}"
-        if args.backend == "ray":
-            from ..render.ray_backend import run_ray
+        from ..render.backends import run_backend
 
-            if device != "cpu":
-                raise ConfigError(None, f"render.device = {device}: the ray backend renders on the CPU; "
-                                        "use the local backend (one worker per GPU) for GPUs")
-            summary = run_ray(todo, args.out, args.workers or default_render_workers(settings.cores_per_worker),
-                              args.address, args.retries,
-                              desc, pre_failed=refused)
-        else:
-            from ..render.pool import run_local
-
-            summary = run_local(todo, args.out, args.workers, args.retries, desc, args.blender, device,
-                                pre_failed=refused, cores_per_worker=settings.cores_per_worker)
+        summary = run_backend(args.backend, todo, args.out, workers=args.workers, retries=args.retries, desc=desc,
+                              device=device, pre_failed=refused, cores_per_worker=settings.cores_per_worker,
+                              blender=args.blender, address=args.address)
     from ..stage_times import StageClock, recorded
 
     clock = StageClock(args.out, "render")  # one entry per shard: each shard's latest run

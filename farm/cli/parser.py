@@ -263,8 +263,11 @@ def build_parser() -> argparse.ArgumentParser:
                         f"with a GPU render.device, else one per render.cores_per_worker (8) cores, here "
                         f"{default_render_workers(RenderSettings().cores_per_worker)}: Cycles "
                         "itself scales well over threads, see make bench)")
-    p.add_argument("--backend", choices=["local", "ray"], default="local", help="local processes or Ray actors")
-    p.add_argument("--address", help="Ray cluster address (default: start a local Ray instance)")
+    p.add_argument("--backend", choices=["local", "ray"], default="local",
+                   help="local processes, or Ray actors: one per render.cores_per_worker CPUs of each node, or one "
+                        "per GPU (docs/cluster.md)")
+    p.add_argument("--address", help="Ray cluster: 'auto' (the cluster this machine joined), HOST:PORT or "
+                                     "ray://HOST:10001 (default: start a local Ray instance)")
     p.add_argument("--retries", type=_int_in(0, 100), default=2,
                    help="retries of a scene whose worker died (default: 2)")
     p.add_argument("--blender", metavar="PATH", help="run workers in this Blender binary instead of the bpy wheel")
@@ -332,7 +335,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("bench", help="benchmarks (figures, not pass/fail)")
     p.add_argument("what", choices=["catalog", "render", "farm", "damage", "drops", "look", "envmap", "rooms", "evaluate",
-                                     "browse"],
+                                     "browse", "scale"],
                    help="which benchmark")
     p.add_argument("--per-model", type=_int_in(0, 1000), default=3,
                    help="bench drops: variants per sample-pack model (smallest, largest, flattest first; "
@@ -345,6 +348,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reuse", action="store_true",
                    help="bench drops: keep finished results (rates from their recorded tries; wall times then "
                         "count only what was simulated again)")
+    p.add_argument("--scenes", type=_int_in(10, 1_000_000), nargs="+", default=None, metavar="N",
+                   help="bench scale: release sizes (default: 1300 13000)")
     p.add_argument("--models", type=_int_in(1, 1_000_000), default=1030,
                    help="synthetic catalog size (default: %(default)s)")
     p.add_argument("--out", type=Path, default=Path("out/bench"), help="scratch folder (default: %(default)s)")

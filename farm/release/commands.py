@@ -192,10 +192,17 @@ def check_exposure(release: Path, plan: Plan) -> list[str]:
     return problems
 
 
+def _validate_mapper():
+    """Every core checks records: they are independent (ray casts and voxelisations dominate)."""
+    from ..progress import default_workers, ordered_mapper
+
+    return ordered_mapper(default_workers(), "validate", unit="record")
+
+
 def run_validate(release: Path, datasets: Path | None = None) -> int:
     """Every record's geometry and files, every scene file against its recorded checksum, exposure."""
     plan = Plan(release)
-    checked, problems = validate_release(release, datasets)
+    checked, problems = validate_release(release, datasets, _validate_mapper())
     problems += verify_checksums(release, plan)
     problems += verify_sha256sums(release)  # a published release: every listed file as published
     problems += check_exposure(release, plan)
@@ -373,7 +380,7 @@ def run_release(release: Path) -> int:
         if not run_merge(release, plan, into=new):
             print(f"error: {release}: no finished scenes", file=sys.stderr)
             return 1
-        checked, problems = validate_release(release, new)
+        checked, problems = validate_release(release, new, _validate_mapper())
         problems += check_exposure(release, plan)
         print(f"validate: {checked} records checked, {len(problems)} problems")
         if problems or not checked:

@@ -29,7 +29,7 @@ from parcel3d.core.errors import Parcel3DError
 
 from ..paths import REPO_ROOT
 from ..progress import bar, default_render_workers, stop_requested
-from .worker import PROBE_PREFIX, print_summary, summarise
+from .worker import PROBE_PREFIX, failed_result as failed, print_summary, summarise
 
 
 def worker_command(args: list[str], blender: str | None = None) -> list[str]:
@@ -167,9 +167,6 @@ def run_local(todo: list[tuple[str, str]], release: Path, workers: int | None, r
     lock = threading.Lock()
     start = time.perf_counter()
     progress = bar(len(todo), desc, unit="scene")
-
-    def failed(where: str, why: str) -> dict:
-        return {"where": where, "status": "failed", "timings": None, "scene": None, "error": f"{where}: {why}"}
 
     def slot_loop(worker: WorkerProcess) -> None:
         try:

@@ -150,6 +150,11 @@ def render_line(release: Path, where: str, line: str, scenes: Path | None = None
     return result
 
 
+def failed_result(where: str, why: str) -> dict:
+    """The record of a scene no worker could finish (every backend reports it the same way)."""
+    return {"where": where, "status": "failed", "timings": None, "scene": None, "error": f"{where}: {why}"}
+
+
 def summarise(results: list[dict], elapsed: float) -> dict:
     out = {"rendered": 0, "skipped": 0, "failed": [], "timings": [], "elapsed_s": round(elapsed, 3)}
     for r in results:
@@ -173,7 +178,7 @@ def shard_todo(specs_path: Path, shard: int, num_shards: int) -> tuple[list[tupl
     """This shard's (where, spec line) pairs to render, and the failed results of duplicate lines."""
     todo = [(f"{specs_path}:{n}", line) for n, line in read_specs(specs_path, shard, num_shards)]
     dupes = duplicates(todo)
-    failed = [{"where": w, "status": "failed", "error": e, "timings": None, "scene": None} for w, e in dupes.items()]
+    failed = [{**failed_result(w, ""), "error": e} for w, e in dupes.items()]
     return [(w, line) for w, line in todo if w not in dupes], failed
 
 

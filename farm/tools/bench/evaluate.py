@@ -7,7 +7,7 @@ functions ``python -m farm evaluate`` runs (``load_split``, ``ground_truth``, ``
 ``box_metrics``, ``mesh_evaluation``), each timed. The report files (``write_outputs``) are not timed.
 
 a  one image with 100,000 detections around its 2 parcels
-b  13,000 images with 2 parcels and 2 detections each
+b  1,300 and 13,000 images with 2 parcels and 2 detections each (the growth over 10x the images)
 """
 
 from __future__ import annotations
@@ -163,7 +163,7 @@ def _case(out: Path, label: str, n_images: int, per_image: int, per_gt: int, fal
 
 
 def bench_evaluate(out: Path, samples: int | None = None) -> None:
-    """Wall time of the evaluation on (a) one image with 100,000 detections, (b) 13,000 images with 2."""
+    """Wall time of the evaluation on (a) one image with 100,000 detections, (b) 1,300 and 13,000 images with 2."""
     from parcel3d.core import tolerances as tol
 
     os.environ.setdefault("PARCEL3D_NO_PROGRESS", "1")
@@ -173,6 +173,7 @@ def bench_evaluate(out: Path, samples: int | None = None) -> None:
     print(f"== bench: evaluate ({os.cpu_count()} cores; fabricated data, see farm/tools/bench/evaluate.py) ==")
     print("timed: the functions farm evaluate runs, without writing report.md / metrics.json / pr_curves.png")
     _case(out, "a-one-image", 1, 2, 49_990, 20, meshes=True, samples=samples)
+    _case(out, "b-1300-images", 1_300, 2, 1, 0, meshes=False, samples=samples)  # (b) at a tenth: how it grows
     _case(out, "b-13000-images", 13_000, 2, 1, 0, meshes=False, samples=samples)
     print("  (b) mesh metrics not timed: each compared pair samples two surfaces (Mesh R-CNN's 10,000 "
           "points); see (a) for the per-pair cost")

@@ -372,11 +372,24 @@ def _check_image_files(release: Path, image: dict, ann_ids: set, name: str) -> l
                   if unlisted else [])
 
 
-def validate_dataset(release: Path, dataset: dict, name: str = "dataset") -> list[str]:
+def _check_one(job: tuple) -> list[str]:
+    """The checks of one annotation (``job`` = (release, image, annotation, where)); a broken file is a
+    finding, not a crash. Module-level, so a process pool can run it."""
+    release, image, ann, where = job
+    try:
+        return check_record(release, image, ann, where)
+    except Parcel3DError as exc:
+        return [exc.one_line()]
+    except Exception as exc:
+        return [f"{where}: {type(exc).__name__}: {' '.join(str(exc).split())}"]
+
+
+def validate_dataset(release: Path, dataset: dict, name: str = "dataset", mapper=map) -> list[str]:
     """Problems across one merged Omni3D file (``name``, e.g. ``Parcel3D_train.json``): one line each.
 
     Every record is checked against :mod:`.schema` (missing, unknown, wrongly typed keys); the other checks
-    run on the well-formed records."""
+    run on the well-formed records, each through ``mapper`` (``map``, or a process pool's ordered map:
+    the records are independent, and the problems come back in record order either way)."""
     release = Path(release)
     if shape := schema_check.outline_problem(dataset, name):
         return [shape]
@@ -388,6 +401,7 @@ def validate_dataset(release: Path, dataset: dict, name: str = "dataset") -> lis
     for image in images.values():
         if not schema_check.malformed(image, "image"):
             out += _check_image_files(release, image, ann_ids.get(image["id"], set()), name)
+    jobs = []
     for ann in dataset["annotations"]:
         image = images.get(ann["image_id"])
         if image is None:
@@ -403,19 +417,15 @@ def validate_dataset(release: Path, dataset: dict, name: str = "dataset") -> lis
         if not rgb.is_file():
             out.append(f"{image['file_path']}: image missing")
             continue
-        where = f"{name} annotation {ann['id']} ({Path(image['file_path']).parent.as_posix()})"
-        try:
-            out += check_record(release, image, ann, where)
-        except Parcel3DError as exc:  # a broken file is a finding, not a crash
-            out.append(exc.one_line())
-        except Exception as exc:
-            out.append(f"{where}: {type(exc).__name__}: {' '.join(str(exc).split())}")
+        jobs.append((release, image, ann, f"{name} annotation {ann['id']} ({Path(image['file_path']).parent.as_posix()})"))
+    for found in mapper(_check_one, jobs):
+        out += found
     return out
 
 
-def validate_release(release: Path, datasets: Path | None = None) -> tuple[int, list[str]]:
+def validate_release(release: Path, datasets: Path | None = None, mapper=map) -> tuple[int, list[str]]:
     """(records checked, problems) over every ``Parcel3D_<split>.json`` of a release (found in
-    ``datasets``, by default the release folder itself)."""
+    ``datasets``, by default the release folder itself); ``mapper`` as in :func:`validate_dataset`."""
     release = Path(release)
     files = sorted(Path(datasets or release).glob(layout.DATASET_GLOB))
     if not files:
@@ -428,5 +438,5 @@ def validate_release(release: Path, datasets: Path | None = None) -> tuple[int, 
             problems.append(str(exc))
             continue
         checked += len(data["annotations"]) if isinstance(data.get("annotations"), list) else 0
-        problems += validate_dataset(release, data, f.name)
+        problems += validate_dataset(release, data, f.name, mapper)
     return checked, problems
