@@ -48,19 +48,25 @@ def check_stop() -> None:
 
 
 class _Bar(tqdm):
+    checks_stop = True
+
     def update(self, n=1):
         shown = super().update(n)
-        check_stop()
+        if self.checks_stop:
+            check_stop()
         return shown
 
 
-def bar(total: int, desc: str, unit: str = "model"):
+def bar(total: int, desc: str, unit: str = "model", checks_stop: bool = True):
     """A tqdm bar on stderr; redraws sparsely when stderr is a log file rather than a terminal.
 
-    Each step is also where a requested stop (:func:`check_stop`) takes effect.
+    Each step is also where a requested stop (:func:`check_stop`) takes effect, unless ``checks_stop``
+    is false (a loop that drains the work in hand itself and then stops, as the Ray driver does).
     """
-    return _Bar(total=total, desc=desc, unit=unit, file=sys.stderr, dynamic_ncols=True,
-                mininterval=_redraw_interval(), disable=os.environ.get("PARCEL3D_NO_PROGRESS") == "1")
+    progress = _Bar(total=total, desc=desc, unit=unit, file=sys.stderr, dynamic_ncols=True,
+                    mininterval=_redraw_interval(), disable=os.environ.get("PARCEL3D_NO_PROGRESS") == "1")
+    progress.checks_stop = checks_stop
+    return progress
 
 
 def _redraw_interval() -> float:
@@ -147,19 +153,21 @@ def _call_indexed(fn: Callable, pair: tuple):
     return fn(pair[1])
 
 
-def ordered_mapper(workers: int, desc: str, unit: str = "record") -> Callable:
+def ordered_mapper(workers: int, desc: str, unit: str = "record", on_error: Callable | None = None) -> Callable:
     """A ``map`` for core functions that take one (``validate_release(..., mapper=...)``): ``fn`` over the
-    items in ``workers`` processes with a progress bar, the results in the items' order. ``fn`` must not
-    raise (an item whose worker died is raised here as :class:`WorkerCrash`)."""
+    items in ``workers`` processes with a progress bar, the results in the items' order. An item whose
+    ``fn`` raised or whose worker died gives ``on_error(item, error)`` (without one, it is raised)."""
     import functools
 
     def mapper(fn: Callable, items: Iterable) -> list:
         pairs = list(enumerate(items))
         results = [None] * len(pairs)
-        for (k, _), result, error in parallel_map(functools.partial(_call_indexed, fn), pairs,
-                                                  workers=min(workers, max(1, len(pairs))), desc=desc, unit=unit):
+        for (k, item), result, error in parallel_map(functools.partial(_call_indexed, fn), pairs,
+                                                     workers=min(workers, max(1, len(pairs))), desc=desc, unit=unit):
             if error is not None:
-                raise WorkerCrash(f"{desc}: item {k}: {error}") from error
+                if on_error is None:
+                    raise WorkerCrash(f"{desc}: item {k}: {error}") from error
+                result = on_error(item, error)
             results[k] = result
         return results
 

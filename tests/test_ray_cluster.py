@@ -68,9 +68,9 @@ class Cluster:
         if not self._wait(1):
             self.stop()
             pytest.skip(f"the Ray head node did not start (see {self.logs / 'head.log'})")
-        self.node = self._start("node2", [f"--address={self.address}", "--node-ip-address=127.0.0.1", "--num-cpus=1",
-                                          "--num-gpus=1"], Path(f"/tmp/p3r-{self.port}-n"),
-                                {"PARCEL3D_MOUNTS": f"{releases.resolve()}={self.mount}"})
+        self._node2_args = [f"--address={self.address}", "--node-ip-address=127.0.0.1", "--num-cpus=1", "--num-gpus=1"]
+        self._node2_env = {"PARCEL3D_MOUNTS": f"{releases.resolve()}={self.mount}"}
+        self.node = self._start("node2", self._node2_args, Path(f"/tmp/p3r-{self.port}-n"), self._node2_env)
         if not self._wait(2):
             self.stop()
             pytest.skip(f"the second Ray node did not join (see {self.logs / 'node2.log'})")
@@ -114,15 +114,37 @@ class Cluster:
                 continue
         return False
 
-    def kill_node2(self) -> None:
-        """SIGKILL to every process of the second node at once: its raylet, its agents and its actor."""
+    def _signal_node2(self, sig) -> None:
         for pid in self._session(self.node):
             try:
-                os.kill(pid, signal.SIGKILL)
+                os.kill(pid, sig)
             except OSError:
                 pass
+
+    def kill_node2_mid_scene(self) -> bool:
+        """Freeze the second node (SIGSTOP), and if its actor is inside a render call, SIGKILL every one of
+        its processes (raylet, agents, actor); else let it go on. Whether it was killed."""
+        self._signal_node2(signal.SIGSTOP)
+        if not self.actor_rendering_on_node2():
+            self._signal_node2(signal.SIGCONT)
+            return False
+        self._signal_node2(signal.SIGKILL)
         self.node.wait()
-        assert not self._session(self.node)
+        end = time.time() + 10
+        while self._session(self.node) and time.time() < end:
+            time.sleep(0.1)
+        return True
+
+    def ensure_node2(self) -> None:
+        """The second node up (a test that killed it may have run first)."""
+        if self.node.poll() is None:
+            return
+        alive = len(_alive_nodes(self.address, self.env))
+        self.node = self._start("node2", self._node2_args, Path(f"/tmp/p3r-{self.port}-n"), self._node2_env)
+        if not self._wait(alive + 1):
+            pytest.skip(f"the second Ray node did not come back (see {self.logs / 'node2.log'})")
+        self.nodes = _alive_nodes(self.address, self.env)
+        self.gpu_node = next(n["id"] for n in self.nodes if n["gpus"])
 
     def stop(self) -> None:
         for proc in (self.node, self.head):
@@ -165,6 +187,7 @@ def _counts(stdout: str) -> tuple[int, int, int]:
 
 
 def test_gpu_render_goes_to_the_gpu_node_and_falls_back_to_the_cpu(cluster, reference, spec_file, planned):
+    cluster.ensure_node2()
     out = planned_copy(planned, cluster.mount.resolve() / "gpu" / "rel", spec_file)
     proc = _render_on(cluster, out, spec_file, "--set", "render.device=auto")
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -178,6 +201,7 @@ def test_gpu_render_goes_to_the_gpu_node_and_falls_back_to_the_cpu(cluster, refe
 
 def test_a_driver_that_initialised_ray_itself_still_ships_the_code(cluster, reference, spec_file, planned, tmp_path):
     """A library user's own ``ray.init`` (no runtime_env): the actors still run this checkout's code, uploaded."""
+    cluster.ensure_node2()
     out = planned_copy(planned, cluster.mount.resolve() / "own" / "rel", spec_file)
     script = tmp_path / "driver.py"
     script.write_text(f"""
@@ -204,20 +228,19 @@ print("SUMMARY " + json.dumps({{"rendered": summary["rendered"], "failed": summa
 
 
 def test_killed_node_mid_run_every_scene_ends_rendered_and_equals_a_local_run(cluster, reference, spec_file, planned):
-    assert cluster.node.poll() is None, "the second node is already gone"
+    cluster.ensure_node2()
     out = planned_copy(planned, cluster.mount.resolve() / "kill" / "rel", spec_file)
     proc = subprocess.Popen([sys.executable, "-m", "farm", "render", "--out", str(out), "--specs", str(spec_file),
                              "--backend", "ray", "--address", cluster.address], cwd=REPO, env=cluster.env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     # kill the second node inside a render call once a scene is done, while at least half are still to do
     done = lambda: len(list((out / "scenes").glob("*/*/_complete.json")))
-    end = time.time() + 300
-    while time.time() < end and proc.poll() is None:
-        if cluster.actor_rendering_on_node2() and 1 <= done() <= 3:
-            break
+    end, killed = time.time() + 300, False
+    while time.time() < end and proc.poll() is None and not killed:
+        if 1 <= done() <= 3 and cluster.actor_rendering_on_node2():
+            killed = cluster.kill_node2_mid_scene()
         time.sleep(0.01)
-    assert proc.poll() is None, "the run ended before the second node was killed"
-    cluster.kill_node2()  # the node, its raylet and its actor, mid-scene
+    assert killed, "the run ended before the second node was killed"
     stdout, stderr = proc.communicate(timeout=600)
     print(stderr[-2000:], stdout)  # the figures, with -s
     assert proc.returncode == 0, stdout + stderr

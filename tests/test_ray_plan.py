@@ -34,6 +34,9 @@ def test_explicit_workers_split_the_cluster_and_are_placed_by_ray():
     # one worker on a cluster of small nodes: as many threads as the largest node has, so it can be placed
     one, _ = plan_slots(_nodes((1, 0), (2, 0), (1, 0)), "cpu", 1, cores_per_worker=8)
     assert [s.num_cpus for s in one] == [2]
+    # three on two 8-core nodes: 5 threads each would leave the third unplaced; 4 lets all three fit
+    three, _ = plan_slots(_nodes((8, 0), (8, 0)), "cpu", 3, cores_per_worker=8)
+    assert {s.num_cpus for s in three} == {4}
 
 
 def test_gpu_actors_one_per_gpu_with_the_nodes_cpus_split():
@@ -82,6 +85,8 @@ def test_mounts_map_the_longest_prefix_on_whole_components(tmp_path):
     assert mounts.node_path("/elsewhere", {}) == mounts.Path("/elsewhere")
     with pytest.raises(Parcel3DError, match="FROM=TO"):
         mounts.node_path("/data/x", {mounts.ENV_MOUNTS: "/data"})
+    with pytest.raises(Parcel3DError, match="absolute"):
+        mounts.node_path("/data/x", {mounts.ENV_MOUNTS: "data=/mnt"})
 
 
 def test_a_node_must_find_this_runs_token(tmp_path):
@@ -98,6 +103,12 @@ def test_a_node_must_find_this_runs_token(tmp_path):
         mounts.node_release(str(release), token, {mounts.ENV_MOUNTS: f"{release}={elsewhere}"})
     assert str(elsewhere) in str(err.value) and "not the release this run renders" in str(err.value)
     assert "\n" not in str(err.value)
+    # the driver named the release through a link (/shared -> the real folder) that this node lacks: the
+    # node's mount of the resolved path matches
+    node_root = tmp_path / "node_root"
+    node_root.symlink_to(tmp_path, target_is_directory=True)
+    env = {mounts.ENV_MOUNTS: f"{tmp_path}={node_root}"}
+    assert mounts.node_release(["/nonexistent-shared/release", str(release)], token, env) == node_root / "release"
     mounts.remove_token(release, token)
     with pytest.raises(Parcel3DError):
         mounts.node_release(str(release), token, {})
@@ -109,3 +120,5 @@ def test_short_reason_keeps_the_error_raised_in_the_actor():
             "parcel3d.core.errors.Parcel3DError: /mnt/r: not the release this run renders")
     assert short_reason(RuntimeError(text)) == "Parcel3DError: /mnt/r: not the release this run renders"
     assert short_reason(RuntimeError("The actor died unexpectedly: the node was marked dead")) == "its node died"
+    unavailable = "The actor abc is unavailable: The actor is temporarily unavailable: RpcError: Socket closed"
+    assert "could no longer be reached" in short_reason(RuntimeError(unavailable))

@@ -92,7 +92,7 @@ def dispatch(args) -> int:
         elif args.what == "scale":
             from ..tools.bench.scale import SIZES, run as bench_scale
 
-            bench_scale(args.out, tuple(args.scenes or SIZES))
+            bench_scale(args.out, tuple(args.scenes or SIZES), plan_only=args.plan_only)
         else:
             bench.bench_render(args.out)
         return 0

@@ -350,6 +350,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "count only what was simulated again)")
     p.add_argument("--scenes", type=_int_in(10, 1_000_000), nargs="+", default=None, metavar="N",
                    help="bench scale: release sizes (default: 1300 13000)")
+    p.add_argument("--plan-only", action="store_true", help="bench scale: time plan only (no fabricated release)")
     p.add_argument("--models", type=_int_in(1, 1_000_000), default=1030,
                    help="synthetic catalog size (default: %(default)s)")
     p.add_argument("--out", type=Path, default=Path("out/bench"), help="scratch folder (default: %(default)s)")

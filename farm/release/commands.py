@@ -196,7 +196,9 @@ def _validate_mapper():
     """Every core checks records: they are independent (ray casts and voxelisations dominate)."""
     from ..progress import default_workers, ordered_mapper
 
-    return ordered_mapper(default_workers(), "validate", unit="record")
+    # a record whose checker process died (out of memory, a segfault in a library) is a finding
+    return ordered_mapper(default_workers(), "validate", unit="record",
+                          on_error=lambda job, error: [f"{job[3]}: its checks did not finish ({error})"])
 
 
 def run_validate(release: Path, datasets: Path | None = None) -> int:

@@ -32,6 +32,8 @@ def _pairs(spec: str) -> list[tuple[PurePath, PurePath]]:
         src, sep, dst = item.partition("=")
         if not sep or not src or not dst:
             raise Parcel3DError(ENV_MOUNTS, f"{item!r} is not FROM=TO (pairs separated by {os.pathsep!r})")
+        if not (PurePath(src).is_absolute() and PurePath(dst).is_absolute()):
+            raise Parcel3DError(ENV_MOUNTS, f"{item!r}: FROM and TO must be absolute paths of this node's system")
         out.append((PurePath(src), PurePath(dst)))
     return out
 
@@ -63,16 +65,23 @@ def remove_token(release: Path, token: str) -> None:
         pass
 
 
-def node_release(driver_path: str, token: str, env: dict | None = None) -> Path:
-    """This node's path of the driver's release, checked by the run token; a one-line error otherwise."""
-    path = node_path(driver_path, env)
-    marker = path / LOGS / f"{TOKEN_PREFIX}{token}"
-    try:
-        found = marker.read_text(encoding="utf-8").strip()
-    except OSError:
-        found = None
-    if found != token:
-        mapped = "" if path == Path(driver_path) else f" (mapped from {driver_path} by {ENV_MOUNTS})"
-        raise Parcel3DError(path, f"not the release this run renders{mapped}: its run token is missing; "
-                                  f"mount the release here or set {ENV_MOUNTS}=DRIVER_PATH=NODE_PATH on this node")
-    return path
+def node_release(driver_paths, token: str, env: dict | None = None) -> Path:
+    """This node's path of the driver's release, checked by the run token; a one-line error otherwise.
+
+    ``driver_paths``: the release as the driver named it (absolute) and, if it differs, with its links
+    resolved; a mount is matched against each in turn (``/shared`` may be a link to ``/net/fs1``)."""
+    candidates = [driver_paths] if isinstance(driver_paths, str) else list(dict.fromkeys(driver_paths))
+    tried = []
+    for driver_path in candidates:
+        path = node_path(driver_path, env)
+        marker = path / LOGS / f"{TOKEN_PREFIX}{token}"
+        try:
+            if marker.read_text(encoding="utf-8").strip() == token:
+                return path
+        except OSError:
+            pass
+        tried.append((driver_path, path))
+    driver_path, path = tried[0]
+    mapped = "" if path == Path(driver_path) else f" (mapped from {driver_path} by {ENV_MOUNTS})"
+    raise Parcel3DError(path, f"not the release this run renders{mapped}: its run token is missing; "
+                              f"mount the release here or set {ENV_MOUNTS}=DRIVER_PATH=NODE_PATH on this node")

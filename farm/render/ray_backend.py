@@ -5,9 +5,10 @@ an existing cluster; without ``--address`` a local Ray instance is started (what
 It keeps the local pool's rules (:mod:`farm.render.pool`):
 
 - **Failures**: a scene whose actor dies (its process or its whole node) is retried on another actor
-  up to ``--retries`` times, then recorded as failed with the reason; a dead actor is replaced (once
-  per retry and slot); an actor that cannot start (a node without the release, no GPU under
-  ``render.device=gpu``) renders nothing and says why. The run always ends with its summary, and
+  up to ``--retries`` times, then recorded as failed with the reason; a dead actor is replaced where
+  it fits, as often per slot as a local worker is restarted (``--retries`` + 1); the other actors of a
+  dead node are dropped at once; an actor that cannot start (a node without the release, no GPU
+  under ``render.device=gpu``) renders nothing and says why. Ctrl-C lets the scenes in hand finish. The run always ends with its summary, and
   scenes nobody could take are listed as failed, never dropped.
 - **Resources** come from the cluster (:mod:`farm.render.ray_plan`): one actor per
   ``render.cores_per_worker`` CPUs of each node or one per GPU, ``num_cpus`` equal to the threads it
@@ -64,6 +65,8 @@ def short_reason(exc: BaseException) -> str:
             else message
     if "node" in text.lower() and ("dead" in text.lower() or "died" in text.lower()):
         return "its node died"
+    if "is unavailable" in text:  # ActorUnavailableError: the connection to its process broke
+        return "its process could no longer be reached (the process or its node went away)"
     first = next((l.strip() for l in text.splitlines() if l.strip()), type(exc).__name__)
     return first[:200]
 
@@ -73,13 +76,16 @@ def _actor_class(ray):
     class BlenderActor:
         """One Blender session per actor process, reused for every scene it gets."""
 
-        def __init__(self, driver_release: str, token: str):
+        def __init__(self, driver_release: list, token: str):
             import farm  # noqa: F401  (puts blender_addon/ on sys.path)
             from farm.render.mounts import node_release
             from parcel3d.bl import devices
+            from parcel3d.core.config import devices as device_rules
 
             self.out = node_release(driver_release, token)  # raises (one line) on a node without it
-            devices.configure()  # the device pin from this actor's environment
+            pin = devices.configure()  # the device pin from this actor's environment
+            if pin.kind == "gpu":  # no usable GPU under render.device=gpu: this actor renders nothing
+                device_rules.resolve_pin(pin, devices.probe())
             self.node = ray.get_runtime_context().get_node_id()
 
         def ready(self) -> dict:
@@ -103,10 +109,11 @@ def _actor_class(ray):
 class _Slots:
     """The actors of a run: starting, idle or busy; dead ones replaced while the budget lasts."""
 
-    def __init__(self, ray, actor_class, plan, release: str, token: str, env: dict, code_env: dict,
+    def __init__(self, ray, actor_class, plan, release: list, token: str, env: dict, code_env: dict,
                  replacements: int):
         self.ray, self.cls, self.plan, self.release, self.token = ray, actor_class, plan, release, token
-        self.env, self.code_env, self.replacements = env, code_env, replacements
+        self.env, self.code_env = env, code_env
+        self.budget = [replacements] * len(plan)  # replacements left per slot
         self.handles: dict[int, object] = {}
         self.starting: dict[object, int] = {}  # ready() ref -> actor number
         self.slot_of: dict[int, int] = {}      # actor number -> index into plan
@@ -136,9 +143,18 @@ class _Slots:
             self.ray.kill(handle, no_restart=True)
         except Exception:  # already gone
             pass
-        if self.replacements > 0:
-            self.replacements -= 1
-            self.start(self.slot_of[n], placed=False)  # its node may be the one that died
+        slot = self.slot_of[n]
+        if self.budget[slot] > 0:
+            self.budget[slot] -= 1
+            self.start(slot, placed=False)  # its node may be the one that died
+
+    def drop_dead_nodes(self) -> None:
+        """Every actor of a node the cluster has declared dead: idle ones would take a retried scene
+        only to fail it again."""
+        alive = {n["NodeID"] for n in self.ray.nodes() if n.get("Alive")}
+        for n, info in list(self.info.items()):
+            if n in self.handles and info["node"] not in alive:
+                self.died(n, "its node died")
 
     def needs(self) -> str:
         """What the starting actors ask for, for the line that says what the run waits for."""
@@ -176,7 +192,7 @@ def _connect(ray, address: str | None) -> tuple[bool, dict]:
     try:
         from ray._private.runtime_env.working_dir import upload_working_dir_if_needed
 
-        uploaded = upload_working_dir_if_needed(_code_env(), include_gitignore=False)
+        uploaded = upload_working_dir_if_needed(_code_env(), include_gitignore=True)  # as ray.init does
     except Exception as exc:
         raise ConfigError(None, "Ray was initialised without this repository as its working_dir and uploading it "
                                 f"failed ({exc}); call ray.init(runtime_env={{'working_dir': ...}})") from None
@@ -189,23 +205,31 @@ def run_ray(todo: list[tuple[str, str]], release: Path, workers: int | None, add
     """Render ``todo`` [(where, spec line)] on Ray actors; returns the same summary as the local pool
     (plus ``nodes``: scenes per node, ``actors_lost``, ``retried``)."""
     ray = _ray()
-    release = Path(release).resolve()
-    started_here, code_env = _connect(ray, address)
     results = list(pre_failed)
     start = time.perf_counter()
-    token = mounts.write_token(release)
+    if not todo:  # nothing to render: no cluster needed (as the local pool starts no worker)
+        summary = summarise(results, 0.0)
+        summary.update(workers=0, nodes={}, actors_lost=[], retried=0, actors=[])
+        print_summary(summary)
+        return summary
+    # the driver's own name of the release and its resolved path: a node's mount may match either
+    driver_paths = list(dict.fromkeys([os.path.abspath(release), str(Path(release).resolve())]))
+    release = Path(release).resolve()
+    started_here, code_env = _connect(ray, address)
+    token = None
     slots = None
     retried = 0
     try:
+        token = mounts.write_token(release)
         nodes = nodes_from_ray(ray.nodes())
         plan, note = plan_slots(nodes, device, workers, cores_per_worker)
         if note:
             print(note, file=sys.stderr)
         print(describe(plan, nodes), file=sys.stderr)
         env = {k: os.environ[k] for k in _PASSED_ENV if k in os.environ}
-        slots = _Slots(ray, _actor_class(ray), plan, str(release), token, env, code_env,
-                       replacements=retries * len(plan))
-        for k in range(len(plan) if todo else 0):
+        # a slot's actor may be replaced retries + 1 times (the local pool restarts a worker after every death)
+        slots = _Slots(ray, _actor_class(ray), plan, driver_paths, token, env, code_env, replacements=retries + 1)
+        for k in range(len(plan)):
             slots.start(k)
         queue = deque(range(len(todo)))
         attempts = [0] * len(todo)
@@ -213,7 +237,8 @@ def run_ray(todo: list[tuple[str, str]], release: Path, workers: int | None, add
         busy: dict[object, tuple[int, int]] = {}  # render ref -> (actor number, item)
         waiting_since, said_waiting = time.monotonic(), False
         timeout = float(os.environ.get("PARCEL3D_RAY_START_TIMEOUT_S", START_TIMEOUT_S))
-        with bar(len(todo), desc, unit="scene") as progress:
+        # the bar must not raise at Ctrl-C: the scenes in hand finish, the summary is printed, then it stops
+        with bar(len(todo), desc, unit="scene", checks_stop=False) as progress:
             while (queue and not stop_requested()) or busy:
                 while idle and queue and not stop_requested():
                     n = idle.popleft()
@@ -252,18 +277,19 @@ def run_ray(todo: list[tuple[str, str]], release: Path, workers: int | None, add
                 where = todo[item][0]
                 try:
                     answer = ray.get(ref)
-                except ray.exceptions.RayActorError as exc:
+                except ray.exceptions.RayTaskError as exc:  # the actor lives; the call itself raised
+                    answer = failed_result(where, f"ray: {short_reason(exc)}")
+                    idle.append(n)
+                except ray.exceptions.RayError as exc:  # the actor, its node or its result is gone
                     attempts[item] += 1
                     reason = short_reason(exc)
                     slots.died(n, reason)
+                    slots.drop_dead_nodes()
                     if attempts[item] <= retries:
-                        queue.appendleft(item)  # the next free actor takes it: never the dead one
+                        queue.appendleft(item)  # the next free actor takes it: never a dead one
                         retried += 1
                         continue
                     answer = failed_result(where, f"render actor died {attempts[item]} time(s) ({reason})")
-                except ray.exceptions.RayError as exc:  # the actor lives; the call itself failed
-                    answer = failed_result(where, f"ray: {short_reason(exc)}")
-                    idle.append(n)
                 else:
                     idle.append(n)
                 results.append(answer)
@@ -274,7 +300,8 @@ def run_ray(todo: list[tuple[str, str]], release: Path, workers: int | None, add
     finally:  # a cluster that cannot serve the run (no GPU under gpu, no node) raises one line before this
         if slots is not None:
             slots.stop_all()
-        mounts.remove_token(release, token)
+        if token:
+            mounts.remove_token(release, token)
         if started_here:
             ray.shutdown()
     summary = summarise(results, time.perf_counter() - start)

@@ -10,8 +10,8 @@ Pure logic over the cluster's alive nodes (``ray.nodes()``), so it is tested wit
   device, so the actor renders on exactly one) with the node's CPUs split between its GPU actors.
   An actor whose Blender finds no GPU falls back to the CPU under ``auto`` and fails under ``gpu``,
   as a local worker does.
-- ``--workers W`` asks for W actors placed by Ray wherever they fit (SPREAD), each with the
-  cluster's CPUs split W ways; with GPUs, at most one actor per GPU.
+- ``--workers W`` asks for W CPU actors placed by Ray wherever they fit (SPREAD), each with as many
+  threads as lets all W fit on the nodes; with GPUs, the first W GPUs taken round-robin over the nodes.
 """
 
 from __future__ import annotations
@@ -88,8 +88,10 @@ def plan_slots(nodes: list[Node], device: str, workers: int | None, cores_per_wo
     cpu_nodes = [n for n in usable if n.cpus >= 1]
     if not cpu_nodes:
         raise ConfigError(None, "the Ray cluster has no alive node with a CPU")
-    if workers is not None:  # never more threads than the largest node has, or Ray could place none
-        threads = max(1, min(int(sum(n.cpus for n in cpu_nodes)) // workers, max(int(n.cpus) for n in cpu_nodes)))
+    if workers is not None:  # the most threads each at which all W actors fit on the nodes
+        threads = max(1, int(sum(n.cpus for n in cpu_nodes)) // workers)
+        while threads > 1 and sum(int(n.cpus) // threads for n in cpu_nodes) < workers:
+            threads -= 1
         return [ActorSlot(None, threads, 0, _env(threads, "cpu")) for _ in range(workers)], note
     slots = []
     for n in cpu_nodes:

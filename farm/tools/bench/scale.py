@@ -162,19 +162,20 @@ def bench_release(root: Path, sizes=SIZES) -> list[dict]:
     return rows
 
 
-def run(out: Path, sizes=SIZES) -> dict:
+def run(out: Path, sizes=SIZES, plan_only: bool = False) -> dict:
     root = Path(out) / "scale"
     root.mkdir(parents=True, exist_ok=True)
-    print(f"bench scale: plan, merge, validate and release at {' and '.join(f'{n:,}' for n in sizes)} scenes "
-          f"({os.cpu_count()} cores)", flush=True)
+    what = "plan" if plan_only else "plan, merge, validate and release"
+    print(f"bench scale: {what} at {' and '.join(f'{n:,}' for n in sizes)} scenes ({os.cpu_count()} cores)", flush=True)
     plan_rows = bench_plan(root, sizes)
-    release_rows = bench_release(root, sizes)
+    release_rows = [] if plan_only else bench_release(root, sizes)
     table = [("plan (wall)", [r["wall_s"] for r in plan_rows]), ("plan: specs stage", [r["specs_s"] for r in plan_rows]),
-             ("plan: peak RSS MiB", [r["rss_mib"] for r in plan_rows]),
-             ("merge", [r["merge_s"] for r in release_rows]), ("validate", [r["validate_s"] for r in release_rows]),
-             ("release (merge, validate, checksums, preview, stats, datasheet, browse)",
-              [r["release_s"] for r in release_rows]),
-             ("release: peak RSS MiB", [r["release_rss_mib"] for r in release_rows])]
+             ("plan: peak RSS MiB", [r["rss_mib"] for r in plan_rows])]
+    if release_rows:
+        table += [("merge", [r["merge_s"] for r in release_rows]), ("validate", [r["validate_s"] for r in release_rows]),
+                  ("release (merge, validate, checksums, preview, stats, datasheet, browse)",
+                   [r["release_s"] for r in release_rows]),
+                  ("release: peak RSS MiB", [r["release_rss_mib"] for r in release_rows])]
     print(f"\n| stage | {' | '.join(f'{n:,} scenes' for n in sizes)} | growth |")
     print("| --- |" + " --- |" * (len(sizes) + 1))
     for name, values in table:
