@@ -227,6 +227,28 @@ print("SUMMARY " + json.dumps({{"rendered": summary["rendered"], "failed": summa
     assert outputs(out) == reference
 
 
+def test_ctrl_c_lets_the_scenes_in_hand_finish_and_prints_the_summary(cluster, reference, spec_file, planned):
+    cluster.ensure_node2()
+    out = planned_copy(planned, cluster.mount.resolve() / "ctrl_c" / "rel", spec_file)
+    proc = subprocess.Popen([sys.executable, "-m", "farm", "render", "--out", str(out), "--specs", str(spec_file),
+                             "--backend", "ray", "--address", cluster.address], cwd=REPO, env=cluster.env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    done = lambda: len(list((out / "scenes").glob("*/*/_complete.json")))
+    end = time.time() + 300
+    while done() < 1 and time.time() < end and proc.poll() is None:
+        time.sleep(0.02)
+    os.kill(proc.pid, signal.SIGINT)  # the driver only: the actors live on the cluster
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 130, stdout + stderr
+    rendered, skipped, failed = _counts(stdout)  # the summary is printed
+    stopped_at = done()
+    assert failed == 0 and rendered == stopped_at and 1 <= stopped_at < 6, stdout  # what was in hand finished
+    assert not list((out / "scenes").glob("*/.*"))
+    again = _render_on(cluster, out, spec_file)
+    assert again.returncode == 0 and f"{stopped_at} already done" in again.stdout, again.stdout + again.stderr
+    assert outputs(out) == reference
+
+
 def test_killed_node_mid_run_every_scene_ends_rendered_and_equals_a_local_run(cluster, reference, spec_file, planned):
     cluster.ensure_node2()
     out = planned_copy(planned, cluster.mount.resolve() / "kill" / "rel", spec_file)
