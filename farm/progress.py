@@ -153,17 +153,24 @@ def _call_indexed(fn: Callable, pair: tuple):
     return fn(pair[1])
 
 
-def ordered_mapper(workers: int, desc: str, unit: str = "record", on_error: Callable | None = None) -> Callable:
+#: Below this many items a process pool costs more than it saves (each worker imports numpy, trimesh, ...).
+MIN_PARALLEL_ITEMS = 48
+
+
+def ordered_mapper(workers: int, desc: str, unit: str = "record", on_error: Callable | None = None,
+                   min_parallel: int = MIN_PARALLEL_ITEMS) -> Callable:
     """A ``map`` for core functions that take one (``validate_release(..., mapper=...)``): ``fn`` over the
-    items in ``workers`` processes with a progress bar, the results in the items' order. An item whose
-    ``fn`` raised or whose worker died gives ``on_error(item, error)`` (without one, it is raised)."""
+    items in ``workers`` processes (in this one below ``min_parallel`` items) with a progress bar, the
+    results in the items' order. An item whose ``fn`` raised or whose worker died gives
+    ``on_error(item, error)`` (without one, it is raised)."""
     import functools
 
     def mapper(fn: Callable, items: Iterable) -> list:
         pairs = list(enumerate(items))
         results = [None] * len(pairs)
+        pool = workers if len(pairs) >= min_parallel else 1
         for (k, item), result, error in parallel_map(functools.partial(_call_indexed, fn), pairs,
-                                                     workers=min(workers, max(1, len(pairs))), desc=desc, unit=unit):
+                                                     workers=min(pool, max(1, len(pairs))), desc=desc, unit=unit):
             if error is not None:
                 if on_error is None:
                     raise WorkerCrash(f"{desc}: item {k}: {error}") from error

@@ -180,6 +180,16 @@ def _render_on(cluster, out, spec_file, *extra, **kw):
     return render(out, spec_file, "--backend", "ray", "--address", cluster.address, *extra, env=cluster.env, **kw)
 
 
+def _start_render(cluster, planned, spec_file, name: str):
+    """(release, running ``farm render --backend ray`` process) on a fresh copy of the planned release."""
+    cluster.ensure_node2()
+    out = planned_copy(planned, cluster.mount.resolve() / name / "rel", spec_file)
+    proc = subprocess.Popen([sys.executable, "-m", "farm", "render", "--out", str(out), "--specs", str(spec_file),
+                             "--backend", "ray", "--address", cluster.address], cwd=REPO, env=cluster.env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return out, proc
+
+
 def _counts(stdout: str) -> tuple[int, int, int]:
     m = re.search(r"render: (\d+) rendered, (\d+) already done, (\d+) failed", stdout)
     assert m, stdout
@@ -228,11 +238,7 @@ print("SUMMARY " + json.dumps({{"rendered": summary["rendered"], "failed": summa
 
 
 def test_ctrl_c_lets_the_scenes_in_hand_finish_and_prints_the_summary(cluster, reference, spec_file, planned):
-    cluster.ensure_node2()
-    out = planned_copy(planned, cluster.mount.resolve() / "ctrl_c" / "rel", spec_file)
-    proc = subprocess.Popen([sys.executable, "-m", "farm", "render", "--out", str(out), "--specs", str(spec_file),
-                             "--backend", "ray", "--address", cluster.address], cwd=REPO, env=cluster.env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    out, proc = _start_render(cluster, planned, spec_file, "ctrl_c")
     done = lambda: len(list((out / "scenes").glob("*/*/_complete.json")))
     end = time.time() + 300
     while done() < 1 and time.time() < end and proc.poll() is None:
@@ -250,11 +256,7 @@ def test_ctrl_c_lets_the_scenes_in_hand_finish_and_prints_the_summary(cluster, r
 
 
 def test_killed_node_mid_run_every_scene_ends_rendered_and_equals_a_local_run(cluster, reference, spec_file, planned):
-    cluster.ensure_node2()
-    out = planned_copy(planned, cluster.mount.resolve() / "kill" / "rel", spec_file)
-    proc = subprocess.Popen([sys.executable, "-m", "farm", "render", "--out", str(out), "--specs", str(spec_file),
-                             "--backend", "ray", "--address", cluster.address], cwd=REPO, env=cluster.env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    out, proc = _start_render(cluster, planned, spec_file, "kill")
     # kill the second node inside a render call once a scene is done, while at least half are still to do
     done = lambda: len(list((out / "scenes").glob("*/*/_complete.json")))
     end, killed = time.time() + 300, False

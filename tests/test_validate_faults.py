@@ -212,6 +212,6 @@ def test_validating_on_every_core_finds_the_same_problems_in_the_same_order(copy
     data["annotations"][-1]["depth_error"] = 0.5
     last.write_text(json.dumps(data))
     serial = validate_release(copy)
-    pooled = validate_release(copy, mapper=ordered_mapper(2, "validate"))
+    pooled = validate_release(copy, mapper=ordered_mapper(2, "validate", min_parallel=2))
     assert serial[0] == pooled[0] == 3
     assert len(serial[1]) >= 2 and pooled[1] == serial[1]
