@@ -133,18 +133,24 @@ class Cluster:
         end = time.time() + 10
         while self._session(self.node) and time.time() < end:
             time.sleep(0.1)
+        assert not self._session(self.node), "a process of the killed node lives on"
         return True
 
     def ensure_node2(self) -> None:
-        """The second node up (a test that killed it may have run first)."""
+        """The second node up (a test that killed it may have run first): a GPU node other than the dead one."""
         if self.node.poll() is None:
             return
-        alive = len(_alive_nodes(self.address, self.env))
+        dead = self.gpu_node
         self.node = self._start("node2", self._node2_args, Path(f"/tmp/p3r-{self.port}-n"), self._node2_env)
-        if not self._wait(alive + 1):
-            pytest.skip(f"the second Ray node did not come back (see {self.logs / 'node2.log'})")
-        self.nodes = _alive_nodes(self.address, self.env)
-        self.gpu_node = next(n["id"] for n in self.nodes if n["gpus"])
+        end = time.time() + 90
+        while time.time() < end:
+            fresh = [n for n in _alive_nodes(self.address, self.env) if n["gpus"] and n["id"] != dead]
+            if fresh:
+                self.gpu_node = fresh[0]["id"]
+                self.nodes = _alive_nodes(self.address, self.env)
+                return
+            time.sleep(1)
+        pytest.skip(f"the second Ray node did not come back (see {self.logs / 'node2.log'})")
 
     def stop(self) -> None:
         for proc in (self.node, self.head):
@@ -243,6 +249,7 @@ def test_ctrl_c_lets_the_scenes_in_hand_finish_and_prints_the_summary(cluster, r
     end = time.time() + 300
     while done() < 1 and time.time() < end and proc.poll() is None:
         time.sleep(0.02)
+    assert proc.poll() is None, "the run ended before Ctrl-C"
     os.kill(proc.pid, signal.SIGINT)  # the driver only: the actors live on the cluster
     stdout, stderr = proc.communicate(timeout=300)
     assert proc.returncode == 130, stdout + stderr

@@ -37,6 +37,9 @@ def test_explicit_workers_split_the_cluster_and_are_placed_by_ray():
     # three on two 8-core nodes: 5 threads each would leave the third unplaced; 4 lets all three fit
     three, _ = plan_slots(_nodes((8, 0), (8, 0)), "cpu", 3, cores_per_worker=8)
     assert {s.num_cpus for s in three} == {4}
+    # more actors than CPUs: said, not left to wait in silence
+    _, note = plan_slots(_nodes((2, 0)), "cpu", 3, cores_per_worker=8)
+    assert "--workers 3 asks for more actors than the cluster's 2 CPUs" in note
 
 
 def test_gpu_actors_one_per_gpu_with_the_nodes_cpus_split():
@@ -112,6 +115,20 @@ def test_a_node_must_find_this_runs_token(tmp_path):
     mounts.remove_token(release, token)
     with pytest.raises(Parcel3DError):
         mounts.node_release(str(release), token, {})
+
+
+def test_the_release_path_keeps_the_name_the_user_gave(tmp_path, monkeypatch):
+    from farm.render.ray_backend import named_path
+
+    real = tmp_path / "net" / "fs1"
+    real.mkdir(parents=True)
+    link = tmp_path / "shared"
+    link.symlink_to(real, target_is_directory=True)
+    monkeypatch.chdir(link)
+    monkeypatch.setenv("PWD", str(link))
+    assert named_path("rel") == str(link / "rel")  # not the resolved /net/fs1/rel a mount would not match
+    monkeypatch.setenv("PWD", str(tmp_path))  # a stale $PWD is not trusted
+    assert named_path("rel") == str(real.resolve() / "rel")
 
 
 def test_short_reason_keeps_the_error_raised_in_the_actor():

@@ -198,7 +198,8 @@ def _validate_mapper():
 
     # a record whose checker process died (out of memory, a segfault in a library) is a finding
     return ordered_mapper(default_workers(), "validate", unit="record",
-                          on_error=lambda job, error: [f"{job[3]}: its checks did not finish ({error})"])
+                          on_error=lambda job, error: [f"{job[3]}: its checks did not finish "
+                                                       f"({type(error).__name__}: the checker process died)"])
 
 
 def run_validate(release: Path, datasets: Path | None = None) -> int:

@@ -6,9 +6,10 @@ It keeps the local pool's rules (:mod:`farm.render.pool`):
 
 - **Failures**: a scene whose actor dies (its process or its whole node) is retried on another actor
   up to ``--retries`` times, then recorded as failed with the reason; a dead actor is replaced where
-  it fits, as often per slot as a local worker is restarted (``--retries`` + 1); the other actors of a
-  dead node are dropped at once; an actor that cannot start (a node without the release, no GPU
-  under ``render.device=gpu``) renders nothing and says why. Ctrl-C lets the scenes in hand finish. The run always ends with its summary, and
+  it fits after every death while rendering (as the local pool restarts its worker); the idle actors of
+  that node are pinged again before they get a scene; an actor that cannot start (a node without the
+  release, no GPU under ``render.device=gpu``) renders nothing, says why, and is replaced at most
+  ``--retries`` + 1 times per slot. Ctrl-C lets the scenes in hand finish. The run always ends with its summary, and
   scenes nobody could take are listed as failed, never dropped.
 - **Resources** come from the cluster (:mod:`farm.render.ray_plan`): one actor per
   ``render.cores_per_worker`` CPUs of each node or one per GPU, ``num_cpus`` equal to the threads it
@@ -17,7 +18,7 @@ It keeps the local pool's rules (:mod:`farm.render.pool`):
   proves it is the same release before it renders.
 
 The code ships to every node as the job's ``runtime_env`` (``working_dir`` = this repository without
-``out/``, ``.venv`` and ``.git``); when the caller initialised Ray without it, the repository is
+``out/``, ``.venv``, ``.git``, ``tests/`` and what ``.gitignore`` names); when the caller initialised Ray without it, the repository is
 uploaded and each actor names it. Every node needs the pinned packages (requirements.txt, e.g. one
 image).
 """
@@ -133,8 +134,11 @@ class _Slots:
         self.handles[n], self.slot_of[n] = handle, slot_index
         self.starting[handle.ready.remote()] = n
 
-    def died(self, n: int, reason: str) -> None:
-        """Actor ``n`` is gone: say why once, and start a replacement anywhere it fits while the budget lasts."""
+    def died(self, n: int, reason: str, starting: bool = False) -> None:
+        """Actor ``n`` is gone: say why once and start a replacement anywhere it fits. A death while
+        rendering is always replaced (the local pool restarts a worker after every death; the scene's own
+        retries bound how often); an actor that failed to start uses up its slot's budget, so a node
+        without the release cannot loop."""
         handle = self.handles.pop(n, None)
         if handle is None:
             return
@@ -144,17 +148,18 @@ class _Slots:
         except Exception:  # already gone
             pass
         slot = self.slot_of[n]
-        if self.budget[slot] > 0:
+        if starting:
+            if self.budget[slot] <= 0:
+                return
             self.budget[slot] -= 1
-            self.start(slot, placed=False)  # its node may be the one that died
+        self.start(slot, placed=False)  # its node may be the one that died
 
-    def drop_dead_nodes(self) -> None:
-        """Every actor of a node the cluster has declared dead: idle ones would take a retried scene
-        only to fail it again."""
-        alive = {n["NodeID"] for n in self.ray.nodes() if n.get("Alive")}
-        for n, info in list(self.info.items()):
-            if n in self.handles and info["node"] not in alive:
-                self.died(n, "its node died")
+    def suspect(self, node: str | None, idle) -> None:
+        """The idle actors of ``node``, where an actor was just lost: pinged again before they get a scene
+        (the cluster may not have declared the node dead yet); a dead one fails its ping."""
+        for m in [m for m in idle if m in self.handles and node and self.info.get(m, {}).get("node") == node]:
+            idle.remove(m)
+            self.starting[self.handles[m].ready.remote()] = m
 
     def needs(self) -> str:
         """What the starting actors ask for, for the line that says what the run waits for."""
@@ -169,6 +174,21 @@ class _Slots:
             except Exception:
                 pass
         self.handles.clear()
+
+
+def named_path(path) -> str:
+    """``path`` made absolute the way the user sees it: from ``$PWD`` (which keeps a linked ``/shared``)
+    when that is the working folder, else from the working folder (links resolved)."""
+    path = os.fspath(path)
+    if os.path.isabs(path):
+        return os.path.normpath(path)
+    pwd = os.environ.get("PWD")
+    try:
+        if pwd and os.path.samefile(pwd, os.getcwd()):
+            return os.path.normpath(os.path.join(pwd, path))
+    except OSError:
+        pass
+    return os.path.abspath(path)
 
 
 def _code_env() -> dict:
@@ -204,7 +224,6 @@ def run_ray(todo: list[tuple[str, str]], release: Path, workers: int | None, add
             cores_per_worker: int = 8) -> dict:
     """Render ``todo`` [(where, spec line)] on Ray actors; returns the same summary as the local pool
     (plus ``nodes``: scenes per node, ``actors_lost``, ``retried``)."""
-    ray = _ray()
     results = list(pre_failed)
     start = time.perf_counter()
     if not todo:  # nothing to render: no cluster needed (as the local pool starts no worker)
@@ -212,8 +231,9 @@ def run_ray(todo: list[tuple[str, str]], release: Path, workers: int | None, add
         summary.update(workers=0, nodes={}, actors_lost=[], retried=0, actors=[])
         print_summary(summary)
         return summary
+    ray = _ray()
     # the driver's own name of the release and its resolved path: a node's mount may match either
-    driver_paths = list(dict.fromkeys([os.path.abspath(release), str(Path(release).resolve())]))
+    driver_paths = list(dict.fromkeys([named_path(release), str(Path(release).resolve())]))
     release = Path(release).resolve()
     started_here, code_env = _connect(ray, address)
     token = None
@@ -227,7 +247,7 @@ def run_ray(todo: list[tuple[str, str]], release: Path, workers: int | None, add
             print(note, file=sys.stderr)
         print(describe(plan, nodes), file=sys.stderr)
         env = {k: os.environ[k] for k in _PASSED_ENV if k in os.environ}
-        # a slot's actor may be replaced retries + 1 times (the local pool restarts a worker after every death)
+        # an actor that fails to start may be replaced retries + 1 times per slot; one lost while rendering always
         slots = _Slots(ray, _actor_class(ray), plan, driver_paths, token, env, code_env, replacements=retries + 1)
         for k in range(len(plan)):
             slots.start(k)
@@ -270,7 +290,7 @@ def run_ray(todo: list[tuple[str, str]], release: Path, workers: int | None, add
                         slots.info[n] = ray.get(ref)
                         idle.append(n)
                     except ray.exceptions.RayError as exc:
-                        slots.died(n, short_reason(exc))
+                        slots.died(n, short_reason(exc), starting=n not in slots.info)
                     continue
                 n, item = busy.pop(ref)
                 waiting_since = time.monotonic()
@@ -283,8 +303,8 @@ def run_ray(todo: list[tuple[str, str]], release: Path, workers: int | None, add
                 except ray.exceptions.RayError as exc:  # the actor, its node or its result is gone
                     attempts[item] += 1
                     reason = short_reason(exc)
+                    slots.suspect(slots.info.get(n, {}).get("node"), idle)
                     slots.died(n, reason)
-                    slots.drop_dead_nodes()
                     if attempts[item] <= retries:
                         queue.appendleft(item)  # the next free actor takes it: never a dead one
                         retried += 1

@@ -92,6 +92,10 @@ def plan_slots(nodes: list[Node], device: str, workers: int | None, cores_per_wo
         threads = max(1, int(sum(n.cpus for n in cpu_nodes)) // workers)
         while threads > 1 and sum(int(n.cpus) // threads for n in cpu_nodes) < workers:
             threads -= 1
+        total = int(sum(n.cpus for n in cpu_nodes))
+        if workers > total:
+            note = (note + "; " if note else "") + (f"--workers {workers} asks for more actors than the cluster's "
+                                                    f"{total} CPUs: {workers - total} of them cannot start")
         return [ActorSlot(None, threads, 0, _env(threads, "cpu")) for _ in range(workers)], note
     slots = []
     for n in cpu_nodes:
