@@ -280,7 +280,9 @@ def test_killed_node_mid_run_every_scene_ends_rendered_and_equals_a_local_run(cl
     # the killed actor may have finished its scene before its answer came back: the retry then finds it done
     assert failed == 0 and rendered + skipped == 6 and skipped <= 1, stdout
     summary = next(l for l in stdout.splitlines() if l.startswith("ray: "))
-    assert "1 actor(s) lost, 1 scene(s) retried" in summary, stdout
+    # the killed actor is lost; a replacement Ray placed on the dying node before it was declared dead may be too
+    lost = re.search(r"; (\d+) actor\(s\) lost, 1 scene\(s\) retried$", summary)
+    assert lost and int(lost[1]) >= 1, stdout
     per_node = dict((m[0], int(m[1])) for m in re.findall(r"(\w{8}) (\d+) scene\(s\)", summary))
     head = next(n["id"][:8] for n in cluster.nodes if not n["gpus"])
     assert per_node.get(head, 0) >= 1 and sum(per_node.values()) == 6, summary  # the retried scene went to the head
