@@ -9,6 +9,7 @@ temp dir, its own mount of the release (a symlinked path mapped by PARCEL3D_MOUN
 Skips, saying why, only where Ray is not installed or a node cannot start.
 """
 
+import json
 import os
 import re
 import secrets
@@ -43,7 +44,7 @@ def _alive_nodes(address: str, env: dict) -> list[dict]:
             "for n in ray.nodes() if n['Alive']]))" % address)
     proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
     lines = [l for l in proc.stdout.splitlines() if l.startswith("[")]
-    return __import__("json").loads(lines[-1]) if proc.returncode == 0 and lines else []
+    return json.loads(lines[-1]) if proc.returncode == 0 and lines else []
 
 
 class Cluster:
@@ -235,7 +236,7 @@ print("SUMMARY " + json.dumps({{"rendered": summary["rendered"], "failed": summa
     proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=cluster.env, capture_output=True, text=True,
                           timeout=600)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    summary = __import__("json").loads(next(l for l in proc.stdout.splitlines() if l.startswith("SUMMARY "))[8:])
+    summary = json.loads(next(l for l in proc.stdout.splitlines() if l.startswith("SUMMARY "))[8:])
     assert summary["rendered"] == 6 and summary["failed"] == [], summary
     # the actor imported the uploaded copy from its node's Ray temp dir, not this checkout
     code = [Path(a["code"]) for a in summary["actors"]]

@@ -60,8 +60,7 @@ def nodes_from_ray(raw: list[dict]) -> list[Node]:
 
 def _env(threads: int, device: str) -> dict:
     # a GPU actor's device index is 0: Ray makes its one GPU the only visible one (CUDA/HIP_VISIBLE_DEVICES)
-    env = {"PARCEL3D_THREADS": str(threads), devices.ENV_DEVICE: device}
-    return env
+    return {"PARCEL3D_THREADS": str(threads), devices.ENV_DEVICE: device}
 
 
 def plan_slots(nodes: list[Node], device: str, workers: int | None, cores_per_worker: int) -> tuple[list[ActorSlot], str]:

@@ -29,6 +29,7 @@ from parcel3d.core.names import scene_id
 from parcel3d.core.scenes.spec import spec_line, with_hash
 
 from ...paths import DEMO_RECIPE, REPO_ROOT
+from ...stage_times import recorded
 
 SIZES = (1300, 13000)
 SOURCE_SCENES = 4
@@ -52,15 +53,6 @@ def _groups(release: Path) -> int:
     return len({m["group"] for m in catalog["models"] if m.get("class") == "picked" and m.get("group")})
 
 
-def _stage_time(release: Path, command: str, stage: str) -> float | None:
-    try:
-        times = json.loads((release / layout.LOGS / "stage_times.json").read_text())
-    except (OSError, ValueError):
-        return None
-    entry = times.get(command, [])
-    return dict(entry).get(stage) if isinstance(entry, list) else None
-
-
 def bench_plan(root: Path, sizes=SIZES) -> list[dict]:
     out = root / "plan"
     log = root / "plan.log"
@@ -72,7 +64,7 @@ def bench_plan(root: Path, sizes=SIZES) -> list[dict]:
         wall, rss = _farm(["plan", "--manifest", DEMO_RECIPE, "--set", f"scenes.per_group={per_group}", "--out", out],
                           log)
         count = sum(1 for _ in open(out / layout.SCENES_JSONL, encoding="utf-8"))
-        rows.append({"scenes": count, "wall_s": wall, "specs_s": _stage_time(out, "plan", "scene specs"), "rss_mib": rss})
+        rows.append({"scenes": count, "wall_s": wall, "specs_s": recorded(out, "plan").get("scene specs"), "rss_mib": rss})
         print(f"  plan {count:>6} scenes: {wall:7.1f} s (specs {rows[-1]['specs_s'] or float('nan'):.1f} s), "
               f"peak RSS {rss:.0f} MiB", flush=True)
     return rows
@@ -95,20 +87,11 @@ def _source_release(root: Path) -> tuple[Path, list[dict]]:
     return base, specs
 
 
-def _link_tree(src: Path, dst: Path, skip: tuple[str, ...]) -> None:
-    for path in src.rglob("*"):
-        rel = path.relative_to(src)
-        if rel.parts[0] in skip or path.is_dir():
-            continue
-        target = dst / rel
-        target.parent.mkdir(parents=True, exist_ok=True)
-        os.link(path, target)
-
-
 def fabricate(base: Path, sources: list[dict], n: int, out: Path) -> None:
     """``out``: ``base``'s assets and ``n`` finished scenes, copies of ``sources`` under new indices."""
     shutil.rmtree(out, ignore_errors=True)
-    _link_tree(base, out, skip=(layout.SCENES, "specs", layout.LOGS, ".rendered"))
+    top = {layout.SCENES, "specs", layout.LOGS, ".rendered"}
+    shutil.copytree(base, out, copy_function=os.link, ignore=lambda d, names: top & set(names) if d == str(base) else ())
     (out / "specs").mkdir(parents=True, exist_ok=True)
     for path in (base / "specs").iterdir():  # the recipe and presets the plan recorded; not its scene lines
         if path.is_file() and path.suffix != ".jsonl":
