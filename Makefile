@@ -87,16 +87,22 @@ demo: sample-pack demo-envmaps
 	$(PY) -m farm render --out $(OUT)
 	$(PY) -m farm release --out $(OUT)
 
+# pytest-xdist workers: one per core this process may use (its affinity, not the host's cores), at
+# most 4 (each builds the session's fixtures); TEST_WORKERS=0 runs the suite in one process. Each
+# test file stays on one worker (tests/conftest.py), costliest files first (no reordering by size).
+TEST_WORKERS ?= $(shell $(PYTHON_BOOTSTRAP) -c "import os; print(min(4, len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else os.cpu_count() or 1))")
+XDIST := -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 test: $(STAMP) $(EXTRAS_STAMP) system-parts
-	$(PY) -m pytest -q tests
+	$(PY) -m pytest -q $(XDIST) tests
 
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -m "not blender" tests
+	$(PY) -m pytest -q $(XDIST) -m "not blender" tests
 
 bench: sample-pack
 	$(PY) -m farm bench catalog --models 1030
 	$(PY) -m farm bench render
 	$(PY) -m farm bench farm
+	$(PY) -m farm bench overhead
 	$(PY) -m farm bench damage
 	$(PY) -m farm bench drops
 	$(PY) -m farm bench look

@@ -22,7 +22,11 @@ os.environ.setdefault("PARCEL3D_NO_PROGRESS", "1")
 # the add-on's data folder (user presets, artwork, extracted models) for this test session, not ~/Parcel3D
 import tempfile  # noqa: E402
 
-os.environ.setdefault("PARCEL3D_DATA", tempfile.mkdtemp(prefix="parcel3d-data-"))
+# and each pytest-xdist worker its own (the workers inherit the controller's, which they would share)
+_DATA_OWNER = os.environ.get("PYTEST_XDIST_WORKER", "controller")
+if "PARCEL3D_DATA" not in os.environ or os.environ.get("PARCEL3D_TEST_DATA_OWNER", _DATA_OWNER) != _DATA_OWNER:
+    os.environ["PARCEL3D_DATA"] = tempfile.mkdtemp(prefix="parcel3d-data-")
+    os.environ["PARCEL3D_TEST_DATA_OWNER"] = _DATA_OWNER
 
 
 #: the render tests' shared fixtures (six tiny specs and their one-worker reference render), once per session
@@ -31,6 +35,27 @@ pytest_plugins = ["render_fixtures"]
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "blender: needs the bpy module (Blender as a Python module)")
+
+
+#: Test files that start Ray: they share one pytest-xdist worker (two Ray instances on one machine
+#: would find each other's sessions).
+RAY_FILES = {"test_ray_cluster.py", "test_farm_render.py"}
+
+
+#: The costliest files (measured with --durations), started first so no worker is left with one of
+#: them at the end while the others idle; only an order, so a stale list costs time, never a test.
+COSTLIEST_FIRST = ("test_farm_render.py", "test_ray_cluster.py", "test_staleness.py", "test_split_leakage.py",
+                   "test_relocation.py", "test_hardening_release.py", "test_hardening_ml.py", "test_punctures.py",
+                   "test_damage.py", "test_addon_standalone.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Under pytest-xdist (``make test`` runs ``-n auto --dist loadgroup``), each test file stays on
+    one worker, so its module fixtures are built once; the Ray files form one group."""
+    rank = {name: k for k, name in enumerate(COSTLIEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: a file's own order is kept
+    for item in items:
+        item.add_marker(pytest.mark.xdist_group("ray" if item.path.name in RAY_FILES else item.path.name))
 
 
 @pytest.fixture(scope="session")
@@ -71,6 +96,9 @@ def blender():
     bpy = pytest.importorskip("bpy", reason="bpy (Blender as a Python module) is not installed")
     import parcel3d
 
+    from parcel3d.core.config.presets import USER_PRESETS_ENV
+
+    user_presets = os.environ.get(USER_PRESETS_ENV)  # the add-on sets it for the farm jobs it starts
     bpy.ops.wm.read_factory_settings(use_empty=True)
     parcel3d.register()
     try:
@@ -78,6 +106,10 @@ def blender():
     finally:
         parcel3d.unregister()
         bpy.ops.wm.read_factory_settings(use_empty=True)
+        if user_presets is None:
+            os.environ.pop(USER_PRESETS_ENV, None)
+        else:
+            os.environ[USER_PRESETS_ENV] = user_presets
 
 
 @pytest.fixture(scope="session")

@@ -131,7 +131,7 @@ def test_full_disk_fails_scenes_cleanly(spec_file, tmp_path):
     assert proc.returncode == 1
     assert "6 failed" in proc.stdout
     failures = [l for l in proc.stdout.splitlines() if l.startswith("  ")]
-    assert all(str(spec_file) in l for l in failures) and any("large" in l or "space" in l for l in failures)
+    assert all(str(spec_file) in l for l in failures) and any("large" in l or "space" in l for l in failures), proc.stdout
     assert not list((tmp_path / "scenes").glob("*/*/_complete.json"))
     assert not list((tmp_path / "scenes").glob("*/.*"))  # nothing half-written left behind
 

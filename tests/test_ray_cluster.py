@@ -54,10 +54,11 @@ class Cluster:
         self.port = _free_port()
         self.address = f"127.0.0.1:{self.port}"
         # a token of this test's own (Ray 2.60 turns token authentication on when ~/.ray/auth_token exists);
-        # quick health checks, so a killed node is declared dead within seconds, not 30 s
+        # quick health checks, so a killed node is declared dead within seconds, not 30 s (but a 3 s
+        # timeout: make test renders on the other cores meanwhile, and a slow answer is not a death)
         self.env = {**os.environ, "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": secrets.token_hex(32),
-                    "RAY_USAGE_STATS_ENABLED": "0", "RAY_health_check_period_ms": "500",
-                    "RAY_health_check_timeout_ms": "1000", "RAY_health_check_failure_threshold": "3"}
+                    "RAY_USAGE_STATS_ENABLED": "0", "RAY_health_check_period_ms": "1000",
+                    "RAY_health_check_timeout_ms": "3000", "RAY_health_check_failure_threshold": "3"}
         # the second node sees the releases through its own path
         self.mount = base / "node2-mount"
         self.mount.symlink_to(releases.resolve(), target_is_directory=True)

@@ -62,3 +62,30 @@ def test_extrapolation_fills_everything_and_is_continuous_at_island_borders():
 def test_extrapolation_needs_something_known():
     with pytest.raises(ValueError, match="no known texel"):
         extrapolate(np.zeros((4, 4, 3)), np.zeros((4, 4), bool))
+
+
+def _averaged_by_convolution(image, known, rings):
+    """Ring-by-ring neighbour averaging over the whole image with scipy's convolution: the oracle
+    of :func:`extrapolate`, which visits only each ring."""
+    from scipy import ndimage
+
+    out, filled, kernel = image.astype(np.float64).copy(), known.copy(), np.ones((3, 3))
+    for _ in range(rings):
+        weights = ndimage.convolve(filled.astype(np.float64), kernel, mode="nearest")
+        frontier = ~filled & (weights > 0)
+        sums = np.stack([ndimage.convolve(out[..., c] * filled, kernel, mode="nearest")
+                         for c in range(out.shape[-1])], axis=-1)
+        out[frontier] = sums[frontier] / weights[frontier, None]
+        filled |= frontier
+    return out
+
+
+def test_extrapolation_equals_whole_image_convolution_to_the_bit():
+    from scipy import ndimage
+
+    rng = np.random.default_rng(4)
+    image = rng.random((96, 80, 3))
+    known = ndimage.binary_opening(rng.random((96, 80)) > 0.5, iterations=2)
+    known[0, :7] = known[:, -1] = True  # islands touching the border: clamped neighbours count twice
+    for rings in (1, 3, 8):
+        assert np.array_equal(extrapolate(image, known, max_rings=rings), _averaged_by_convolution(image, known, rings))

@@ -89,6 +89,10 @@ def dispatch(args) -> int:
             from ..tools.bench.browse import bench_browse
 
             bench_browse(args.out)
+        elif args.what == "overhead":
+            from ..tools.bench.overhead import run as bench_overhead
+
+            bench_overhead(args.out)
         elif args.what == "scale":
             from ..tools.bench.scale import SIZES, run as bench_scale
 

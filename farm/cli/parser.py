@@ -335,7 +335,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("bench", help="benchmarks (figures, not pass/fail)")
     p.add_argument("what", choices=["catalog", "render", "farm", "damage", "drops", "look", "envmap", "rooms", "evaluate",
-                                     "browse", "scale"],
+                                     "browse", "scale", "overhead"],
                    help="which benchmark")
     p.add_argument("--per-model", type=_int_in(0, 1000), default=3,
                    help="bench drops: variants per sample-pack model (smallest, largest, flattest first; "

@@ -129,6 +129,7 @@ def render_line(release: Path, where: str, line: str, scenes: Path | None = None
     from parcel3d.bl.render import render_spec
 
     result = {"where": where, "status": "failed", "error": None, "timings": None, "scene": None}
+    start = time.perf_counter()
     try:
         spec = parse_line(where, line)
         result["scene"] = scene_dir_rel(spec)
@@ -138,6 +139,7 @@ def render_line(release: Path, where: str, line: str, scenes: Path | None = None
         else:
             _, result["timings"] = render_spec(spec, Path(release), source=where,
                                                folder=root / scene_dir_rel(spec) if scenes else None)
+            result["timings"]["total"] = round(time.perf_counter() - start, 4)  # the worker's whole time on it
             result["status"] = "rendered"
             write_json_atomic(Path(release) / TIMINGS / f"{spec['scene_id']}.json", result["timings"])
     except Parcel3DError as exc:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import shutil
 import time
+from concurrent.futures import ThreadPoolExecutor, wait
 from pathlib import Path
 
 import bpy
@@ -21,24 +22,36 @@ from .compat import OBJECT_INDEX_PASS, pass_channel, set_output_format
 from .scene import FULL_LAYER, TARGET_LAYER, build_scene, new_scene, remove_scene
 
 
+#: The render's 8-bit pixels before rgb.png is encoded from them (:func:`finalize_rgb`): uncompressed,
+#: so neither side spends time on a compression nobody keeps.
+RAW_RGB = ".rgb.bmp"
+INCOMPLETE = "incomplete or missing (no space left on the disk, or larger than the system lets a file be?)"
+
+
 def _save_passes(folder: Path, scene: bpy.types.Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Write rgb.png from the render result; return (full ids, target-alone ids, depth), top row first."""
+    """Write the render's display pixels to ``RAW_RGB``; return (full ids, target-alone ids, depth), top row first."""
     result = bpy.data.images["Render Result"]
     settings = scene.render.image_settings
-    set_output_format(settings, "PNG", "IMAGE")
+    set_output_format(settings, "BMP", "IMAGE")
     settings.color_mode = "RGB"
-    settings.color_depth = "8"
-    settings.compression = 15
-    result.save_render(str(folder / RGB), scene=scene)
+    raw = folder / RAW_RGB
+    raw.unlink(missing_ok=True)  # an occlusion re-render's: never read the last render's pixels
+    result.save_render(str(raw), scene=scene)
     set_output_format(settings, "OPEN_EXR_MULTILAYER", "MULTI_LAYER_IMAGE")
     settings.color_depth = "32"
-    settings.exr_codec = "ZIP"
+    settings.exr_codec = "NONE"  # read back at once and deleted: compressing it costs more than it saves
     passes = folder / ".passes.exr"
     result.save_render(str(passes), scene=scene)
     try:
         ch = exr.read_channels(passes)
     finally:
         passes.unlink(missing_ok=True)
+    # Blender does not say when a write fails: a full disk truncates its files
+    width, height = scene.render.resolution_x, scene.render.resolution_y
+    if not ch:
+        raise Parcel3DError(passes, f"Blender's output is {INCOMPLETE}")
+    if not raw.is_file() or raw.stat().st_size < 3 * width * height:
+        raise Parcel3DError(raw, f"Blender's output is {INCOMPLETE}")
     full = np.rint(pass_channel(ch, FULL_LAYER, OBJECT_INDEX_PASS, "X")).astype(np.int32)
     alone = np.rint(pass_channel(ch, TARGET_LAYER, OBJECT_INDEX_PASS, "X")).astype(np.int32)
     return full, alone, pass_channel(ch, FULL_LAYER, ("Depth",), "Z").astype(np.float32)
@@ -68,6 +81,8 @@ def render_spec(spec: dict, release_root: Path, in_file: bool = False, source=No
     excluded: list[int] = []
     resamples: list[dict] = []
     target_id = spec["target"]["instance_id"]
+    side = side_work()
+    pending = []  # side work that may still write into tmp
     try:
         while True:
             t0 = time.perf_counter()
@@ -98,13 +113,29 @@ def render_spec(spec: dict, release_root: Path, in_file: bool = False, source=No
             excluded.append(worst)
             resamples.append({"visibility": round(float(visibility), 6), "removed_instance": worst})
         t4 = time.perf_counter()
-        clipped = finalize_rgb(tmp / RGB, spec["effects"]["noise_sigma"], spec["seed"])
+        rgb = side.submit(finalize_rgb, tmp / RAW_RGB, tmp / RGB, spec["effects"]["noise_sigma"], spec["seed"])
+        pending.append(rgb)
         record = finish_scene(spec, files, tmp, full, alone, depth, resamples, device=devices.current(),
-                              clipped=clipped)
+                              clipped=rgb.result)
+        (tmp / RAW_RGB).unlink()
         timings["annotate"] = time.perf_counter() - t4
         write_complete_marker(tmp, spec, bpy.app.version_string, devices.current())
         replace_dir(tmp, final)
     except BaseException:
+        wait(pending)
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return record, {k: round(v, 4) for k, v in timings.items()}
+
+
+_SIDE_WORK: list[ThreadPoolExecutor] = []
+
+
+def side_work() -> ThreadPoolExecutor:
+    """A thread that encodes rgb.png while the main thread writes the rest of the scene's outputs:
+    that part of a scene is single-threaded and the other core would idle. (Painting the texture or
+    making the GT model on it while Blender builds or Cycles renders was measured too: Blender holds
+    the GIL while it builds, Cycles uses every core, and the scene took as long.)"""
+    if not _SIDE_WORK:
+        _SIDE_WORK.append(ThreadPoolExecutor(max_workers=1, thread_name_prefix="parcel3d-png"))
+    return _SIDE_WORK[0]

@@ -19,6 +19,10 @@ def extrapolate(image: np.ndarray, known: np.ndarray, max_rings: int | None = No
     ----------
     image : (h, w, c) float or uint8
     known : (h, w) bool, the texels inside the UV islands
+
+    Each ring's texels are averaged from their 3x3 neighbourhood, coordinates clamped at the
+    border (``ndimage.convolve(mode="nearest")``'s sums, added in the same order, so the values are
+    the same to the bit), but only the ring's texels are averaged, not the whole image's.
     """
     out = np.asarray(image, dtype=np.float64).copy()
     if out.ndim == 2:
@@ -26,18 +30,27 @@ def extrapolate(image: np.ndarray, known: np.ndarray, max_rings: int | None = No
     filled = np.asarray(known, bool).copy()
     if not filled.any():
         raise ValueError("no known texel to extrapolate from")
-    kernel = np.ones((3, 3))
+    h, w = filled.shape
     rings = 0
     while not filled.all() and (max_rings is None or rings < max_rings):
-        weights = ndimage.convolve(filled.astype(np.float64), kernel, mode="nearest")
-        frontier = ~filled & (weights > 0)
-        sums = np.stack([ndimage.convolve(out[..., c] * filled, kernel, mode="nearest")
-                         for c in range(out.shape[-1])], axis=-1)
-        out[frontier] = sums[frontier] / weights[frontier, None]
-        filled |= frontier
+        ring_y, ring_x = np.nonzero(ndimage.binary_dilation(filled, structure=_NEIGHBOURHOOD) & ~filled)
+        weights = np.zeros(len(ring_y))
+        sums = np.zeros((len(ring_y), out.shape[-1]))
+        for dy, dx in _OFFSETS:
+            ny, nx = np.clip(ring_y + dy, 0, h - 1), np.clip(ring_x + dx, 0, w - 1)
+            known_here = filled[ny, nx]
+            weights += known_here
+            sums += out[ny, nx] * known_here[:, None]
+        out[ring_y, ring_x] = sums / weights[:, None]
+        filled[ring_y, ring_x] = True
         rings += 1
     result = out if np.asarray(image).ndim == 3 else out[..., 0]
     return result.astype(np.asarray(image).dtype) if np.issubdtype(np.asarray(image).dtype, np.integer) else result
+
+
+_NEIGHBOURHOOD = np.ones((3, 3), bool)
+#: the 3x3 neighbourhood in row-major order: the order scipy's correlation adds it in
+_OFFSETS = [(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1)]
 
 
 #: Rings filled by neighbour averaging before the rest is copied from the nearest filled texel;

@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import io
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import trimesh
 from PIL import Image
 from scipy import ndimage
 
+from ..errors import Parcel3DError
 from ..io import binvox, exr
 from ..geometry import raster
 from ..geometry.camera import intrinsics, world_to_omni
@@ -69,11 +71,15 @@ def clipped_fraction(rgb: np.ndarray) -> float:
     return float((np.asarray(rgb).max(axis=-1) >= 255).mean())
 
 
-def finalize_rgb(rgb_path: Path, noise_sigma: float, seed: int) -> float:
-    """Re-encode the rendered PNG without metadata (Cycles writes render times into it), adding
-    seeded Gaussian sensor noise (``noise_sigma`` in [0, 1] units) when asked. In place; returns
-    the image's :func:`clipped_fraction`."""
-    img = np.asarray(Image.open(rgb_path).convert("RGB"))
+def finalize_rgb(source: Path, rgb_path: Path, noise_sigma: float, seed: int) -> float:
+    """Encode the render's 8-bit pixels (``source``, any image PIL reads: the renderer's uncompressed
+    output) as ``rgb_path``'s PNG without metadata, adding seeded Gaussian sensor noise
+    (``noise_sigma`` in [0, 1] units) when asked; returns the image's :func:`clipped_fraction`."""
+    try:
+        with Image.open(source) as im:
+            img = np.asarray(im.convert("RGB"))
+    except OSError as exc:  # the renderer's file cut short (a full disk) or missing
+        raise Parcel3DError(source, f"cannot read the render's pixels: {exc}") from None
     if noise_sigma > 0:
         noise = np.random.default_rng(seed).normal(0.0, noise_sigma, img.shape)
         img = np.clip(np.round((img / 255.0 + noise) * 255.0), 0, 255)
@@ -141,7 +147,8 @@ def gt_depth(spec: dict, vertices_obj: np.ndarray, faces: np.ndarray) -> np.ndar
 
 
 def finish_scene(spec: dict, files, folder: Path, full_ids: np.ndarray, target_ids: np.ndarray, depth: np.ndarray,
-                 resamples: list[dict], device: dict | None = None, clipped: float | None = None) -> dict:
+                 resamples: list[dict], device: dict | None = None,
+                 clipped: float | Callable[[], float] | None = None) -> dict:
     """Write mask.png, depth.exr, model/, damage_mask.png (when asked) and annotations.json into
     ``folder``; return the record.
 
@@ -151,6 +158,8 @@ def finish_scene(spec: dict, files, folder: Path, full_ids: np.ndarray, target_i
     target_ids : (h, w) int, instance ids with the target alone in the scene
     depth : (h, w) float, z-depth of the whole scene, Cycles' background value or +inf for no hit
     device : the render device's record (core.config.devices.record), kept as ``render_device``
+    clipped : the RGB image's :func:`clipped_fraction`, or a function returning it (called last, so
+        the PNG can be encoded meanwhile)
     """
     folder = Path(folder)
     depth = np.where(depth >= exr.BACKGROUND_DEPTH, np.inf, depth).astype(np.float32)
@@ -171,6 +180,7 @@ def finish_scene(spec: dict, files, folder: Path, full_ids: np.ndarray, target_i
         write_bytes_atomic(folder / DAMAGE_MASK, mask_png(dmask))
         damaged_pixels, damage_mask_path = int((dmask > 0).sum()), f"{rel}/{DAMAGE_MASK}"
     r = spec["render"]
+    clipped = clipped() if callable(clipped) else clipped
     record = {
         "image": image_record(spec["index"] + 1, f"{rel}/rgb.png", r["width"], r["height"], K),
         "annotations": [annotation_record(
