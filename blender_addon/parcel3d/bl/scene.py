@@ -355,8 +355,11 @@ def _view_layers(scene: bpy.types.Scene) -> None:
     for layer in (full, target):
         layer.use_pass_z = True
         layer.use_pass_object_index = True
-    # The target alone, one sample: its unoccluded silhouette for the visibility fraction.
+    # The target alone, one sample: its unoccluded silhouette for the visibility fraction. Only its
+    # ids and depth are read, so its colour is never denoised (OIDN on it would cost as much as on
+    # the image).
     target.samples = 1
+    target.cycles.use_denoising = False
     for name in (DISTRACTORS, FLOOR):
         if name in target.layer_collection.children:
             target.layer_collection.children[name].exclude = True

@@ -1,4 +1,5 @@
-"""``make bench``: render time and quality of the paper's setting and the fast profile at 1080x720."""
+"""``make bench``: render time and quality of the paper's setting and the fast profile, at the paper's
+1080x720 and the demo's 540x360."""
 
 from __future__ import annotations
 
@@ -15,9 +16,19 @@ from parcel3d.core.analysis.image_metrics import psnr_8bit
 from .common import _bench_spec, SHARED_HDRI, REFERENCE_SEED_OFFSET, REFERENCE_MARGIN, _reference_crop, _bench_scenes
 
 
-def bench_render(out: Path, samples: int = 128, fast_samples: int = 32, fast_threshold: float = 0.05,
-                 ref_samples: int = 1024, scenes: int = 2, width: int = 1080, height: int = 720) -> None:
-    """Fast vs paper setting at 1080x720 on ``scenes`` scenes: wall time split, time ratio, and PSNR of
+#: (width, height) of the bench: the paper's size, then the demo's
+SIZES = ((1080, 720), (540, 360))
+
+
+def bench_render(out: Path, sizes=SIZES, **kwargs) -> None:
+    """:func:`bench_render_size` at every size of ``sizes``."""
+    for width, height in sizes:
+        bench_render_size(out, width=width, height=height, **kwargs)
+
+
+def bench_render_size(out: Path, samples: int = 128, fast_samples: int = 32, fast_threshold: float = 0.05,
+                      ref_samples: int = 1024, scenes: int = 2, width: int = 1080, height: int = 720) -> None:
+    """Fast vs paper setting at one size on ``scenes`` scenes: wall time split, time ratio, and PSNR of
     both against an independent reference (``ref_samples`` samples, another Cycles seed, no denoiser)
     rendered over the target's region of the same frame."""
     from PIL import Image
@@ -25,7 +36,8 @@ def bench_render(out: Path, samples: int = 128, fast_samples: int = 32, fast_thr
     from parcel3d.bl.render import render_spec
 
     os.environ.setdefault("PARCEL3D_NO_PROGRESS", "1")
-    out = Path(out) / "render"
+    out = Path(out) / "render"  # the plan, shared by the sizes
+    sized = out / f"{width}x{height}"
     t_start = time.perf_counter()
     settings = (("paper", f"paper: {samples} samples", samples, 0.0, False),
                 ("fast", f"fast: adaptive {fast_threshold:g}, <= {fast_samples} samples, OIDN", fast_samples,
@@ -38,7 +50,7 @@ def bench_render(out: Path, samples: int = 128, fast_samples: int = 32, fast_thr
         for key, label, n, thr, dn in settings:
             spec = _bench_spec(out, width, height, n, thr, dn, spec=base)
             t0 = time.perf_counter()
-            folder = out / key / base["scene_id"]
+            folder = sized / key / base["scene_id"]
             rec, timings = render_spec(spec, out / "plan", folder=folder)
             wall = time.perf_counter() - t0
             images[key] = np.asarray(Image.open(folder / layout.RGB).convert("RGB"))
@@ -52,7 +64,7 @@ def bench_render(out: Path, samples: int = 128, fast_samples: int = 32, fast_thr
         ref_spec = _bench_spec(out, width, height, ref_samples, 0.0, False, spec=base,
                                seed=int(base["render"]["seed"]) + REFERENCE_SEED_OFFSET)
         t0 = time.perf_counter()
-        ref = _reference_crop(ref_spec, out / "plan", region, out / "reference" / base["scene_id"])
+        ref = _reference_crop(ref_spec, out / "plan", region, sized / "reference" / base["scene_id"])
         row["ref_wall"] = time.perf_counter() - t0
         row["region"] = region
         crop = lambda img: img[region[1]:region[3], region[0]:region[2]]  # noqa: E731
@@ -83,5 +95,6 @@ def bench_render(out: Path, samples: int = 128, fast_samples: int = 32, fast_thr
               f"{paper['wall'] / fast['wall']:.2f}x faster; PSNR over the target's region {x1 - x0}x{y1 - y0} vs "
               f"{ref_samples} samples (seed +{REFERENCE_SEED_OFFSET}, {row['ref_wall']:.0f} s): fast "
               f"{fast['psnr']:.2f} dB, paper {paper['psnr']:.2f} dB; the reference's own noise ~{row['ref_floor']:.1f} dB")
-    print("goal: everything that is not Cycles' own render time <= 5% of the image's wall time")
+    print("goal: fast >= 4x faster than paper at a PSNR no lower, at every size; everything that is not Cycles' "
+          "own render time <= 5% of the image's wall time at 1080x720")
     print(f"bench render took {total / 60:.1f} min")
