@@ -74,15 +74,19 @@ envmaps: $(STAMP)
 # renders need: 1024x512 gives them the texels per pixel that 2048x1024 gives a 1080-wide render (and
 # takes a quarter of the time); 2 samples + OIDN instead of 4 lose 2 dB and no sharpness (bench rooms).
 DEMO_ENVMAPS := out/demo_envmaps
+DEMO_ENVMAPS_ARGS := --out $(DEMO_ENVMAPS) --size 1024 512 --samples 2
 demo-envmaps: $(STAMP)
-	$(PY) -m farm envmaps --out $(DEMO_ENVMAPS) --size 1024 512 --samples 2
+	$(PY) -m farm envmaps $(DEMO_ENVMAPS_ARGS)
 DEMO_SET := --set 'assets.hdri=["$(DEMO_ENVMAPS)"]'
 
 # One shard of the release, headless (CI / cluster arrays). SHARD may come from the scheduler.
 render: plan
 	$(PY) -m farm render --out $(OUT) $(if $(SHARD),--shard $(SHARD)) --num-shards $(NUM_SHARDS)
 
-demo: sample-pack demo-envmaps
+# The demo's release records the sample pack's and the maps' cost too: its stage table ends the run.
+demo: $(STAMP)
+	$(PY) -m farm samplepack --out out/sample_pack --times-to $(OUT)
+	$(PY) -m farm envmaps $(DEMO_ENVMAPS_ARGS) --times-to $(OUT)
 	$(PY) -m farm plan --manifest $(MANIFEST) $(DEMO_SET) $(SET_ARGS) --out $(OUT)
 	$(PY) -m farm render --out $(OUT)
 	$(PY) -m farm release --out $(OUT)

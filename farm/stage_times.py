@@ -1,6 +1,7 @@
 """What each stage of a release cost, printed at the end of ``release`` (so ``make demo`` ends with it).
 
-``plan``, ``render`` and ``release`` each record their stages' wall time in ``OUT/logs/stage_times.json``;
+``plan``, ``render`` and ``release`` each record their stages' wall time in ``OUT/logs/stage_times.json``
+(``samplepack`` and ``envmaps`` too, given ``--times-to OUT``);
 a command's latest run replaces its entries. It is a log (not part of the published files): times
 differ from run to run, the release's bytes never do.
 """
@@ -17,8 +18,8 @@ from parcel3d.core.errors import Parcel3DError
 from parcel3d.core.io.atomic import write_json_atomic
 
 FILE = "stage_times.json"
-#: the order a release is made in
-COMMANDS = ("plan", "render", "release")
+#: the order a release is made in (make demo records the sample pack and the env maps too)
+COMMANDS = ("samplepack", "envmaps", "plan", "render", "release")
 
 
 def _path(out: Path) -> Path:
@@ -76,10 +77,10 @@ def table(out: Path) -> str:
     rows = []
     for command in order:
         for name, seconds in runs[command]:
-            rows.append(f"  {command:<8} {name:<22} {seconds:8.1f} s")
-        rows.append(f"  {command:<8} {'(total)':<22} {sum(s for _, s in runs[command]):8.1f} s")
+            rows.append(f"  {command:<10} {name:<22} {seconds:8.1f} s")
+        rows.append(f"  {command:<10} {'(total)':<22} {sum(s for _, s in runs[command]):8.1f} s")
     if not rows:
         return ""
     total = sum(s for c in order for _, s in runs[c])
     return ("cost by stage (wall time of each command's latest run):\n" + "\n".join(rows)
-            + f"\n  {'all':<31} {total:8.1f} s")
+            + f"\n  {'all':<33} {total:8.1f} s")

@@ -37,9 +37,9 @@ def test_a_malformed_or_unwritable_log_never_fails_the_command(tmp_path):
         path.write_text(text)
         assert recorded(tmp_path, "render") == {}
         assert table(tmp_path) in ("", "cost by stage (wall time of each command's latest run):\n"
-                                       "  plan     ok                          1.5 s\n"
-                                       "  plan     (total)                     1.5 s\n"
-                                       "  all                                  1.5 s")
+                                       "  plan       ok                          1.5 s\n"
+                                       "  plan       (total)                     1.5 s\n"
+                                       "  all                                    1.5 s")
     blocked = tmp_path / "blocked"
     blocked.mkdir()
     (blocked / "logs").write_text("a file where the logs folder goes")
@@ -47,3 +47,24 @@ def test_a_malformed_or_unwritable_log_never_fails_the_command(tmp_path):
     clock.stages.append(["catalog", 1.0])
     clock.save()  # no exception: the table is only missing
     assert table(blocked) == ""
+
+
+def test_the_sample_pack_and_the_env_maps_come_first_when_timed_into_the_release(tmp_path):
+    """make demo passes --times-to: the commands before plan are part of the release's cost table."""
+    import subprocess
+    import sys
+
+    from farm.paths import REPO_ROOT
+
+    plan = StageClock(tmp_path, "plan")
+    plan.stages.append(["damage (drops)", 3.0])
+    plan.save()
+    pack = tmp_path / "pack"
+    proc = subprocess.run([sys.executable, "-m", "farm", "samplepack", "--out", str(pack), "--times-to", str(tmp_path)],
+                          cwd=REPO_ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert (pack / "manifest.json").is_file() or any(pack.iterdir())
+    rows = table(tmp_path).splitlines()
+    assert [r.split()[0] for r in rows[1:-1]] == ["samplepack", "samplepack", "plan", "plan"]
+    assert recorded(tmp_path, "samplepack")["build the sample pack"] > 0  # it built 24 models
+    assert recorded(tmp_path, "plan") == {"damage (drops)": 3.0}  # the other commands' entries stay

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 from parcel3d.core.config.manifest import load_recipe
@@ -26,7 +27,8 @@ def dispatch(args) -> int:
     if args.command == "samplepack":
         from ..tools.samplepack import build_sample_pack
 
-        build_sample_pack(args.out, force=args.force)
+        with _timed(args.times_to, "samplepack", "build the sample pack"):
+            build_sample_pack(args.out, force=args.force)
         return 0
     if args.command == "envmaps":
         from ..stages.envmaps import run_envmaps
@@ -37,7 +39,8 @@ def dispatch(args) -> int:
             print(f"error: --size {args.size[0]} {args.size[1]}: an equirectangular map is twice as wide as high",
                   file=sys.stderr)
             return 2
-        made = run_envmaps(args.out, args.workers, size=tuple(args.size), samples=args.samples, sheet=args.sheet)
+        with _timed(args.times_to, "envmaps", f"render {args.size[0]}x{args.size[1]} maps"):
+            made = run_envmaps(args.out, args.workers, size=tuple(args.size), samples=args.samples, sheet=args.sheet)
         return 0 if len(made) == len(ROOMS) else 1
     if args.command == "labels":
         from ..stages.labels import run_labels
@@ -261,6 +264,20 @@ def _render(args) -> int:
     if summary["failed"]:
         print(f"full tracebacks: {args.out / LOGS / 'render-failures.log'}")
     return 1 if summary["failed"] else 0
+
+
+@contextmanager
+def _timed(release, command: str, stage: str):
+    """Record the block's wall time as ``command``'s one stage in ``release``'s stage-cost table (if given)."""
+    if release is None:
+        yield
+        return
+    from ..stage_times import StageClock
+
+    clock = StageClock(release, command)
+    with clock.stage(stage):
+        yield
+    clock.save()
 
 
 def _devices(args) -> int:

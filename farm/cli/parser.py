@@ -59,6 +59,12 @@ examples:
 """
 
 
+def _times_to_arg(p) -> None:
+    p.add_argument("--times-to", type=Path, default=None, metavar="RELEASE",
+                   help="also record this command's wall time in RELEASE's stage-cost table, which 'release' "
+                        "prints at the end (make demo passes its release)")
+
+
 def _int_in(lo: int, hi: int | None = None):
     """An argparse type: an integer within [lo, hi]."""
 
@@ -117,6 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("samplepack", help="build the project's sample pack (GSO layout)")
     p.add_argument("--out", type=Path, default=Path("out/sample_pack"), help="target folder (default: %(default)s)")
     p.add_argument("--force", action="store_true", help="rebuild even if an identical pack is there")
+    _times_to_arg(p)
 
     p = sub.add_parser("catalog", help="classify GSO models by cuboid similarity; groups and splits",
                        description="Score every model (folder or .zip) under the GSO roots against its oriented "
@@ -207,6 +214,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="panorama size, 2:1 (default: %(default)s)")
     p.add_argument("--samples", type=_int_in(1, 4096), default=4, help="Cycles samples, OIDN-denoised (default: %(default)s)")
     p.add_argument("--sheet", action="store_true", help="also write OUT/contact_sheet.png (all maps, tone-mapped)")
+    _times_to_arg(p)
     p.add_argument("--workers", type=_int_in(1, 1024), default=1,
                    help="Blender processes, each with its share of the cores (default: %(default)s, with every core: "
                         "Cycles is threaded, and one process was faster here than two)")
