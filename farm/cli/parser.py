@@ -61,8 +61,9 @@ examples:
 
 def _times_to_arg(p) -> None:
     p.add_argument("--times-to", type=Path, default=None, metavar="RELEASE",
-                   help="also record this command's wall time in RELEASE's stage-cost table, which 'release' "
-                        "prints at the end (make demo passes its release)")
+                   help="also record this command's wall time in RELEASE/logs/stage_times.json, the stage-cost "
+                        "table 'release' prints at the end (make demo passes its release folder, before plan has "
+                        "made it; give a release folder, nothing else)")
 
 
 def _int_in(lo: int, hi: int | None = None):

@@ -356,8 +356,8 @@ def _view_layers(scene: bpy.types.Scene) -> None:
         layer.use_pass_z = True
         layer.use_pass_object_index = True
     # The target alone, one sample: its unoccluded silhouette for the visibility fraction. Only its
-    # ids and depth are read, so its colour is never denoised (OIDN on it would cost as much as on
-    # the image).
+    # object ids are read, so its colour is never denoised (OIDN on it would cost as much as on the
+    # image).
     target.samples = 1
     target.cycles.use_denoising = False
     for name in (DISTRACTORS, FLOOR):
