@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import shutil
 import time
 from concurrent.futures import ThreadPoolExecutor, wait
@@ -81,8 +82,7 @@ def render_spec(spec: dict, release_root: Path, in_file: bool = False, source=No
     excluded: list[int] = []
     resamples: list[dict] = []
     target_id = spec["target"]["instance_id"]
-    side = side_work()
-    pending = []  # side work that may still write into tmp
+    rgb = None  # the PNG's encoding, on a side thread: it may still write into tmp
     try:
         while True:
             t0 = time.perf_counter()
@@ -113,8 +113,8 @@ def render_spec(spec: dict, release_root: Path, in_file: bool = False, source=No
             excluded.append(worst)
             resamples.append({"visibility": round(float(visibility), 6), "removed_instance": worst})
         t4 = time.perf_counter()
-        rgb = side.submit(finalize_rgb, tmp / RAW_RGB, tmp / RGB, spec["effects"]["noise_sigma"], spec["seed"])
-        pending.append(rgb)
+        rgb = side_work().submit(finalize_rgb, tmp / RAW_RGB, tmp / RGB, spec["effects"]["noise_sigma"],
+                                 spec["seed"])
         record = finish_scene(spec, files, tmp, full, alone, depth, resamples, device=devices.current(),
                               clipped=rgb.result)
         (tmp / RAW_RGB).unlink()
@@ -122,20 +122,17 @@ def render_spec(spec: dict, release_root: Path, in_file: bool = False, source=No
         write_complete_marker(tmp, spec, bpy.app.version_string, devices.current())
         replace_dir(tmp, final)
     except BaseException:
-        wait(pending)
+        if rgb is not None:
+            wait([rgb])
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return record, {k: round(v, 4) for k, v in timings.items()}
 
 
-_SIDE_WORK: list[ThreadPoolExecutor] = []
-
-
+@functools.cache
 def side_work() -> ThreadPoolExecutor:
     """A thread that encodes rgb.png while the main thread writes the rest of the scene's outputs:
     that part of a scene is single-threaded and the other core would idle. (Painting the texture or
     making the GT model on it while Blender builds or Cycles renders was measured too: Blender holds
     the GIL while it builds, Cycles uses every core, and the scene took as long.)"""
-    if not _SIDE_WORK:
-        _SIDE_WORK.append(ThreadPoolExecutor(max_workers=1, thread_name_prefix="parcel3d-png"))
-    return _SIDE_WORK[0]
+    return ThreadPoolExecutor(max_workers=1, thread_name_prefix="parcel3d-png")

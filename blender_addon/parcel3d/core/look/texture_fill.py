@@ -24,6 +24,13 @@ def extrapolate(image: np.ndarray, known: np.ndarray, max_rings: int | None = No
     border (``ndimage.convolve(mode="nearest")``'s sums, added in the same order, so the values are
     the same to the bit), but only the ring's texels are averaged, not the whole image's.
     """
+    out, _ = _fill_rings(image, known, max_rings)
+    result = out if np.asarray(image).ndim == 3 else out[..., 0]
+    return result.astype(np.asarray(image).dtype) if np.issubdtype(np.asarray(image).dtype, np.integer) else result
+
+
+def _fill_rings(image: np.ndarray, known: np.ndarray, max_rings: int | None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`extrapolate`'s work: ((h, w, c) float64 image, (h, w) bool texels filled so far)."""
     out = np.asarray(image, dtype=np.float64).copy()
     if out.ndim == 2:
         out = out[..., None]
@@ -44,8 +51,7 @@ def extrapolate(image: np.ndarray, known: np.ndarray, max_rings: int | None = No
         out[ring_y, ring_x] = sums / weights[:, None]
         filled[ring_y, ring_x] = True
         rings += 1
-    result = out if np.asarray(image).ndim == 3 else out[..., 0]
-    return result.astype(np.asarray(image).dtype) if np.issubdtype(np.asarray(image).dtype, np.integer) else result
+    return out, filled
 
 
 _NEIGHBOURHOOD = np.ones((3, 3), bool)
@@ -67,8 +73,8 @@ def fill_outside(image: np.ndarray, known: np.ndarray, rings: int = AVERAGED_RIN
     image : (h, w, c) float
     known : (h, w) bool
     """
-    near = extrapolate(image, known, max_rings=rings)
-    filled = ndimage.binary_dilation(known, structure=np.ones((3, 3), bool), iterations=rings)
+    near, filled = _fill_rings(image, known, rings)
+    near = near if np.asarray(image).ndim == 3 else near[..., 0]
     if filled.all():
         return near
     _, (iy, ix) = ndimage.distance_transform_edt(~filled, return_indices=True)
